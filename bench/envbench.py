@@ -1,0 +1,125 @@
+"""``uavbench bench env``: simulator throughput in agent-steps per second (observations included).
+
+Two layers are timed, with uniformly random actions drawn every step:
+
+- ``sim``: :meth:`CoverageSim.step` + :meth:`CoverageSim.observe` (the simulator itself);
+- ``vecenv``: the SB3 ``VecEnv`` bridge (``step_async``/``step_wait``: infos, auto-reset, terminal obs),
+  which is what training sees and what the reference sketch implements.
+
+With ``--reference`` (default: ``../shared/reference/sketch_env.py`` when it exists) the plain sketch is
+timed in the same process, on the same core, with the same loop, so the ratio is like for like.
+"""
+
+from __future__ import annotations
+
+import importlib.util
+import os
+import platform
+import sys
+import time
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from envs.config import EnvConfig
+from envs.sim import CoverageSim
+
+DEFAULT_REFERENCE = Path(__file__).resolve().parents[1].parent / "shared" / "reference" / "sketch_env.py"
+
+
+def _rate(step: Any, n_agents: int, seconds: float) -> float:
+    steps, t0 = 0, time.perf_counter()
+    while True:
+        step()
+        steps += 1
+        el = time.perf_counter() - t0
+        if el >= seconds:
+            return steps * n_agents / el
+
+
+def bench_sim(map_name: str, copies: int, uavs: int, seconds: float, seed: int = 0) -> float:
+    sim = CoverageSim(EnvConfig(map=map_name, n_uavs=uavs), copies, seed=seed)
+    rng = np.random.default_rng(seed)
+    n_a = sim.sc.n_actions
+
+    def step() -> None:
+        res = sim.step(rng.integers(0, n_a, (copies, uavs)))
+        sim.observe()
+        if res.done.any():
+            sim.reset(mask=res.done)
+
+    return _rate(step, copies * uavs, seconds)
+
+
+def bench_vecenv(map_name: str, copies: int, uavs: int, seconds: float, seed: int = 0) -> float:
+    from planners.rl.vec_env import CoverageVecEnv
+
+    env = CoverageVecEnv(EnvConfig(map=map_name, n_uavs=uavs), copies, seed=seed)
+    env.reset()
+    rng = np.random.default_rng(seed)
+
+    def step() -> None:
+        env.step_async(rng.integers(0, 4, env.num_envs))
+        env.step_wait()
+
+    return _rate(step, env.num_envs, seconds)
+
+
+def bench_reference(path: Path, copies: int, seconds: float, seed: int = 0) -> float:
+    spec = importlib.util.spec_from_file_location("uavbench_reference_sketch_env", path)
+    assert spec and spec.loader
+    mod = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(mod)
+    env = mod.SketchCoverage(mod.parse(mod.MAP), n_envs=copies, seed=seed)
+    rng = np.random.default_rng(seed)
+
+    def step() -> None:
+        env.step_async(rng.integers(0, 4, env.num_envs))
+        env.step_wait()
+
+    return _rate(step, env.num_envs, seconds)
+
+
+def run_env_bench(copies: tuple[int, ...] = (1, 16, 64, 256), uavs: tuple[int, ...] = (3, 8),
+                  seconds: float = 2.0, map_name: str = "E1", reference: Path | None = None,
+                  one_core: bool = True) -> dict[str, Any]:
+    """Measure every (copies, uavs) cell; returns a JSON-able dict with the machine described."""
+    if one_core and hasattr(os, "sched_setaffinity"):
+        os.sched_setaffinity(0, {min(os.sched_getaffinity(0))})
+    rows = []
+    for n in copies:
+        for u in uavs:
+            row: dict[str, Any] = {"copies": n, "uavs": u,
+                                   "sim": bench_sim(map_name, n, u, seconds),
+                                   "vecenv": bench_vecenv(map_name, n, u, seconds)}
+            if reference is not None and u == 3:
+                row["reference"] = bench_reference(reference, n, seconds)
+                row["ratio_sim"] = row["sim"] / row["reference"]
+                row["ratio_vecenv"] = row["vecenv"] / row["reference"]
+            rows.append(row)
+            print(_fmt(row), file=sys.stderr, flush=True)
+    return {"map": map_name, "seconds_per_cell": seconds, "one_core": one_core,
+            "machine": machine_description(), "rows": rows}
+
+
+def _fmt(row: dict[str, Any]) -> str:
+    s = f"copies={row['copies']:>4} uavs={row['uavs']}  sim={row['sim']:>12,.0f}  vecenv={row['vecenv']:>12,.0f}"
+    if "reference" in row:
+        s += f"  reference={row['reference']:>12,.0f}  ratio sim/ref={row['ratio_sim']:.2f}"
+        s += f" vecenv/ref={row['ratio_vecenv']:.2f}"
+    return s + "  agent-steps/s"
+
+
+def machine_description() -> dict[str, Any]:
+    """CPU model, core count, Python and numpy versions: stated beside every timing."""
+    cpu = platform.processor() or platform.machine()
+    try:
+        for line in Path("/proc/cpuinfo").read_text().splitlines():
+            if line.startswith("model name"):
+                cpu = line.split(":", 1)[1].strip()
+                break
+    except OSError:
+        pass
+    return {"cpu": cpu, "cores": os.cpu_count(), "python": platform.python_version(), "numpy": np.__version__,
+            "platform": platform.platform()}

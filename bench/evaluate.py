@@ -1,0 +1,61 @@
+"""Evaluation: run a planner for K episodes in the shared simulator and summarise the metrics."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+
+from envs.metrics import EpisodeMetrics, summarize
+from envs.sim import CoverageSim
+from planners.base import Planner
+
+
+@dataclass
+class EvalResult:
+    planner: str
+    map: str
+    n_uavs: int
+    actions: int
+    seed: int
+    episodes: list[EpisodeMetrics]
+    decision_ms: float
+    plan_s: float
+    fit_s: float
+    info: dict[str, Any] = field(default_factory=dict)
+
+    def summary(self) -> dict[str, Any]:
+        """The flat record ``uavbench evaluate --json`` prints."""
+        out: dict[str, Any] = {"planner": self.planner, "map": self.map, "n_uavs": self.n_uavs,
+                               "actions": self.actions, "seed": self.seed, "episodes": len(self.episodes)}
+        out.update(summarize(self.episodes))
+        out.update(decision_ms=self.decision_ms, plan_s=self.plan_s, fit_s=self.fit_s)
+        out.update(self.info)
+        return out
+
+
+def episode_seeds(seed: int, episodes: int) -> list[int]:
+    """Independent per-episode seeds derived from one seed."""
+    return [int(s.generate_state(1)[0]) for s in np.random.SeedSequence(seed).spawn(episodes)]
+
+
+def evaluate(planner: Planner, episodes: int = 10, seed: int = 0) -> EvalResult:
+    """Run ``episodes`` episodes of ``planner`` (one copy at a time, so ``decision_ms`` is the latency of
+    one joint decision) and return every episode's metrics with the planner's timings."""
+    if episodes < 1:
+        raise ValueError(f"episodes must be >= 1, got {episodes}")
+    sim = CoverageSim(planner.scenario, 1)
+    out = []
+    for s in episode_seeds(seed, episodes):
+        sim.reset(seed=s)
+        state = planner.reset(sim)
+        while True:
+            actions, state = planner.act(sim, state)
+            if sim.step(actions).done[0]:
+                break
+        out.append(sim.episode_metrics(0))
+    t = planner.timings
+    cfg = planner.config
+    return EvalResult(planner.name, cfg.map, cfg.n_uavs, cfg.actions, seed, out, t.decision_ms, t.plan_s,
+                      t.fit_s, dict(planner.info))

@@ -1,0 +1,274 @@
+"""Grid maps: the plain-text format, its validator, the built-in maps and a random map generator.
+
+Format (one row per line, all rows the same length)::
+
+    .  free cell (to be covered)
+    #  obstacle (blocks movement, not covered)
+    N  no-fly zone (can be entered, each entry is penalised and counted; not covered)
+    S  start cell (free, covered like ``.``)
+
+UAV ``i`` starts on the ``i``-th ``S`` in row-major order. A map with no ``S`` gets seeded random starts
+(see :func:`envs.sim.sample_starts`). Sides must lie in ``MIN_SIDE..MAX_SIDE``.
+
+Every check is a small named function that raises :class:`MapError` with the file, the line/column when
+there is one, and the reason, so the CLI can print it as one line.
+"""
+
+from __future__ import annotations
+
+from collections import deque
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+MIN_SIDE, MAX_SIDE = 4, 64
+FREE, OBSTACLE, NFZ, START = ".", "#", "N", "S"
+ALLOWED = {FREE, OBSTACLE, NFZ, START}
+BUILTIN_DIR = Path(__file__).parent / "maps"
+
+#: 4-neighbourhood used for connectivity checks (the smallest action set must be able to cover the map).
+_NEIGH4 = ((-1, 0), (0, 1), (1, 0), (0, -1))
+
+
+class MapError(ValueError):
+    """A map that cannot be used; ``str(err)`` is one line: ``file[:line[:col]]: reason``."""
+
+    def __init__(self, source: str, reason: str, line: int | None = None, col: int | None = None):
+        self.source, self.reason, self.line, self.col = source, reason, line, col
+        where = source
+        if line is not None:
+            where += f":{line}"
+            if col is not None:
+                where += f":{col}"
+        super().__init__(f"{where}: {reason}")
+
+
+@dataclass(frozen=True, eq=False)
+class GridMap:
+    """A validated map. Arrays are read-only; ``starts`` lists the ``S`` cells in row-major order."""
+
+    name: str
+    obstacle: np.ndarray  #: (H, W) bool, blocks movement
+    nfz: np.ndarray  #: (H, W) bool, no-fly zone
+    starts: tuple[tuple[int, int], ...]  #: S cells, (row, col), row-major order
+    source: str = ""  #: file path or ``builtin:NAME``
+    text: str = field(default="", repr=False)
+
+    @property
+    def shape(self) -> tuple[int, int]:
+        return self.obstacle.shape  # type: ignore[return-value]
+
+    @property
+    def coverable(self) -> np.ndarray:
+        """(H, W) bool: the cells to be covered (free and start cells)."""
+        return ~self.obstacle & ~self.nfz
+
+    @property
+    def passable(self) -> np.ndarray:
+        """(H, W) bool: cells a UAV may occupy (everything but obstacles)."""
+        return ~self.obstacle
+
+    @property
+    def n_coverable(self) -> int:
+        return int(self.coverable.sum())
+
+    def to_text(self) -> str:
+        rows = []
+        starts = set(self.starts)
+        for r in range(self.shape[0]):
+            row = []
+            for c in range(self.shape[1]):
+                if self.obstacle[r, c]:
+                    row.append(OBSTACLE)
+                elif self.nfz[r, c]:
+                    row.append(NFZ)
+                elif (r, c) in starts:
+                    row.append(START)
+                else:
+                    row.append(FREE)
+            rows.append("".join(row))
+        return "\n".join(rows) + "\n"
+
+
+# --------------------------------------------------------------------------------------------------
+# Small named checks
+# --------------------------------------------------------------------------------------------------
+
+
+def _check_decodes(data: bytes, source: str) -> str:
+    if b"\x00" in data:
+        raise MapError(source, "binary content (NUL byte), expected a text map")
+    try:
+        return data.decode("utf-8")
+    except UnicodeDecodeError as exc:
+        raise MapError(source, f"not UTF-8 text (bad byte at offset {exc.start})") from None
+
+
+def _check_rows(text: str, source: str) -> list[str]:
+    rows = [line.rstrip("\r") for line in text.split("\n")]
+    while rows and not rows[-1].strip():
+        rows.pop()
+    if not rows or not any(r.strip() for r in rows):
+        raise MapError(source, "empty map")
+    width = len(rows[0])
+    for i, row in enumerate(rows, start=1):
+        if len(row) == 0:
+            raise MapError(source, "blank line inside the map", line=i)
+        if len(row) != width:
+            raise MapError(source, f"ragged rows: row has {len(row)} cells, row 1 has {width}", line=i)
+    return rows
+
+
+def _check_chars(rows: list[str], source: str) -> None:
+    for i, row in enumerate(rows, start=1):
+        for j, ch in enumerate(row, start=1):
+            if ch not in ALLOWED:
+                raise MapError(source, f"unknown character {ch!r} (allowed: . # N S)", line=i, col=j)
+
+
+def _check_side(rows: list[str], source: str) -> None:
+    h, w = len(rows), len(rows[0])
+    for side, name in ((h, "height"), (w, "width")):
+        if not MIN_SIDE <= side <= MAX_SIDE:
+            raise MapError(source, f"{name} {side} outside the supported range {MIN_SIDE}..{MAX_SIDE}")
+
+
+def _check_has_coverable(gm: GridMap, source: str) -> None:
+    if gm.n_coverable == 0:
+        raise MapError(source, "no coverable cell (every cell is an obstacle or a no-fly zone)")
+
+
+def _check_starts_not_walled(gm: GridMap, source: str) -> None:
+    h, w = gm.shape
+    for r, c in gm.starts:
+        if not any(0 <= r + dr < h and 0 <= c + dc < w and gm.passable[r + dr, c + dc] for dr, dc in _NEIGH4):
+            raise MapError(source, "start cell is walled in (no passable neighbour)", line=r + 1, col=c + 1)
+
+
+def reachable_from(passable: np.ndarray, sources: list[tuple[int, int]]) -> np.ndarray:
+    """(H, W) bool: cells 4-connected to any source through passable cells."""
+    h, w = passable.shape
+    seen = np.zeros((h, w), bool)
+    queue: deque[tuple[int, int]] = deque()
+    for s in sources:
+        if passable[s] and not seen[s]:
+            seen[s] = True
+            queue.append(s)
+    while queue:
+        r, c = queue.popleft()
+        for dr, dc in _NEIGH4:
+            nr, nc = r + dr, c + dc
+            if 0 <= nr < h and 0 <= nc < w and passable[nr, nc] and not seen[nr, nc]:
+                seen[nr, nc] = True
+                queue.append((nr, nc))
+    return seen
+
+
+def _check_reachable(gm: GridMap, source: str) -> None:
+    cov = gm.coverable
+    if gm.starts:
+        sources = list(gm.starts)
+    else:  # random starts land anywhere coverable: the coverable cells must form one component
+        sources = [tuple(int(v) for v in np.argwhere(cov)[0])]  # type: ignore[list-item]
+    seen = reachable_from(gm.passable, sources)  # type: ignore[arg-type]
+    lost = np.argwhere(cov & ~seen)
+    if len(lost):
+        r, c = (int(v) for v in lost[0])
+        what = "the start cells" if gm.starts else "the other coverable cells"
+        raise MapError(source, f"{len(lost)} coverable cell(s) unreachable from {what}, first here",
+                       line=r + 1, col=c + 1)
+
+
+# --------------------------------------------------------------------------------------------------
+# Public API
+# --------------------------------------------------------------------------------------------------
+
+
+def parse_map(data: bytes | str, source: str = "<string>", name: str | None = None) -> GridMap:
+    """Parse and validate map text; raise :class:`MapError` on the first problem found."""
+    text = _check_decodes(data, source) if isinstance(data, bytes) else data
+    if text.startswith("\ufeff"):  # a BOM from some editors
+        text = text[1:]
+    rows = _check_rows(text, source)
+    _check_chars(rows, source)
+    _check_side(rows, source)
+    grid = np.array([list(r) for r in rows])
+    starts = tuple((int(r), int(c)) for r, c in np.argwhere(grid == START))
+    obstacle, nfz = grid == OBSTACLE, grid == NFZ
+    obstacle.setflags(write=False)
+    nfz.setflags(write=False)
+    gm = GridMap(name or Path(source).stem, obstacle, nfz, starts, source, text)
+    _check_has_coverable(gm, source)
+    _check_starts_not_walled(gm, source)
+    _check_reachable(gm, source)
+    return gm
+
+
+def builtin_maps() -> list[str]:
+    """Names of the maps shipped with uavbench (usable wherever a map is taken)."""
+    return sorted(p.stem for p in BUILTIN_DIR.glob("*.txt"))
+
+
+def load_map(map_ref: str | Path | GridMap) -> GridMap:
+    """Load a map by built-in name (``"E1"``) or by path; a :class:`GridMap` is returned as is."""
+    if isinstance(map_ref, GridMap):
+        return map_ref
+    ref = str(map_ref)
+    builtin = BUILTIN_DIR / f"{ref}.txt"
+    if "/" not in ref and "\\" not in ref and not ref.endswith(".txt") and builtin.exists():
+        return parse_map(builtin.read_bytes(), source=f"builtin:{ref}", name=ref)
+    path = Path(ref)
+    if not path.exists():
+        known = ", ".join(builtin_maps())
+        raise MapError(ref, f"no such map file or built-in map (built-in: {known})")
+    if path.is_dir():
+        raise MapError(ref, "is a directory, expected a map file")
+    try:
+        data = path.read_bytes()
+    except OSError as exc:
+        raise MapError(ref, f"cannot read: {exc.strerror}") from None
+    return parse_map(data, source=ref, name=path.stem)
+
+
+def check_starts(gm: GridMap, n_uavs: int) -> None:
+    """Raise :class:`MapError` when the map has start cells but fewer than ``n_uavs`` of them."""
+    if gm.starts and len(gm.starts) < n_uavs:
+        raise MapError(gm.source or gm.name,
+                       f"{len(gm.starts)} start cell(s) but {n_uavs} UAVs requested")
+    if n_uavs > gm.n_coverable:
+        raise MapError(gm.source or gm.name, f"{n_uavs} UAVs but only {gm.n_coverable} coverable cells")
+
+
+def random_map(height: int, width: int, seed: int, obstacle_density: float = 0.2,
+               nfz_density: float = 0.03, n_starts: int = 8, name: str | None = None) -> GridMap:
+    """A random connected map: obstacles and NFZ cells dropped at random, then cells cut off from the
+    largest component are made obstacles, and ``n_starts`` start cells placed in row-major order on the
+    first coverable cells. The same seed gives the same map."""
+    rng = np.random.default_rng(seed)
+    u = rng.random((height, width))
+    obstacle = u < obstacle_density
+    nfz = (u >= obstacle_density) & (u < obstacle_density + nfz_density)
+    passable = ~obstacle
+    # keep the largest 4-connected component of coverable cells
+    cov = passable & ~nfz
+    best = np.zeros_like(cov)
+    todo = cov.copy()
+    while todo.any():
+        r, c = (int(v) for v in np.argwhere(todo)[0])
+        comp = reachable_from(passable, [(r, c)]) & cov
+        todo &= ~comp
+        if comp.sum() > best.sum():
+            best = comp
+    reach = reachable_from(passable, [tuple(int(v) for v in np.argwhere(best)[0])])  # type: ignore[list-item]
+    obstacle = obstacle | ~reach
+    nfz = nfz & reach
+    grid = np.full((height, width), FREE)
+    grid[obstacle] = OBSTACLE
+    grid[nfz] = NFZ
+    free = np.argwhere(grid == FREE)
+    for r, c in free[:n_starts]:
+        grid[r, c] = START
+    text = "\n".join("".join(row) for row in grid) + "\n"
+    label = name or f"random{height}x{width}_s{seed}"
+    return parse_map(text, source=f"generated:{label}", name=label)

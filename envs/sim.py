@@ -1,0 +1,459 @@
+"""The batched coverage simulator: ``B`` copies of one task advanced by one numpy ``step``.
+
+Mechanics (paper section 3), per step and per copy:
+
+1. Each UAV takes an action: a move to one of 4 (N/E/S/W) or 8 (+diagonals) neighbours, or hover
+   (5-action set). ``IDLE`` (-1) is accepted too: it is what a finished offline plan does (stay, no
+   penalty, hover energy); no policy can choose it.
+2. A move off the map or into an obstacle is blocked: the UAV stays; an obstacle collision is counted.
+3. Two UAVs that would end in the same cell, or swap cells, collide: both stay, both are counted. This is
+   repeated until no conflict is left (a UAV that stays can block another one).
+4. Each UAV's footprint (default its own cell) is covered; coverage is shared by the team. A step that
+   ends on a cell that was covered before it is a revisit; entering a no-fly zone from outside is counted.
+5. Energy: a move costs ``energy.move`` (``diagonal`` on a diagonal), plus a turn cost by the angle to the
+   previous move; any step without a move costs ``energy.hover``.
+6. The episode ends (``terminated``) when every coverable cell is covered, or (``truncated``) at ``i_max``.
+
+Everything is vectorised over copies and UAVs: moves are one gather in a precomputed
+(cell, action) -> cell table, conflicts are resolved with (B, U, U) comparisons.
+"""
+
+from __future__ import annotations
+
+import math
+from collections import deque
+from dataclasses import dataclass
+from functools import cached_property
+from typing import Any
+
+import numpy as np
+
+from envs.config import EnvConfig
+from envs.maps import GridMap, check_starts, load_map
+from envs.metrics import EpisodeMetrics
+
+IDLE = -1
+
+# 8 headings clockwise from north; index = heading id
+HEADINGS = np.array([(-1, 0), (-1, 1), (0, 1), (1, 1), (1, 0), (1, -1), (0, -1), (-1, -1)])
+HEADING_NAMES = ("N", "NE", "E", "SE", "S", "SW", "W", "NW")
+#: action index -> heading id (-1: no move). The first four are the same in every set.
+ACTION_HEADINGS = {4: (0, 2, 4, 6), 5: (0, 2, 4, 6, -1), 8: (0, 2, 4, 6, 1, 3, 5, 7)}
+ACTION_NAMES = {n: tuple("HOVER" if h < 0 else HEADING_NAMES[h] for h in hs) for n, hs in ACTION_HEADINGS.items()}
+
+
+def default_i_max(n_coverable: int, n_uavs: int, shape: tuple[int, int]) -> int:
+    """The default step limit: ``max(3 * ceil(n_coverable / n_uavs), 2 * (H + W))``."""
+    return max(3 * math.ceil(n_coverable / n_uavs), 2 * (shape[0] + shape[1]))
+
+
+class Scenario:
+    """An :class:`EnvConfig` resolved against its map: the tables the simulator and planners share."""
+
+    def __init__(self, config: EnvConfig, grid: GridMap | None = None):
+        self.config = config
+        self.map = grid if grid is not None else load_map(config.map)
+        check_starts(self.map, config.n_uavs)
+        self.H, self.W = self.map.shape
+        self.HW = self.H * self.W
+        self.U = config.n_uavs
+        self.n_actions = config.actions
+        self.obstacle = self.map.obstacle.reshape(-1)
+        self.nfz = self.map.nfz.reshape(-1)
+        self.coverable = self.map.coverable.reshape(-1)
+        self.n_coverable = int(self.coverable.sum())
+        self.i_max = config.i_max or default_i_max(self.n_coverable, self.U, self.map.shape)
+        self._build_move_tables()
+        self._build_footprint()
+
+    # ---- tables ---------------------------------------------------------------------------------
+    def _build_move_tables(self) -> None:
+        """NEXT[cell, a] / BLOCKED[cell, a] for a in actions + IDLE (last column)."""
+        heads = ACTION_HEADINGS[self.n_actions]
+        A = len(heads) + 1
+        self.action_heading = np.array(list(heads) + [-1], np.int64)
+        self.action_moves = self.action_heading >= 0
+        self.action_hover = np.zeros(A, bool)
+        self.action_hover[: len(heads)] = self.action_heading[: len(heads)] < 0
+        self.action_idle = np.zeros(A, bool)
+        self.action_idle[-1] = True
+        rr, cc = np.divmod(np.arange(self.HW), self.W)
+        nxt = np.repeat(np.arange(self.HW)[:, None], A, 1)
+        blocked = np.zeros((self.HW, A), bool)
+        for a, h in enumerate(heads):
+            if h < 0:
+                continue
+            dr, dc = HEADINGS[h]
+            r2, c2 = rr + dr, cc + dc
+            inb = (r2 >= 0) & (r2 < self.H) & (c2 >= 0) & (c2 < self.W)
+            cell = np.where(inb, r2 * self.W + c2, 0)
+            ok = inb & ~self.obstacle[cell]
+            nxt[:, a] = np.where(ok, cell, np.arange(self.HW))
+            blocked[:, a] = ~ok
+        self.next_cell, self.blocked = nxt, blocked
+        # turn class (0..4 in 45-degree steps) indexed [previous heading + 1, heading + 1]
+        turn = np.zeros((9, 9), np.int64)
+        for p in range(8):
+            for h in range(8):
+                d = abs(p - h) % 8
+                turn[p + 1, h + 1] = min(d, 8 - d)
+        self.turn_class = turn
+        self.diagonal_heading = np.array([False, True] * 4)
+
+    def _build_footprint(self) -> None:
+        """FP[cell] = the coverable cells the camera sees from ``cell`` (padded with the sentinel HW)."""
+        fh, fw = self.config.footprint
+        r0, c0 = -((fh - 1) // 2) - ((fh - 1) % 2), -((fw - 1) // 2) - ((fw - 1) % 2)
+        offs = [(r0 + i, c0 + j) for i in range(fh) for j in range(fw)]
+        rr, cc = np.divmod(np.arange(self.HW), self.W)
+        fp = np.full((self.HW, len(offs)), self.HW, np.int64)
+        for k, (dr, dc) in enumerate(offs):
+            r2, c2 = rr + dr, cc + dc
+            inb = (r2 >= 0) & (r2 < self.H) & (c2 >= 0) & (c2 < self.W)
+            cell = np.where(inb, r2 * self.W + c2, 0)
+            fp[:, k] = np.where(inb & self.coverable[cell], cell, self.HW)
+        self.footprint = fp
+        self.footprint_area = len(offs)
+
+    # ---- starts and bounds ----------------------------------------------------------------------
+    @cached_property
+    def coverable_cells(self) -> np.ndarray:
+        return np.flatnonzero(self.coverable)
+
+    @property
+    def fixed_starts(self) -> np.ndarray | None:
+        """(U,) flat start cells from the map's S cells, or None when starts are drawn at random."""
+        if self.config.starts == "map" and self.map.starts:
+            return np.array([r * self.W + c for r, c in self.map.starts[: self.U]], np.int64)
+        return None
+
+    def sample_starts(self, rng: np.random.Generator, k: int) -> np.ndarray:
+        """(k, U) start cells: the map's S cells, or U distinct coverable cells drawn uniformly per copy."""
+        fixed = self.fixed_starts
+        if fixed is not None:
+            return np.repeat(fixed[None], k, 0)
+        keys = rng.random((k, len(self.coverable_cells)))
+        return self.coverable_cells[np.argsort(keys, 1)[:, : self.U]]
+
+    def distances_from(self, sources: np.ndarray) -> np.ndarray:
+        """(HW,) steps from the nearest source through passable cells with this action set's moves."""
+        dist = np.full(self.HW, -1, np.int64)
+        q: deque[int] = deque()
+        for s in np.unique(sources):
+            dist[s] = 0
+            q.append(int(s))
+        moves = [a for a in range(self.n_actions) if self.action_moves[a]]
+        while q:
+            c = q.popleft()
+            for a in moves:
+                n = int(self.next_cell[c, a])
+                if dist[n] < 0:
+                    dist[n] = dist[c] + 1
+                    q.append(n)
+        return dist
+
+    def lower_bound(self, starts: np.ndarray) -> int:
+        """Makespan lower bound for these starts: ``max(ceil(U0 / (U * k)), D)`` where ``U0`` is the
+        number of coverable cells not covered at the start, ``k`` the most new cells one UAV can add in
+        one step (1 for a 1x1 footprint), and ``D`` the largest, over those cells, of the fewest steps
+        any UAV needs to bring the cell into its footprint. At least 1."""
+        starts = np.asarray(starts, np.int64)
+        covered = np.zeros(self.HW + 1, bool)
+        covered[self.footprint[starts].ravel()] = True
+        todo = self.coverable & ~covered[: self.HW]
+        u0 = int(todo.sum())
+        if u0 == 0:
+            return 1
+        fh, fw = self.config.footprint
+        if fh * fw == 1:
+            k = 1
+        else:
+            k = fh + fw - 1 if self.n_actions == 8 else max(fh, fw)
+        dist = self.distances_from(starts)
+        reach = np.full(self.HW + 1, np.iinfo(np.int64).max)
+        ok = dist >= 0
+        for j in range(self.footprint_area):  # time to see cell c = min over cells p whose footprint has c
+            np.minimum.at(reach, self.footprint[ok, j], dist[ok])
+        d = int(reach[: self.HW][todo].max())
+        return max(math.ceil(u0 / (self.U * k)), d, 1)
+
+
+@dataclass
+class StepResult:
+    reward: np.ndarray  #: (B, U) float32
+    terminated: np.ndarray  #: (B,) bool: every coverable cell covered
+    truncated: np.ndarray  #: (B,) bool: i_max reached first
+
+    @property
+    def done(self) -> np.ndarray:
+        return self.terminated | self.truncated
+
+
+class CoverageSim:
+    """``n_copies`` independent copies of one :class:`Scenario`, stepped together.
+
+    :param scenario: the task, or an :class:`EnvConfig` to resolve
+    :param n_copies: number of copies ``B``
+    :param seed: seeds the generator used for random starts (the only randomness)
+    """
+
+    def __init__(self, scenario: Scenario | EnvConfig, n_copies: int = 1, seed: int | None = None):
+        self.sc = scenario if isinstance(scenario, Scenario) else Scenario(scenario)
+        sc = self.sc
+        self.B, self.U = n_copies, sc.U
+        self.rng = np.random.default_rng(seed)
+        B, U = self.B, self.U
+        self._bidx = np.arange(B)[:, None]
+        self._cov_off = (np.arange(B) * (sc.HW + 1))[:, None]
+        eye = np.eye(U, dtype=bool)
+        self._not_eye = ~eye
+        pu, pv = np.nonzero(~eye)
+        self._pair_u, self._pair_v = pu, pv
+        # flat offsets into a (B, U, 4, HW) observation for the self and others channels
+        self._off_self = ((np.arange(B)[:, None] * U + np.arange(U)[None]) * 4 + 1) * sc.HW
+        self._off_other = ((np.arange(B)[:, None] * U + pv[None]) * 4 + 2) * sc.HW
+        base = np.where(sc.obstacle, 2, np.where(sc.nfz, 1, 0)).astype(np.uint8)
+        self._base = base
+        rc = self.sc.config.reward
+        self._r_straight = np.array([0.0, 0.0, rc.straight2] + [rc.straight3] * 1, np.float32)
+        self._turn_energy = np.array(sc.config.energy.turn_costs())
+        e = sc.config.energy
+        self._move_energy = np.where(sc.diagonal_heading, e.diagonal, e.move)
+        # state
+        self.pos = np.zeros((B, U), np.int64)
+        self.covered = np.zeros((B, sc.HW + 1), bool)  # last column: sentinel, always False
+        self.n_covered = np.zeros(B, np.int64)
+        self.heading = np.full((B, U), -1, np.int64)
+        self.run = np.zeros((B, U), np.int64)
+        self.t = np.zeros(B, np.int64)
+        self.full_step = np.full(B, -1, np.int64)
+        self.starts = np.zeros((B, U), np.int64)
+        self.c_obstacle = np.zeros((B, U), np.int64)
+        self.c_uav = np.zeros((B, U), np.int64)
+        self.c_nfz = np.zeros((B, U), np.int64)
+        self.c_revisit = np.zeros((B, U), np.int64)
+        self.c_turns = np.zeros((B, U), np.int64)
+        self.energy = np.zeros((B, U), np.float64)
+        self.ret = np.zeros((B, U), np.float64)
+        self.reset()
+
+    # ---- episode control ------------------------------------------------------------------------
+    def reset(self, mask: np.ndarray | None = None, seed: int | None = None,
+              starts: np.ndarray | None = None) -> None:
+        """Start new episodes in the copies selected by ``mask`` (all when None).
+
+        :param seed: reseeds the generator first (for reproducible resets)
+        :param starts: (k, U) or (U,) explicit start cells (flat indices) instead of the start rule
+        """
+        if seed is not None:
+            self.rng = np.random.default_rng(seed)
+        idx = np.arange(self.B) if mask is None else np.flatnonzero(mask)
+        if len(idx) == 0:
+            return
+        sc = self.sc
+        if starts is None:
+            st = sc.sample_starts(self.rng, len(idx))
+        else:
+            st = np.broadcast_to(np.asarray(starts, np.int64), (len(idx), self.U))
+        self.starts[idx] = st
+        self.pos[idx] = st
+        self.covered[idx] = False
+        rows = np.repeat(idx[:, None], self.U * sc.footprint_area, 1)
+        self.covered[rows, sc.footprint[st].reshape(len(idx), -1)] = True
+        self.covered[idx, sc.HW] = False
+        self.n_covered[idx] = self.covered[idx, : sc.HW].sum(1)
+        self.heading[idx] = -1
+        self.run[idx] = 0
+        self.t[idx] = 0
+        self.full_step[idx] = np.where(self.n_covered[idx] == sc.n_coverable, 0, -1)
+        for arr in (self.c_obstacle, self.c_uav, self.c_nfz, self.c_revisit, self.c_turns, self.energy, self.ret):
+            arr[idx] = 0
+
+    # ---- the step -------------------------------------------------------------------------------
+    def step(self, actions: np.ndarray) -> StepResult:
+        """Advance every copy by one step. ``actions``: (B, U) ints in ``0..n_actions-1`` or ``IDLE``.
+
+        A copy whose episode has ended must be :meth:`reset` before it is stepped again.
+        """
+        sc, B, U = self.sc, self.B, self.U
+        a = np.asarray(actions, np.int64).reshape(B, U)
+        a = np.where(a < 0, sc.n_actions, a)  # IDLE is the last column of the tables
+        cur = self.pos
+        tgt = sc.next_cell[cur, a]
+        blocked = sc.blocked[cur, a]
+
+        # UAV-UAV conflicts: same target cell, or a swap; conflicting UAVs stay, until none is left
+        collided = None
+        for _ in range(U):
+            same = tgt[:, :, None] == tgt[:, None, :]
+            swap = (tgt[:, :, None] == cur[:, None, :]) & (cur[:, :, None] == tgt[:, None, :])
+            conflict = ((same | swap) & self._not_eye).any(2)
+            if not conflict.any():
+                break
+            collided = conflict if collided is None else collided | conflict
+            tgt = np.where(conflict, cur, tgt)
+
+        moved = tgt != cur
+        heading_a = sc.action_heading[a]
+
+        # coverage
+        if sc.footprint_area == 1:
+            cells = sc.footprint[tgt]  # (B, U, 1)
+            flat = (self._cov_off[:, :, None] + cells).ravel()
+            cov_flat = self.covered.reshape(-1)
+            newly = ~cov_flat[flat].reshape(B, U) & (cells[:, :, 0] < sc.HW)
+            cov_flat[flat] = True
+            self.covered[:, sc.HW] = False
+            self.n_covered += newly.sum(1)
+            revisit = ~newly & sc.coverable[tgt]
+        else:
+            revisit = self.covered[self._bidx, tgt] & sc.coverable[tgt]
+            cells = sc.footprint[tgt].reshape(B, -1)
+            rows = np.repeat(np.arange(B)[:, None], cells.shape[1], 1)
+            before = self.covered[rows, cells].reshape(B, U, -1)
+            newly = (~before & (cells.reshape(B, U, -1) < sc.HW)).sum(2)
+            self.covered[rows, cells] = True
+            self.covered[:, sc.HW] = False
+            self.n_covered = self.covered[:, : sc.HW].sum(1)
+        idle = sc.action_idle[a]
+        revisit &= ~idle
+        entered = sc.nfz[tgt] & ~sc.nfz[cur]
+
+        # energy, turns, straight runs
+        turn = np.where(moved, sc.turn_class[self.heading + 1, heading_a + 1], 0)
+        turn = np.where(self.heading < 0, 0, turn)
+        energy = np.where(moved, self._move_energy[heading_a] + self._turn_energy[turn], sc.config.energy.hover)
+        self.run = np.where(moved, np.where(turn == 0, self.run + 1, 1), 0)
+        self.heading = np.where(moved, heading_a, self.heading)
+        turned = moved & (turn > 0)
+
+        # rewards (per UAV)
+        rc = sc.config.reward
+        r = (rc.move * sc.action_moves[a] + rc.hover * sc.action_hover[a]
+             + rc.obstacle * blocked + rc.revisit * revisit + rc.nfz * entered)
+        if collided is not None:
+            r += rc.uav * collided
+        if rc.uses_energy1:
+            r += self._r_straight[np.minimum(self.run, 3)]
+        if rc.uses_energy2:
+            r += rc.reversal * (moved & (turn == 4))
+        if rc.new_cell_weight:
+            r += rc.new_cell_weight * newly
+
+        # bookkeeping
+        self.pos = tgt
+        self.t += 1
+        terminated = self.n_covered == sc.n_coverable
+        self.full_step = np.where(terminated & (self.full_step < 0), self.t, self.full_step)
+        truncated = (self.t >= sc.i_max) & ~terminated
+        done = terminated | truncated
+        r = np.where(idle, 0.0, r)
+        if done.any():
+            if rc.terminal_r2:
+                bonus = np.full(B, rc.terminal)
+            else:  # R1 = F * (C_cov * i_max) / (C_total * i_mission)
+                bonus = rc.terminal * (self.n_covered * sc.i_max) / (sc.n_coverable * self.t)
+            r += np.where(done, bonus, 0.0)[:, None]
+        self.c_obstacle += blocked
+        if collided is not None:
+            self.c_uav += collided
+        self.c_nfz += entered
+        self.c_revisit += revisit
+        self.c_turns += turned
+        self.energy += energy
+        self.ret += r
+        return StepResult(r.astype(np.float32), terminated, truncated)
+
+    # ---- observations ---------------------------------------------------------------------------
+    def observe(self, view: str | None = None) -> np.ndarray:
+        """A new (B, U, 4, h, w) uint8 array, one image per UAV, channels:
+
+        0. obstacles and no-fly zones (2 obstacle or off-map, 1 no-fly zone, 0 free)
+        1. this UAV (1 at its cell)
+        2. the other UAVs (1 at their cells)
+        3. covered cells (1)
+
+        ``full`` (default from the config): the whole H x W map. ``ego``: a (2r+1) x (2r+1) window
+        centred on the UAV, so one policy runs on maps of any size with any number of UAVs.
+        """
+        view = view or self.sc.config.view
+        if view == "ego":
+            return self._observe_ego(self.sc.config.ego_radius)
+        sc, B, U = self.sc, self.B, self.U
+        obs = np.zeros((B, U, 4, sc.HW), np.uint8)
+        obs[:, :, 0] = self._base
+        obs[:, :, 3] = self.covered[:, None, : sc.HW]
+        flat = obs.reshape(-1)
+        flat[(self._off_self + self.pos).ravel()] = 1
+        if U > 1:
+            flat[(self._off_other + self.pos[:, self._pair_u]).ravel()] = 1
+        return obs.reshape(B, U, 4, sc.H, sc.W)
+
+    def _observe_ego(self, r: int) -> np.ndarray:
+        sc, B, U = self.sc, self.B, self.U
+        H, W = sc.H, sc.W
+        side = 2 * r + 1
+        canvas = np.zeros((B, 3, H + 2 * r, W + 2 * r), np.uint8)
+        canvas[:, 0] = 2
+        canvas[:, 0, r:r + H, r:r + W] = self._base.reshape(H, W)
+        occ = np.zeros((B, sc.HW), np.uint8)
+        occ[self._bidx, self.pos] = 1
+        canvas[:, 1, r:r + H, r:r + W] = occ.reshape(B, H, W)
+        canvas[:, 2, r:r + H, r:r + W] = self.covered[:, : sc.HW].reshape(B, H, W)
+        py, px = np.divmod(self.pos, W)  # window top-left in padded coords equals the UAV cell
+        dy = np.arange(side)
+        rows = py[:, :, None, None] + dy[None, None, :, None]
+        cols = px[:, :, None, None] + dy[None, None, None, :]
+        b = np.arange(B)[:, None, None, None]
+        win = canvas[b, :, rows, cols]  # (B, U, side, side, 3)
+        obs = np.zeros((B, U, 4, side, side), np.uint8)
+        obs[:, :, 0] = win[..., 0]
+        obs[:, :, 2] = win[..., 1]
+        obs[:, :, 2, r, r] = 0
+        obs[:, :, 1, r, r] = 1
+        obs[:, :, 3] = win[..., 2]
+        return obs
+
+    def observation_shape(self, view: str | None = None) -> tuple[int, int, int]:
+        view = view or self.sc.config.view
+        if view == "ego":
+            s = 2 * self.sc.config.ego_radius + 1
+            return (4, s, s)
+        return (4, self.sc.H, self.sc.W)
+
+    # ---- metrics --------------------------------------------------------------------------------
+    def episode_metrics(self, b: int = 0) -> EpisodeMetrics:
+        """The metrics of copy ``b``'s episode so far (call before resetting it)."""
+        sc = self.sc
+        lb = sc.lower_bound(self.starts[b])
+        full = bool(self.full_step[b] >= 0)
+        steps = int(self.t[b])
+        return EpisodeMetrics(
+            coverage=float(self.n_covered[b] / sc.n_coverable),
+            full_coverage=full,
+            full_coverage_step=int(self.full_step[b]) if full else None,
+            steps=steps,
+            lower_bound=lb,
+            makespan_ratio=(int(self.full_step[b]) if full else max(steps, sc.i_max)) / lb,
+            collisions_obstacle=int(self.c_obstacle[b].sum()),
+            collisions_uav=int(self.c_uav[b].sum()),
+            nfz_entries=int(self.c_nfz[b].sum()),
+            revisits=int(self.c_revisit[b].sum()),
+            turns=int(self.c_turns[b].sum()),
+            energy=float(self.energy[b].sum()),
+            energy_per_uav=[float(v) for v in self.energy[b]],
+            episode_return=float(self.ret[b].sum()),
+            return_per_uav=[float(v) for v in self.ret[b]],
+        )
+
+    # ---- views for planners ---------------------------------------------------------------------
+    def positions_rc(self) -> np.ndarray:
+        """(B, U, 2) positions as (row, col)."""
+        return np.stack(np.divmod(self.pos, self.sc.W), -1)
+
+    def covered_grid(self) -> np.ndarray:
+        """(B, H, W) bool: covered coverable cells."""
+        return self.covered[:, : self.sc.HW].reshape(self.B, self.sc.H, self.sc.W)
+
+    def state_dict(self) -> dict[str, Any]:
+        return {"pos": self.pos.copy(), "covered": self.covered.copy(), "t": self.t.copy()}

@@ -1,0 +1,162 @@
+"""The one planner interface every planner implements (RL, evolutionary, classical, reference).
+
+Template method, as pymoo's ``Problem.evaluate``/``_evaluate``: the public :meth:`Planner.fit`,
+:meth:`Planner.reset` and :meth:`Planner.act` do the timing and bookkeeping in one place and call the
+subclass's ``_fit`` / ``_reset`` / ``_act``. Offline planners subclass :class:`OfflinePlanner` and
+implement only ``_plan`` (a whole action sequence per UAV, computed on the known map, then flown).
+
+Capability flags (``learns``, ``recurrent``, ``offline``) let the runner and the tests ask what a planner
+can do instead of checking its class.
+"""
+
+from __future__ import annotations
+
+import time
+from abc import ABC, abstractmethod
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any, ClassVar
+
+import numpy as np
+
+from envs.config import EnvConfig
+from envs.sim import IDLE, CoverageSim, Scenario
+
+
+@dataclass
+class Timings:
+    """Wall-clock times measured by the base class."""
+
+    fit_s: float = 0.0  #: training (learners) or one-off preparation
+    plan_s_total: float = 0.0  #: offline planning, summed over plans
+    n_plans: int = 0
+    decision_s_total: float = 0.0  #: time inside act, summed
+    n_decisions: int = 0  #: joint decisions (one per copy per act call)
+    extra: dict[str, Any] = field(default_factory=dict)
+
+    @property
+    def plan_s(self) -> float:
+        """Mean planning time of one plan (0 for online planners)."""
+        return self.plan_s_total / self.n_plans if self.n_plans else 0.0
+
+    @property
+    def decision_ms(self) -> float:
+        """Mean wall time of one joint decision (all UAVs of one copy), in ms."""
+        return 1e3 * self.decision_s_total / self.n_decisions if self.n_decisions else 0.0
+
+
+class Planner(ABC):
+    """Base class. Subclasses set the flags and implement ``_act`` (and ``_fit``/``_reset`` if needed).
+
+    :param config: the task the planner is built for (map, UAVs, actions, reward, view)
+    :param seed: seeds every random choice the planner makes
+    :param params: planner settings; unknown names raise ``ValueError``
+    """
+
+    #: registry name and the label used in tables
+    name: ClassVar[str] = ""
+    label: ClassVar[str] = ""
+    #: capability flags
+    learns: ClassVar[bool] = False
+    recurrent: ClassVar[bool] = False
+    offline: ClassVar[bool] = False
+    #: default settings; ``params`` passed to the constructor override them
+    defaults: ClassVar[dict[str, Any]] = {}
+
+    def __init__(self, config: EnvConfig, seed: int = 0, **params: Any):
+        unknown = sorted(set(params) - set(self.defaults))
+        if unknown:
+            known = ", ".join(sorted(self.defaults)) or "none"
+            raise ValueError(f"planner {self.name!r}: unknown setting(s) {', '.join(unknown)} (known: {known})")
+        self.config = config
+        self.seed = seed
+        self.params: dict[str, Any] = {**self.defaults, **params}
+        self.scenario = Scenario(config)
+        self.rng = np.random.default_rng(seed)
+        self.timings = Timings()
+        self.info: dict[str, Any] = {}
+
+    # ---- public template methods ----------------------------------------------------------------
+    def fit(self, budget: int | None = None) -> Planner:
+        """Train (learners) or prepare; ``budget`` is in agent-steps for learners, the planner's own
+        unit otherwise. Timed into ``timings.fit_s``."""
+        if budget is not None and budget < 0:
+            raise ValueError(f"budget must be >= 0, got {budget}")
+        t0 = time.perf_counter()
+        self._fit(budget)
+        self.timings.fit_s += time.perf_counter() - t0
+        return self
+
+    def reset(self, sim: CoverageSim) -> Any:
+        """Called after ``sim.reset()`` at the start of episodes; returns the initial planner state."""
+        return self._reset(sim)
+
+    def act(self, sim: CoverageSim, state: Any = None) -> tuple[np.ndarray, Any]:
+        """The joint action (B, U) for the current state of every copy of ``sim``, and the new planner
+        state (recurrent state, plan cursor; None for stateless planners). Timed per joint decision."""
+        t0 = time.perf_counter()
+        actions, state = self._act(sim, state)
+        self.timings.decision_s_total += time.perf_counter() - t0
+        self.timings.n_decisions += sim.B
+        return actions, state
+
+    # ---- hooks ----------------------------------------------------------------------------------
+    def _fit(self, budget: int | None) -> None:  # noqa: B027 - optional hook
+        """Nothing to fit by default."""
+
+    def _reset(self, sim: CoverageSim) -> Any:
+        return None
+
+    @abstractmethod
+    def _act(self, sim: CoverageSim, state: Any) -> tuple[np.ndarray, Any]:
+        ...
+
+    # ---- persistence (learners override) --------------------------------------------------------
+    def save(self, path: str | Path) -> Path:
+        raise NotImplementedError(f"planner {self.name!r} has nothing to save")
+
+    def load(self, path: str | Path) -> Planner:
+        raise NotImplementedError(f"planner {self.name!r} has nothing to load")
+
+
+class OfflinePlanner(Planner):
+    """A planner that computes every UAV's whole action sequence on the known map, then flies it.
+
+    Subclasses implement :meth:`_plan`; planning is timed into ``timings.plan_s`` and plans are cached
+    per start configuration (so repeated episodes from the same starts plan once).
+    """
+
+    offline = True
+
+    def __init__(self, config: EnvConfig, seed: int = 0, **params: Any):
+        super().__init__(config, seed, **params)
+        self._plans: dict[tuple[int, ...], np.ndarray] = {}
+
+    @abstractmethod
+    def _plan(self, starts: np.ndarray) -> np.ndarray:
+        """Return an (U, T) int action array for UAVs starting on flat cells ``starts`` (U,).
+        ``IDLE`` (-1) entries, or the end of a row, mean the UAV has finished."""
+
+    def plan(self, starts: np.ndarray) -> np.ndarray:
+        """The (cached) plan for these starts; the first call for them is timed."""
+        key = tuple(int(s) for s in starts)
+        if key not in self._plans:
+            t0 = time.perf_counter()
+            plan = np.asarray(self._plan(np.asarray(starts, np.int64)), np.int64)
+            self.timings.plan_s_total += time.perf_counter() - t0
+            self.timings.n_plans += 1
+            self._plans[key] = plan
+        return self._plans[key]
+
+    def _reset(self, sim: CoverageSim) -> Any:
+        return [self.plan(sim.starts[b]) for b in range(sim.B)]
+
+    def _act(self, sim: CoverageSim, state: Any) -> tuple[np.ndarray, Any]:
+        if state is None:
+            state = self._reset(sim)
+        out = np.full((sim.B, sim.U), IDLE, np.int64)
+        for b, plan in enumerate(state):
+            t = int(sim.t[b])
+            if t < plan.shape[1]:
+                out[b] = plan[:, t]
+        return out, state

@@ -1,0 +1,182 @@
+"""Reference planners: ``random`` (uniform actions) and ``greedy`` (nearest unclaimed uncovered cell).
+
+``greedy``, every step and for every copy:
+
+1. a BFS from each UAV over passable cells, avoiding no-fly zones while any target is reachable without
+   them;
+2. targets are assigned one by one, the (UAV, uncovered cell) pair with the smallest distance first, so no
+   two UAVs chase the same cell (a UAV left without one heads for the nearest uncovered cell anyway);
+3. moves are committed in rounds: a UAV may step into a cell no committed UAV will occupy and that no
+   uncommitted UAV stands on (it might stay); a swap is never allowed. A UAV whose shortest-path step is
+   taken tries its other moves by distance to its target, then hovers (5 actions), then bumps a wall
+   (4/8 actions, which counts an obstacle collision but never a UAV collision).
+"""
+
+from __future__ import annotations
+
+from collections import deque
+from typing import Any
+
+import numpy as np
+
+from envs.sim import CoverageSim, Scenario
+from planners.base import Planner
+
+
+class RandomPlanner(Planner):
+    """Uniformly random actions from the planner's own seeded generator."""
+
+    name = "random"
+    label = "Random"
+
+    def _act(self, sim: CoverageSim, state: Any) -> tuple[np.ndarray, Any]:
+        return self.rng.integers(0, self.scenario.n_actions, (sim.B, sim.U)), None
+
+
+def bfs(sc: Scenario, source: int, allowed: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Distances and first moves from ``source`` over cells where ``allowed`` (flat bool).
+
+    Returns ``dist`` (HW,) (-1 unreachable) and ``first`` (HW,): the action to take at ``source`` to follow
+    a shortest path to each cell (-1 for the source and unreachable cells).
+    """
+    dist = np.full(sc.HW, -1, np.int64)
+    first = np.full(sc.HW, -1, np.int64)
+    dist[source] = 0
+    q = deque([source])
+    moves = [a for a in range(sc.n_actions) if sc.action_moves[a]]
+    nxt = sc.next_cell
+    while q:
+        c = q.popleft()
+        dc = dist[c] + 1
+        fc = first[c]
+        for a in moves:
+            n = nxt[c, a]
+            if dist[n] < 0 and allowed[n]:
+                dist[n] = dc
+                first[n] = a if fc < 0 else fc
+                q.append(n)
+    return dist, first
+
+
+class GreedyPlanner(Planner):
+    """Each UAV goes by BFS to the nearest uncovered cell no teammate has claimed, avoiding collisions."""
+
+    name = "greedy"
+    label = "Greedy (BFS)"
+
+    def _act(self, sim: CoverageSim, state: Any) -> tuple[np.ndarray, Any]:
+        out = np.zeros((sim.B, sim.U), np.int64)
+        for b in range(sim.B):
+            out[b] = self._decide(sim.pos[b], sim.covered[b, : self.scenario.HW])
+        return out, None
+
+    def _decide(self, pos: np.ndarray, covered: np.ndarray) -> np.ndarray:
+        sc = self.scenario
+        U = len(pos)
+        todo = np.flatnonzero(sc.coverable & ~covered)
+        no_nfz = ~sc.obstacle & ~sc.nfz
+        dist, first = [], []
+        for u in range(U):
+            allowed = no_nfz.copy()
+            allowed[pos[u]] = True
+            d, f = bfs(sc, int(pos[u]), allowed)
+            if len(todo) and (d[todo] < 0).all():  # only reachable through a no-fly zone
+                d, f = bfs(sc, int(pos[u]), ~sc.obstacle)
+            dist.append(d)
+            first.append(f)
+        D = np.array([d[todo] for d in dist], np.float64) if len(todo) else np.zeros((U, 0))
+        D[D < 0] = np.inf
+        target = np.full(U, -1, np.int64)
+        free_u, free_c = np.ones(U, bool), np.ones(D.shape[1], bool)
+        for _ in range(min(U, D.shape[1])):  # assign the closest (UAV, cell) pair first
+            M = np.where(free_u[:, None] & free_c[None, :], D, np.inf)
+            u, c = np.unravel_index(int(np.argmin(M)), M.shape)
+            if not np.isfinite(M[u, c]):
+                break
+            target[u], free_u[u], free_c[c] = todo[c], False, False
+        for u in np.flatnonzero(target < 0):  # no cell of its own left: head for the nearest anyway
+            if D.shape[1] and np.isfinite(D[u]).any():
+                target[u] = todo[int(np.argmin(D[u]))]
+        return self._commit(pos, target, dist, first)
+
+    def _commit(self, pos: np.ndarray, target: np.ndarray, dist: list[np.ndarray],
+                first: list[np.ndarray]) -> np.ndarray:
+        sc = self.scenario
+        U = len(pos)
+        moves = [a for a in range(sc.n_actions) if sc.action_moves[a]]
+        hover = [a for a in range(sc.n_actions) if sc.action_hover[a]]
+        # candidate actions per UAV, best first
+        prefs: list[list[int]] = []
+        for u in range(U):
+            p, t = int(pos[u]), int(target[u])
+            cands: list[tuple[float, int]] = []
+            if t >= 0:
+                best = int(first[u][t])
+                if best >= 0:
+                    cands.append((-1.0, best))
+                td, _ = self._dist_to(t)
+                for a in moves:
+                    n = int(sc.next_cell[p, a])
+                    if n != p and a != best:
+                        dn = td[n]
+                        cands.append((float(dn) if dn >= 0 else 1e9, a))
+            else:
+                cands += [(0.0, a) for a in moves if int(sc.next_cell[p, a]) != p]
+            cands.sort()
+            prefs.append([a for _, a in cands])
+        decided = np.full(U, -1, np.int64)
+        nxt = np.full(U, -1, np.int64)
+        undecided = set(range(U))
+        progress = True
+        while undecided and progress:  # rounds: commit moves that are safe given the committed ones
+            progress = False
+            for u in sorted(undecided):
+                for k, a in enumerate(prefs[u]):
+                    n = int(sc.next_cell[pos[u], a])
+                    if self._safe(u, n, pos, nxt, undecided):
+                        # only take a non-first choice once nobody else can still commit
+                        if k == 0 or not self._others_can_move(u, pos, nxt, undecided, prefs):
+                            decided[u], nxt[u] = a, n
+                            undecided.discard(u)
+                            progress = True
+                        break
+        for u in sorted(undecided):  # stay put safely: hover, or bump a wall
+            p = int(pos[u])
+            stay = hover + [a for a in range(sc.n_actions) if sc.action_moves[a] and sc.next_cell[p, a] == p]
+            if stay:
+                decided[u], nxt[u] = stay[0], p
+            else:  # boxed in by UAVs on every side: take the least bad move
+                for a in prefs[u]:
+                    n = int(sc.next_cell[p, a])
+                    if self._safe(u, n, pos, nxt, set()):
+                        decided[u], nxt[u] = a, n
+                        break
+                else:
+                    decided[u], nxt[u] = (prefs[u][0] if prefs[u] else 0), p
+        return decided
+
+    def _safe(self, u: int, n: int, pos: np.ndarray, nxt: np.ndarray, undecided: set[int]) -> bool:
+        for v in range(len(pos)):
+            if v == u:
+                continue
+            if nxt[v] == n:  # someone will be there
+                return False
+            if nxt[v] >= 0 and nxt[v] == pos[u] and pos[v] == n:  # swap
+                return False
+            if v in undecided and pos[v] == n:  # v might stay
+                return False
+        return True
+
+    def _others_can_move(self, u: int, pos: np.ndarray, nxt: np.ndarray, undecided: set[int],
+                         prefs: list[list[int]]) -> bool:
+        for v in undecided:
+            if v != u and prefs[v] and self._safe(v, int(self.scenario.next_cell[pos[v], prefs[v][0]]),
+                                                  pos, nxt, undecided):
+                return True
+        return False
+
+    def _dist_to(self, t: int) -> tuple[np.ndarray, np.ndarray]:
+        cache = self.__dict__.setdefault("_dcache", {})
+        if t not in cache:
+            cache[t] = bfs(self.scenario, t, ~self.scenario.obstacle)
+        return cache[t]

@@ -1,0 +1,110 @@
+"""The SB3 bridge: a ``VecEnv`` over :class:`envs.sim.CoverageSim` that exposes every UAV of every copy
+as one sub-env, so one policy is shared by all UAVs (parameter sharing).
+
+Sub-env ``i`` is UAV ``i % n_uavs`` of copy ``i // n_uavs``. A copy that ends resets itself (all its UAVs
+report ``done``); their infos carry ``terminal_observation``, ``TimeLimit.truncated``, the Monitor-style
+``episode`` ({r, l, t}) that SB3 logs, and ``metrics`` (the :class:`envs.metrics.EpisodeMetrics` dict).
+Owned here rather than routed through SuperSuit, whose multi-agent bridge breaks with SB3 releases.
+"""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Sequence
+from typing import Any
+
+import gymnasium
+import numpy as np
+from stable_baselines3.common.vec_env import VecEnv
+from stable_baselines3.common.vec_env.base_vec_env import VecEnvIndices, VecEnvObs, VecEnvStepReturn
+
+from envs.config import EnvConfig
+from envs.sim import CoverageSim, Scenario
+
+
+class CoverageVecEnv(VecEnv):
+    """``n_copies`` x ``n_uavs`` sub-envs.
+
+    :param task: the task (config or resolved scenario)
+    :param n_copies: number of simulator copies
+    :param seed: seeds the simulator's start generator
+    """
+
+    def __init__(self, task: Scenario | EnvConfig, n_copies: int = 16, seed: int | None = 0):
+        self.sim = CoverageSim(task, n_copies, seed=seed)
+        self.scenario = self.sim.sc
+        self.n_copies, self.n_uavs = n_copies, self.sim.U
+        shape = self.sim.observation_shape()
+        obs_space = gymnasium.spaces.Box(0, 2, shape, np.uint8)
+        act_space = gymnasium.spaces.Discrete(self.scenario.n_actions)
+        super().__init__(n_copies * self.n_uavs, obs_space, act_space)
+        self._actions: np.ndarray | None = None
+        self._seed = seed
+        self._t_start = time.time()
+        self.render_mode = None
+
+    # ---- VecEnv API -----------------------------------------------------------------------------
+    def reset(self) -> VecEnvObs:
+        seed = self._seeds[0] if self._seeds and self._seeds[0] is not None else None
+        self.sim.reset(seed=seed)
+        self._reset_seeds()
+        return self._flat_obs()
+
+    def step_async(self, actions: np.ndarray) -> None:
+        self._actions = np.asarray(actions).reshape(self.n_copies, self.n_uavs)
+
+    def step_wait(self) -> VecEnvStepReturn:
+        assert self._actions is not None, "step_async first"
+        res = self.sim.step(self._actions)
+        obs = self._flat_obs()
+        done = res.done
+        rewards = res.reward.reshape(-1)
+        dones = np.repeat(done, self.n_uavs)
+        infos: list[dict[str, Any]] = [{} for _ in range(self.num_envs)]
+        if done.any():
+            now = round(time.time() - self._t_start, 6)
+            for b in np.flatnonzero(done):
+                m = self.sim.episode_metrics(int(b)).to_dict()
+                trunc = bool(res.truncated[b])
+                for u in range(self.n_uavs):
+                    i = b * self.n_uavs + u
+                    infos[i] = {"terminal_observation": obs[i], "TimeLimit.truncated": trunc,
+                                "episode": {"r": float(self.sim.ret[b, u]), "l": int(self.sim.t[b]), "t": now},
+                                "metrics": m}
+            self.sim.reset(mask=done)
+            obs = obs.copy()
+            fresh = self._flat_obs()
+            sel = dones
+            obs[sel] = fresh[sel]
+        return obs, rewards, dones, infos
+
+    def _flat_obs(self) -> np.ndarray:
+        o = self.sim.observe()
+        return o.reshape(self.num_envs, *o.shape[2:])
+
+    def close(self) -> None:
+        pass
+
+    def get_attr(self, attr_name: str, indices: VecEnvIndices = None) -> list[Any]:
+        idx = self._get_indices(indices)
+        if attr_name == "render_mode":
+            return [None for _ in idx]
+        return [getattr(self, attr_name) for _ in idx]
+
+    def set_attr(self, attr_name: str, value: Any, indices: VecEnvIndices = None) -> None:
+        setattr(self, attr_name, value)
+
+    def env_method(self, method_name: str, *method_args: Any, indices: VecEnvIndices = None,
+                   **method_kwargs: Any) -> list[Any]:
+        fn = getattr(self, method_name)
+        return [fn(*method_args, **method_kwargs) for _ in self._get_indices(indices)]
+
+    def env_is_wrapped(self, wrapper_class: type[gymnasium.Wrapper], indices: VecEnvIndices = None) -> list[bool]:
+        return [False for _ in self._get_indices(indices)]
+
+    def _get_indices(self, indices: VecEnvIndices) -> Sequence[int]:
+        if indices is None:
+            return range(self.num_envs)
+        if isinstance(indices, int):
+            return [indices]
+        return list(indices)
