@@ -64,11 +64,12 @@ def _build_planner(args: argparse.Namespace):  # type: ignore[no-untyped-def]
     params = _parse_settings(getattr(args, "set", None))
     planner = cls(cfg, seed=args.seed, **params)
     model = getattr(args, "model", None)
-    if cls.learns:
+    if cls.learns:  # evaluate a trained model: the one given, or the one shipped under results/models/
         planner.load(model) if model else planner.load_default()  # type: ignore[attr-defined]
     elif model:
         raise UsageError(f"planner {args.planner!r} does not learn; --model does not apply")
-    planner.fit(getattr(args, "budget", None))
+    else:
+        planner.fit(getattr(args, "budget", None))
     return planner
 
 

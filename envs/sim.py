@@ -153,6 +153,13 @@ class Scenario:
         return dist
 
     def lower_bound(self, starts: np.ndarray) -> int:
+        key = tuple(int(s) for s in np.asarray(starts).ravel())
+        cache = self.__dict__.setdefault("_lb_cache", {})
+        if key not in cache:
+            cache[key] = self._lower_bound(np.asarray(key, np.int64))
+        return cache[key]
+
+    def _lower_bound(self, starts: np.ndarray) -> int:
         """Makespan lower bound for these starts: ``max(ceil(U0 / (U * k)), D)`` where ``U0`` is the
         number of coverable cells not covered at the start, ``k`` the most new cells one UAV can add in
         one step (1 for a 1x1 footprint), and ``D`` the largest, over those cells, of the fewest steps
