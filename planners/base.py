@@ -111,6 +111,12 @@ class Planner(ABC):
     def _act(self, sim: CoverageSim, state: Any) -> tuple[np.ndarray, Any]:
         ...
 
+    def transfer(self, config: EnvConfig) -> Planner:
+        """A planner for another task (map, UAV count) that keeps what this one learned. The default
+        builds a fresh planner with the same settings and seed (non-learners plan per task); learners
+        override it to share their trained policy, and raise ``ValueError`` when it cannot run there."""
+        return type(self)(config, seed=self.seed, **self.params)
+
     # ---- persistence (learners override) --------------------------------------------------------
     def save(self, path: str | Path) -> Path:
         raise NotImplementedError(f"planner {self.name!r} has nothing to save")
