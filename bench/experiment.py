@@ -1,0 +1,365 @@
+"""Experiments as files: the TOML schema, its validation, and the cells an experiment expands to.
+
+An experiment is a product of axes (BenchMARL's ``Benchmark(algorithms, tasks, seeds)``)::
+
+    name        = "paper"                     # names the records folder
+    description = "what it reproduces"
+    episodes    = 5                           # evaluation episodes per cell
+    train_maps  = ["E1"]                      # learners train here ...
+    test_maps   = ["E1", "E2", "E3"]          # ... and every planner is evaluated here
+    uavs        = [3]
+    actions     = [4]                         # 4, 5 or 8
+    rewards     = ["shaped"]                  # T1, T2, T3, shaped
+    seeds       = [0, 1, 2, 3, 4]
+    skip_unregistered = false                 # true: warn and skip planners not in the registry
+
+    [env]                                     # optional: more EnvConfig fields for every cell
+    i_max = 200
+
+    [planners.ppo]                            # one table per planner (registry name)
+    budgets  = [60000]                        # agent-steps for learners, the planner's unit otherwise
+    settings = { n_envs = 8 }                 # planner settings (checked against its defaults)
+    env      = { starts = "random" }          # optional EnvConfig overrides for this planner
+
+Cells: for every planner, ``train_maps x test_maps x uavs x actions x rewards x seeds x budgets``.
+Learners are trained once per (train map, uavs, actions, reward, seed, budget) and then transferred to
+every test map; non-learners have no train map and run per test map. Everything is checked before any
+work starts: an unknown key, a wrong type, a missing map or planner, a negative budget raise
+:class:`ExperimentError` (a ``ValueError`` whose message is one line), which the CLI turns into exit 2.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import sys
+import tomllib
+from dataclasses import asdict, dataclass, field
+from pathlib import Path
+from typing import Any
+
+EXPERIMENTS_DIR = Path(__file__).parent / "experiments"
+DEFAULT_EXPERIMENT = "paper"
+
+
+class ExperimentError(ValueError):
+    """An experiment file that cannot be run; the message is one line naming the file and the key."""
+
+
+# ---- schema -------------------------------------------------------------------------------------------
+@dataclass(frozen=True)
+class PlannerSpec:
+    """One ``[planners.NAME]`` table."""
+
+    name: str
+    """Registry name (``uavbench planners`` lists them)."""
+    budgets: tuple[int | None, ...] = (None,)
+    """Budgets to run; ``None`` (no ``budgets`` key) is the planner's own default. Learners: agent-steps."""
+    settings: dict[str, Any] = field(default_factory=dict)
+    """Planner settings, passed as keyword arguments to the planner's constructor."""
+    env: dict[str, Any] = field(default_factory=dict)
+    """EnvConfig overrides for this planner only (on top of the experiment's ``[env]``)."""
+
+
+@dataclass(frozen=True)
+class Experiment:
+    """A whole experiment file, validated."""
+
+    name: str
+    """Names the records folder: ``OUT/records/NAME/``."""
+    planners: tuple[PlannerSpec, ...]
+    """The planners, in file order (table rows follow it)."""
+    test_maps: tuple[str, ...]
+    """Maps every planner is evaluated on (built-in names or paths)."""
+    train_maps: tuple[str, ...] = ("E1",)
+    """Maps learners are trained on (ignored by planners that do not learn)."""
+    uavs: tuple[int, ...] = (3,)
+    """UAV counts."""
+    actions: tuple[int, ...] = (4,)
+    """Action sets (4, 5 or 8)."""
+    rewards: tuple[str, ...] = ("shaped",)
+    """Reward kinds (T1, T2, T3, shaped)."""
+    seeds: tuple[int, ...] = (0,)
+    """Seeds: each seeds the planner (training included) and its evaluation episodes."""
+    episodes: int = 5
+    """Evaluation episodes per cell."""
+    env: dict[str, Any] = field(default_factory=dict)
+    """More EnvConfig fields for every cell (``i_max``, ``footprint``, ``view``, ...)."""
+    description: str = ""
+    """What the experiment is for (shown in the report)."""
+    skip_unregistered: bool = False
+    """Warn about and skip planners that are not registered, instead of refusing to run."""
+    source: str = ""
+    """The file it was read from."""
+    skipped: tuple[str, ...] = ()
+    """Planners left out because they are not registered (``skip_unregistered``)."""
+
+    def cells(self) -> list[Cell]:
+        """Every run of the experiment, learners first (they take longest), in file order otherwise."""
+        from planners import PLANNERS
+
+        out: list[Cell] = []
+        for spec in self.planners:
+            learns = PLANNERS[spec.name].learns
+            train_maps: tuple[str | None, ...] = self.train_maps if learns else (None,)
+            for budget in spec.budgets:
+                for train in train_maps:
+                    for u in self.uavs:
+                        for a in self.actions:
+                            for r in self.rewards:
+                                for s in self.seeds:
+                                    for test in self.test_maps:
+                                        out.append(Cell(spec.name, train, test, u, a, r, s, budget, self.episodes,
+                                                        dict(spec.settings), {**self.env, **spec.env}))
+        return sorted(out, key=lambda c: not PLANNERS[c.planner].learns)
+
+    def budget_of(self, planner: str) -> tuple[int | None, ...]:
+        for spec in self.planners:
+            if spec.name == planner:
+                return spec.budgets
+        return ()
+
+
+@dataclass(frozen=True)
+class Cell:
+    """One run: a planner on one test map (trained on ``train_map`` if it learns) with one seed."""
+
+    planner: str
+    train_map: str | None
+    test_map: str
+    uavs: int
+    actions: int
+    reward: str
+    seed: int
+    budget: int | None
+    episodes: int
+    settings: dict[str, Any] = field(default_factory=dict)
+    env: dict[str, Any] = field(default_factory=dict)
+
+    def key(self) -> dict[str, Any]:
+        return asdict(self)
+
+    @property
+    def config_hash(self) -> str:
+        """Hash of everything that defines the run: a finished record with this hash is not rerun."""
+        return _hash(self.key())
+
+    @property
+    def train_key(self) -> dict[str, Any]:
+        """What one training depends on: cells with equal ``train_key`` share one trained model."""
+        k = self.key()
+        del k["test_map"], k["episodes"]
+        return k
+
+    @property
+    def train_hash(self) -> str:
+        return _hash(self.train_key)
+
+    @property
+    def run_id(self) -> str:
+        """A file name a person can read (CleanRL style), ending in the config hash."""
+        train = f"{_stem(self.train_map)}-" if self.train_map else ""
+        budget = "bdefault" if self.budget is None else f"b{self.budget}"
+        return (f"{self.planner}__{train}{_stem(self.test_map)}__u{self.uavs}a{self.actions}__{self.reward}"
+                f"__{budget}__s{self.seed}__{self.config_hash[:10]}")
+
+    def env_config(self, map_name: str):  # type: ignore[no-untyped-def]
+        from envs.config import EnvConfig
+
+        kw = dict(self.env)
+        kw["reward"] = {**kw.get("reward", {}), "kind": self.reward}  # the reward axis sets the kind
+        return EnvConfig(map=map_name, n_uavs=self.uavs, actions=self.actions, **kw)
+
+    def describe(self) -> str:
+        train = f"{self.train_map}->" if self.train_map else ""
+        budget = "default" if self.budget is None else str(self.budget)
+        return (f"{self.planner} {train}{self.test_map} uavs={self.uavs} actions={self.actions} "
+                f"reward={self.reward} budget={budget} seed={self.seed}")
+
+
+def _hash(obj: Any) -> str:
+    return hashlib.sha256(json.dumps(obj, sort_keys=True, default=str).encode()).hexdigest()[:16]
+
+
+def _stem(map_ref: str | None) -> str:
+    return Path(map_ref).stem if map_ref else "-"
+
+
+# ---- reading and checking -----------------------------------------------------------------------------
+_TOP = {"name": str, "description": str, "episodes": int, "train_maps": list, "test_maps": list, "uavs": list,
+        "actions": list, "rewards": list, "seeds": list, "skip_unregistered": bool, "env": dict,
+        "planners": dict}
+_PLANNER = {"budgets": list, "settings": dict, "env": dict}
+_ENV_FIELDS = {"footprint", "i_max", "view", "ego_radius", "starts", "reward", "energy"}
+
+
+def resolve(ref: str | Path | None) -> Path:
+    """An experiment reference: a path, or a name in ``bench/experiments/`` (``quick`` -> ``quick.toml``)."""
+    ref = str(ref) if ref is not None else DEFAULT_EXPERIMENT
+    p = Path(ref)
+    if p.exists():
+        return p
+    named = EXPERIMENTS_DIR / (ref if ref.endswith(".toml") else f"{ref}.toml")
+    if named.exists():
+        return named
+    known = ", ".join(sorted(q.stem for q in EXPERIMENTS_DIR.glob("*.toml")))
+    raise ExperimentError(f"{ref}: no such experiment file (built-in: {known})")
+
+
+def load_experiment(ref: str | Path | None = None) -> Experiment:
+    """Read and check an experiment file (a path or a built-in name); raise :class:`ExperimentError`."""
+    path = resolve(ref)
+    try:
+        data = tomllib.loads(path.read_text())
+    except tomllib.TOMLDecodeError as exc:
+        raise ExperimentError(f"{path}: not valid TOML: {exc}") from None
+    return parse_experiment(data, source=str(path))
+
+
+def parse_experiment(data: dict[str, Any], source: str = "<experiment>") -> Experiment:
+    """Check a parsed TOML document and build the :class:`Experiment`."""
+
+    def fail(msg: str) -> ExperimentError:
+        return ExperimentError(f"{source}: {msg}")
+
+    _check_keys(data, _TOP, "the top level", fail)
+    for key in ("name", "test_maps", "planners"):
+        if key not in data:
+            raise fail(f"missing key {key!r}")
+
+    name = data["name"]
+    if not name or any(c in name for c in "/\\ ") or name.startswith("."):
+        raise fail(f"name {name!r}: use letters, digits, - and _ only")
+    lists: dict[str, tuple[Any, ...]] = {}
+    for key, typ in (("train_maps", str), ("test_maps", str), ("uavs", int), ("actions", int),
+                     ("rewards", str), ("seeds", int)):
+        if key in data:
+            lists[key] = _check_list(data[key], typ, key, fail)
+    episodes = data.get("episodes", 5)
+    if episodes < 1:
+        raise fail(f"episodes must be >= 1, got {episodes}")
+    for u in lists.get("uavs", ()):
+        if not 1 <= u <= 64:
+            raise fail(f"uavs: {u} is not in 1..64")
+    for a in lists.get("actions", ()):
+        if a not in (4, 5, 8):
+            raise fail(f"actions: {a} is not one of 4, 5, 8")
+    for r in lists.get("rewards", ()):
+        if r not in ("T1", "T2", "T3", "shaped"):
+            raise fail(f"rewards: {r!r} is not one of T1, T2, T3, shaped")
+    seeds = lists.get("seeds", (0,))
+    if len(set(seeds)) != len(seeds):
+        raise fail(f"seeds: repeated seed in {list(seeds)}")
+    if any(s < 0 for s in seeds):
+        raise fail(f"seeds must be >= 0, got {list(seeds)}")
+    env = data.get("env", {})
+    _check_env(env, "[env]", fail)
+
+    # maps: every one must load (MapError has a one-line message naming file, line and reason)
+    from envs.maps import MapError, load_map
+
+    for key in ("train_maps", "test_maps"):
+        for ref in lists.get(key, ()):
+            try:
+                load_map(ref)
+            except MapError as exc:
+                raise fail(f"{key}: {exc}") from None
+            except OSError as exc:
+                raise fail(f"{key}: map {ref!r}: {exc.strerror or exc}") from None
+
+    # planners
+    from planners import PLANNERS
+
+    if not data["planners"]:
+        raise fail("[planners] is empty: name at least one planner")
+    specs, skipped = [], []
+    skip = data.get("skip_unregistered", False)
+    for pname, table in data["planners"].items():
+        where = f"[planners.{pname}]"
+        if not isinstance(table, dict):
+            raise fail(f"{where} must be a table, got {type(table).__name__}")
+        _check_keys(table, _PLANNER, where, fail)
+        if pname not in PLANNERS:
+            if skip:
+                skipped.append(pname)
+                continue
+            raise fail(f"unknown planner {pname!r} (registered: {', '.join(PLANNERS)})")
+        budgets: tuple[int | None, ...] = (None,)
+        if "budgets" in table:
+            budgets = _check_list(table["budgets"], int, f"{where} budgets", fail)
+            for b in budgets:
+                if b is not None and b < 0:
+                    raise fail(f"{where} budgets: budget must be >= 0, got {b}")
+        settings = table.get("settings", {})
+        cls = PLANNERS[pname]
+        unknown = sorted(set(settings) - set(cls.defaults))
+        if unknown:
+            known = ", ".join(sorted(cls.defaults)) or "none"
+            raise fail(f"{where} settings: unknown setting(s) {', '.join(unknown)} for {pname!r} (known: {known})")
+        penv = table.get("env", {})
+        _check_env(penv, f"{where} env", fail)
+        specs.append(PlannerSpec(pname, budgets, dict(settings), dict(penv)))
+    if skipped:
+        msg = (f"{source}: skipping planner(s) not registered yet: {', '.join(skipped)} "
+               f"(registered: {', '.join(PLANNERS)})")
+        print(f"uavbench: warning: {msg}", file=sys.stderr)
+    if not specs:
+        raise fail("no registered planner left to run")
+
+    exp = Experiment(name=name, planners=tuple(specs), test_maps=lists["test_maps"],
+                     train_maps=lists.get("train_maps", ("E1",)), uavs=lists.get("uavs", (3,)),
+                     actions=lists.get("actions", (4,)), rewards=lists.get("rewards", ("shaped",)),
+                     seeds=seeds, episodes=episodes, env=dict(env), description=data.get("description", ""),
+                     skip_unregistered=skip, source=source, skipped=tuple(skipped))
+    for key in ("train_maps", "test_maps", "uavs", "actions", "rewards"):
+        if not getattr(exp, key):
+            raise fail(f"{key} is empty")
+    # every combination must make a valid EnvConfig (footprint, i_max, view, ...) before anything runs
+    for spec in exp.planners:
+        probe = Cell(spec.name, None, exp.test_maps[0], exp.uavs[0], exp.actions[0], exp.rewards[0], 0, None, 1,
+                     dict(spec.settings), {**exp.env, **spec.env})
+        try:
+            probe.env_config(exp.test_maps[0])
+        except (TypeError, ValueError) as exc:
+            raise fail(f"[planners.{spec.name}] env: {exc}") from None
+    return exp
+
+
+def _check_keys(table: dict[str, Any], schema: dict[str, type], where: str, fail: Any) -> None:
+    for key, value in table.items():
+        if key not in schema:
+            raise fail(f"unknown key {key!r} in {where} (known: {', '.join(sorted(schema))})")
+        typ = schema[key]
+        if not _is(value, typ):
+            raise fail(f"{key!r} in {where} must be {_typename(typ)}, got {type(value).__name__} {value!r}")
+
+
+def _check_list(value: list[Any], typ: type, key: str, fail: Any) -> tuple[Any, ...]:
+    for v in value:
+        if not _is(v, typ):
+            raise fail(f"{key} must be a list of {_PLURAL[typ]}, got {type(v).__name__} {v!r}")
+    return tuple(value)
+
+
+def _check_env(env: dict[str, Any], where: str, fail: Any) -> None:
+    for key in env:
+        if key in ("map", "n_uavs", "actions"):
+            raise fail(f"{where}: {key!r} is an axis of the experiment; set it with the top-level lists")
+        if key not in _ENV_FIELDS:
+            raise fail(f"unknown key {key!r} in {where} (known: {', '.join(sorted(_ENV_FIELDS))})")
+
+
+def _is(value: Any, typ: type) -> bool:
+    if typ is int:
+        return isinstance(value, int) and not isinstance(value, bool)
+    if typ is float:
+        return isinstance(value, int | float) and not isinstance(value, bool)
+    return isinstance(value, typ)
+
+
+_PLURAL = {str: "strings", int: "integers"}
+
+
+def _typename(typ: type) -> str:
+    return {str: "a string", int: "an integer", bool: "true or false", list: "a list", dict: "a table"}.get(
+        typ, typ.__name__)

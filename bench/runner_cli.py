@@ -1,0 +1,72 @@
+"""``uavbench run``, ``uavbench report`` and ``uavbench check`` (registered into :mod:`bench.cli`)."""
+
+from __future__ import annotations
+
+import argparse
+import os
+from typing import Any
+
+from bench import cli
+
+
+def cmd_run(args: argparse.Namespace) -> int:
+    from bench.experiment import load_experiment
+    from bench.runner import run_experiment
+
+    exp = load_experiment(args.experiment)
+    summary = run_experiment(exp, out=args.out, jobs=args.jobs, backend=args.backend, address=args.address,
+                             threads=args.threads)
+    return 0 if summary.ok else 1
+
+
+def cmd_report(args: argparse.Namespace) -> int:
+    from bench.report import write_report
+
+    paths = write_report(args.experiment or "paper", out=args.out, records=args.records)
+    for p in paths:
+        print(f"wrote {p}")
+    return 0
+
+
+def cmd_check(args: argparse.Namespace) -> int:
+    from bench.check import run_check
+
+    return run_check(baseline=args.baseline, experiment=args.experiment, out=args.out, jobs=args.jobs,
+                     write_baseline=args.write_baseline)
+
+
+def _jobs(value: str) -> int:
+    n = int(value)
+    if n < 1:
+        raise argparse.ArgumentTypeError(f"must be >= 1, got {n}")
+    return n
+
+
+def register(sub: Any) -> None:
+    r = sub.add_parser("run", help="run an experiment (resumable: finished cells are skipped)")
+    r.add_argument("experiment", nargs="?", default="paper",
+                   help="experiment file or built-in name (paper, quick; default paper)")
+    r.add_argument("--out", default="results", help="output folder (records in OUT/records/NAME/)")
+    r.add_argument("--jobs", type=_jobs, default=min(2, os.cpu_count() or 1), help="parallel workers")
+    r.add_argument("--threads", type=_jobs, help="torch threads per worker (default: cores / jobs)")
+    r.add_argument("--backend", choices=("local", "ray"), default="local")
+    r.add_argument("--address", help="Ray cluster address (default: start a local Ray instance)")
+    r.set_defaults(func=cmd_run)
+
+    p = sub.add_parser("report", help="tables, figures and REPORT.md from an experiment's records")
+    p.add_argument("experiment", nargs="?", default="paper", help="experiment name (default paper)")
+    p.add_argument("--out", default="results", help="folder holding records/ (writes tables/, figures/, REPORT.md)")
+    p.add_argument("--records", help="read records from this folder instead of OUT/records/NAME/")
+    p.set_defaults(func=cmd_report)
+
+    c = sub.add_parser("check", help="run quick.toml and compare with a baseline (non-zero exit on regression)")
+    c.add_argument("--baseline", required=True, help="baseline JSON (results/baseline/quick.json)")
+    c.add_argument("--experiment", default="quick", help="experiment to run (default quick)")
+    c.add_argument("--out", help="where the check's records go (default: a temporary folder)")
+    c.add_argument("--jobs", type=_jobs, default=min(2, os.cpu_count() or 1))
+    c.add_argument("--write-baseline", action="store_true",
+                   help="write the baseline from this run instead of checking against it")
+    c.set_defaults(func=cmd_check)
+
+
+cli.EXTRA_COMMANDS.append(register)
