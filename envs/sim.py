@@ -21,6 +21,7 @@ Everything is vectorised over copies and UAVs: moves are one gather in a precomp
 from __future__ import annotations
 
 import math
+import os
 from collections import deque
 from dataclasses import dataclass
 from functools import cached_property
@@ -45,6 +46,22 @@ ACTION_NAMES = {n: tuple("HOVER" if h < 0 else HEADING_NAMES[h] for h in hs) for
 def default_i_max(n_coverable: int, n_uavs: int, shape: tuple[int, int]) -> int:
     """The default step limit: ``max(3 * ceil(n_coverable / n_uavs), 2 * (H + W))``."""
     return max(3 * math.ceil(n_coverable / n_uavs), 2 * (shape[0] + shape[1]))
+
+
+def resolve_backend(backend: str | None) -> str:
+    """``numba`` when available (or asked for), else ``numpy``."""
+    choice = backend or os.environ.get("UAVBENCH_SIM_BACKEND") or "auto"
+    if choice not in ("auto", "numba", "numpy"):
+        raise ValueError(f"simulator backend must be numba or numpy, got {choice!r}")
+    if choice == "numpy":
+        return "numpy"
+    try:
+        import numba  # noqa: F401
+    except ImportError:
+        if choice == "numba":
+            raise ValueError("simulator backend numba asked for, but numba is not installed") from None
+        return "numpy"
+    return "numba"
 
 
 class Scenario:
@@ -202,10 +219,15 @@ class CoverageSim:
     :param scenario: the task, or an :class:`EnvConfig` to resolve
     :param n_copies: number of copies ``B``
     :param seed: seeds the generator used for random starts (the only randomness)
+    :param backend: ``numba`` (the compiled fused step, default when numba imports) or ``numpy`` (the
+        readable reference); both follow the same rules and give the same results. The environment
+        variable ``UAVBENCH_SIM_BACKEND`` overrides the default.
     """
 
-    def __init__(self, scenario: Scenario | EnvConfig, n_copies: int = 1, seed: int | None = None):
+    def __init__(self, scenario: Scenario | EnvConfig, n_copies: int = 1, seed: int | None = None,
+                 backend: str | None = None):
         self.sc = scenario if isinstance(scenario, Scenario) else Scenario(scenario)
+        self.backend = resolve_backend(backend)
         sc = self.sc
         self.B, self.U = n_copies, sc.U
         self.rng = np.random.default_rng(seed)
@@ -213,22 +235,22 @@ class CoverageSim:
         self._bidx = np.arange(B)[:, None]
         self._cov_off = (np.arange(B) * (sc.HW + 1))[:, None]
         eye = np.eye(U, dtype=bool)
-        self._not_eye = ~eye
         pu, pv = np.nonzero(~eye)
+        self._pair_i, self._pair_j = np.triu_indices(U, 1)
+        inc = np.zeros((len(self._pair_i), U), np.uint8)  # pair -> the two UAVs in it
+        inc[np.arange(len(self._pair_i)), self._pair_i] = 1
+        inc[np.arange(len(self._pair_i)), self._pair_j] = 1
+        self._pair_incidence = inc
         self._pair_u, self._pair_v = pu, pv
         # flat offsets into a (B, U, 4, HW) observation for the self and others channels
         self._off_self = ((np.arange(B)[:, None] * U + np.arange(U)[None]) * 4 + 1) * sc.HW
         self._off_other = ((np.arange(B)[:, None] * U + pv[None]) * 4 + 2) * sc.HW
         base = np.where(sc.obstacle, 2, np.where(sc.nfz, 1, 0)).astype(np.uint8)
         self._base = base
-        rc = self.sc.config.reward
-        self._r_straight = np.array([0.0, 0.0, rc.straight2] + [rc.straight3] * 1, np.float32)
-        self._turn_energy = np.array(sc.config.energy.turn_costs())
-        e = sc.config.energy
-        self._move_energy = np.where(sc.diagonal_heading, e.diagonal, e.move)
+        self._build_step_tables()
         # state
         self.pos = np.zeros((B, U), np.int64)
-        self.covered = np.zeros((B, sc.HW + 1), bool)  # last column: sentinel, always False
+        self.covered = np.zeros((B, sc.HW + 1), bool)  # last column: sentinel, always True
         self.n_covered = np.zeros(B, np.int64)
         self.heading = np.full((B, U), -1, np.int64)
         self.run = np.zeros((B, U), np.int64)
@@ -243,6 +265,28 @@ class CoverageSim:
         self.energy = np.zeros((B, U), np.float64)
         self.ret = np.zeros((B, U), np.float64)
         self.reset()
+
+    def _build_step_tables(self) -> None:
+        sc = self.sc
+        rc, e = sc.config.reward, sc.config.energy
+        f32 = np.float32
+        self._r_straight = np.array([0.0, 0.0, rc.straight2, rc.straight3], f32)
+        self._r_action = (rc.move * sc.action_moves + rc.hover * sc.action_hover).astype(f32)
+        self._r_obstacle, self._r_revisit, self._r_nfz = f32(rc.obstacle), f32(rc.revisit), f32(rc.nfz)
+        self._r_uav, self._r_reversal, self._r_new = f32(rc.uav), f32(rc.reversal), f32(rc.new_cell_weight)
+        # [(previous heading + 1) * 9 + (heading + 1)]: turn class and energy of a move (-1: none yet)
+        turn = np.zeros((9, 9), np.int64)
+        energy = np.zeros((9, 9))
+        costs = e.turn_costs()
+        for p in range(-1, 8):
+            for h in range(8):
+                tc = 0 if p < 0 else int(sc.turn_class[p + 1, h + 1])
+                turn[p + 1, h + 1] = tc
+                energy[p + 1, h + 1] = (e.diagonal if sc.diagonal_heading[h] else e.move) + costs[tc]
+        self._turn_tbl, self._energy_tbl = turn.ravel(), energy.ravel()
+        self._hover_energy = e.hover
+        self._r_params = np.array([rc.obstacle, rc.revisit, rc.nfz, rc.uav, rc.reversal, rc.new_cell_weight,
+                                   rc.straight2, rc.straight3, rc.terminal], f32)
 
     # ---- episode control ------------------------------------------------------------------------
     def reset(self, mask: np.ndarray | None = None, seed: int | None = None,
@@ -267,7 +311,7 @@ class CoverageSim:
         self.covered[idx] = False
         rows = np.repeat(idx[:, None], self.U * sc.footprint_area, 1)
         self.covered[rows, sc.footprint[st].reshape(len(idx), -1)] = True
-        self.covered[idx, sc.HW] = False
+        self.covered[idx, sc.HW] = True  # sentinel: non-coverable cells are never "new"
         self.n_covered[idx] = self.covered[idx, : sc.HW].sum(1)
         self.heading[idx] = -1
         self.run[idx] = 0
@@ -282,94 +326,109 @@ class CoverageSim:
 
         A copy whose episode has ended must be :meth:`reset` before it is stepped again.
         """
+        if self.backend == "numba":
+            return self._step_numba(actions)
         sc, B, U = self.sc, self.B, self.U
-        a = np.asarray(actions, np.int64).reshape(B, U)
-        a = np.where(a < 0, sc.n_actions, a)  # IDLE is the last column of the tables
+        a = np.asarray(actions).reshape(B, U)  # IDLE (-1) indexes the last column of every table
         cur = self.pos
         tgt = sc.next_cell[cur, a]
         blocked = sc.blocked[cur, a]
 
-        # UAV-UAV conflicts: same target cell, or a swap; conflicting UAVs stay, until none is left
+        # UAV-UAV conflicts over pairs (i, j): same target cell, or a swap; both stay, until none is left
         collided = None
-        for _ in range(U):
-            same = tgt[:, :, None] == tgt[:, None, :]
-            swap = (tgt[:, :, None] == cur[:, None, :]) & (cur[:, :, None] == tgt[:, None, :])
-            conflict = ((same | swap) & self._not_eye).any(2)
-            if not conflict.any():
-                break
-            collided = conflict if collided is None else collided | conflict
-            tgt = np.where(conflict, cur, tgt)
-
+        if U > 1:
+            pi, pj = self._pair_i, self._pair_j
+            ci, cj = cur[:, pi], cur[:, pj]
+            for _ in range(U):
+                ti, tj = tgt[:, pi], tgt[:, pj]
+                pc = (ti == tj) | ((ti == cj) & (tj == ci))
+                if not pc.any():
+                    break
+                conflict = (pc.view(np.uint8) @ self._pair_incidence) > 0
+                collided = conflict if collided is None else collided | conflict
+                tgt = np.where(conflict, cur, tgt)
         moved = tgt != cur
         heading_a = sc.action_heading[a]
 
-        # coverage
+        # coverage (the sentinel column HW is always True, so non-coverable cells are never new)
+        cov_flat = self.covered.reshape(-1)
         if sc.footprint_area == 1:
-            cells = sc.footprint[tgt]  # (B, U, 1)
-            flat = (self._cov_off[:, :, None] + cells).ravel()
-            cov_flat = self.covered.reshape(-1)
-            newly = ~cov_flat[flat].reshape(B, U) & (cells[:, :, 0] < sc.HW)
+            flat = self._cov_off + sc.footprint[tgt, 0]
+            before = cov_flat[flat]
+            newly = ~before
+            revisit = before & sc.coverable[tgt]
             cov_flat[flat] = True
-            self.covered[:, sc.HW] = False
-            self.n_covered += newly.sum(1)
-            revisit = ~newly & sc.coverable[tgt]
+            self.n_covered += np.count_nonzero(newly, axis=1)
         else:
-            revisit = self.covered[self._bidx, tgt] & sc.coverable[tgt]
-            cells = sc.footprint[tgt].reshape(B, -1)
-            rows = np.repeat(np.arange(B)[:, None], cells.shape[1], 1)
-            before = self.covered[rows, cells].reshape(B, U, -1)
-            newly = (~before & (cells.reshape(B, U, -1) < sc.HW)).sum(2)
-            self.covered[rows, cells] = True
-            self.covered[:, sc.HW] = False
-            self.n_covered = self.covered[:, : sc.HW].sum(1)
+            revisit = cov_flat[self._cov_off + tgt] & sc.coverable[tgt]
+            flat = (self._cov_off[:, :, None] + sc.footprint[tgt]).reshape(B, -1)
+            before = cov_flat[flat]
+            newly = np.count_nonzero(~before.reshape(B, U, -1), axis=2)
+            cov_flat[flat] = True
+            self.n_covered = np.count_nonzero(self.covered[:, : sc.HW], axis=1)
         idle = sc.action_idle[a]
         revisit &= ~idle
         entered = sc.nfz[tgt] & ~sc.nfz[cur]
 
-        # energy, turns, straight runs
-        turn = np.where(moved, sc.turn_class[self.heading + 1, heading_a + 1], 0)
-        turn = np.where(self.heading < 0, 0, turn)
-        energy = np.where(moved, self._move_energy[heading_a] + self._turn_energy[turn], sc.config.energy.hover)
-        self.run = np.where(moved, np.where(turn == 0, self.run + 1, 1), 0)
+        # energy, turns, straight runs: one lookup in (previous heading, heading) tables
+        hidx = self.heading * 9 + heading_a + 10
+        turn = self._turn_tbl[hidx] * moved
+        energy = np.where(moved, self._energy_tbl[hidx], self._hover_energy)
+        self.run = (self.run * (turn == 0) + 1) * moved
         self.heading = np.where(moved, heading_a, self.heading)
-        turned = moved & (turn > 0)
 
         # rewards (per UAV)
         rc = sc.config.reward
-        r = (rc.move * sc.action_moves[a] + rc.hover * sc.action_hover[a]
-             + rc.obstacle * blocked + rc.revisit * revisit + rc.nfz * entered)
+        r = self._r_action[a] + self._r_obstacle * blocked + self._r_revisit * revisit + self._r_nfz * entered
         if collided is not None:
-            r += rc.uav * collided
+            r += self._r_uav * collided
         if rc.uses_energy1:
             r += self._r_straight[np.minimum(self.run, 3)]
         if rc.uses_energy2:
-            r += rc.reversal * (moved & (turn == 4))
+            r += self._r_reversal * (turn == 4)
         if rc.new_cell_weight:
-            r += rc.new_cell_weight * newly
+            r += self._r_new * newly
 
         # bookkeeping
         self.pos = tgt
         self.t += 1
         terminated = self.n_covered == sc.n_coverable
-        self.full_step = np.where(terminated & (self.full_step < 0), self.t, self.full_step)
-        truncated = (self.t >= sc.i_max) & ~terminated
+        truncated = self.t >= sc.i_max
+        if terminated.any():
+            self.full_step = np.where(terminated & (self.full_step < 0), self.t, self.full_step)
+            truncated &= ~terminated
         done = terminated | truncated
-        r = np.where(idle, 0.0, r)
+        if idle.any():
+            r *= ~idle
         if done.any():
             if rc.terminal_r2:
                 bonus = np.full(B, rc.terminal)
             else:  # R1 = F * (C_cov * i_max) / (C_total * i_mission)
                 bonus = rc.terminal * (self.n_covered * sc.i_max) / (sc.n_coverable * self.t)
-            r += np.where(done, bonus, 0.0)[:, None]
+            r += np.where(done, bonus, 0.0).astype(np.float32)[:, None]
         self.c_obstacle += blocked
         if collided is not None:
             self.c_uav += collided
         self.c_nfz += entered
         self.c_revisit += revisit
-        self.c_turns += turned
+        self.c_turns += turn > 0
         self.energy += energy
         self.ret += r
-        return StepResult(r.astype(np.float32), terminated, truncated)
+        return StepResult(r, terminated, truncated)
+
+    def _step_numba(self, actions: np.ndarray) -> StepResult:
+        from envs._kernel import step_kernel
+
+        sc, rc = self.sc, self.sc.config.reward
+        a = np.ascontiguousarray(actions, dtype=np.int64).reshape(self.B, self.U)
+        reward, terminated, truncated, _ = step_kernel(
+            a, self.pos, self.heading, self.run, self.covered, self.n_covered, self.t, self.full_step,
+            self.c_obstacle, self.c_uav, self.c_nfz, self.c_revisit, self.c_turns, self.energy, self.ret,
+            sc.next_cell, sc.blocked, sc.action_heading, sc.action_moves, sc.action_idle, sc.footprint,
+            sc.coverable, sc.nfz, self._turn_tbl, self._energy_tbl, self._r_action, self._r_params,
+            float(self._hover_energy), rc.uses_energy1, rc.uses_energy2, rc.terminal_r2, sc.n_coverable,
+            sc.i_max, sc.HW)
+        return StepResult(reward, terminated, truncated)
 
     # ---- observations ---------------------------------------------------------------------------
     def observe(self, view: str | None = None) -> np.ndarray:

@@ -1,0 +1,137 @@
+"""The compiled fast path of :meth:`envs.sim.CoverageSim.step` (numba), one fused loop over copies and UAVs.
+
+It implements exactly the rules of the numpy step in ``envs/sim.py`` (which stays the readable
+reference, and the fallback when numba is missing); ``tests/test_sim.py`` checks that both give the same
+trajectories, rewards and counters. Why a kernel: the numpy step is ~45 array operations on (B, U)
+arrays, each a few microseconds of dispatch, so at 64 copies x 3 UAVs it is bound by call overhead.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from numba import njit
+
+
+@njit(cache=True, nogil=True)
+def step_kernel(a, pos, heading, run, covered, n_covered, t, full_step, c_obstacle, c_uav, c_nfz, c_revisit,
+                c_turns, energy, ret, next_cell, blocked_tbl, action_heading, action_moves, action_idle, footprint,
+                coverable, nfz, turn_tbl, energy_tbl, r_action, rp, hover_energy, use_e1, use_e2, use_r2,
+                n_coverable, i_max, HW):  # pragma: no cover - compiled
+    B, U = a.shape
+    A = next_cell.shape[1]
+    F = footprint.shape[1]
+    r_obstacle, r_revisit, r_nfz, r_uav, r_reversal, r_new, r_s2, r_s3, r_terminal = (
+        rp[0], rp[1], rp[2], rp[3], rp[4], rp[5], rp[6], rp[7], rp[8])
+    reward = np.empty((B, U), np.float32)
+    terminated = np.zeros(B, np.bool_)
+    truncated = np.zeros(B, np.bool_)
+    tgt = np.empty(U, np.int64)
+    act = np.empty(U, np.int64)
+    coll = np.zeros(U, np.bool_)
+    conf = np.zeros(U, np.bool_)
+    newly = np.zeros(U, np.int64)
+    revisit = np.zeros(U, np.bool_)
+    any_coll_batch = False
+    for b in range(B):
+        for u in range(U):
+            aa = a[b, u]
+            if aa < 0:
+                aa += A
+            act[u] = aa
+            tgt[u] = next_cell[pos[b, u], aa]
+            coll[u] = False
+        for _ in range(U):  # resolve UAV-UAV conflicts until none is left
+            found = False
+            for i in range(U):
+                conf[i] = False
+            for i in range(U):
+                for j in range(i + 1, U):
+                    if tgt[i] == tgt[j] or (tgt[i] == pos[b, j] and tgt[j] == pos[b, i]):
+                        conf[i] = True
+                        conf[j] = True
+                        found = True
+            if not found:
+                break
+            for i in range(U):
+                if conf[i]:
+                    coll[i] = True
+                    tgt[i] = pos[b, i]
+                    any_coll_batch = True
+        # coverage, seen from the state before this step
+        for u in range(U):
+            cnt = 0
+            for f in range(F):
+                if not covered[b, footprint[tgt[u], f]]:
+                    cnt += 1
+            newly[u] = cnt
+            revisit[u] = covered[b, tgt[u]] and coverable[tgt[u]] and not action_idle[act[u]]
+        for u in range(U):
+            for f in range(F):
+                c = footprint[tgt[u], f]
+                if not covered[b, c]:
+                    covered[b, c] = True
+                    n_covered[b] += 1
+        for u in range(U):
+            aa = act[u]
+            cur = pos[b, u]
+            nt = tgt[u]
+            moved = nt != cur
+            blk = blocked_tbl[cur, aa]
+            entered = nfz[nt] and not nfz[cur]
+            ha = action_heading[aa]
+            if moved:
+                hidx = heading[b, u] * 9 + ha + 10
+                turn = turn_tbl[hidx]
+                e = energy_tbl[hidx]
+                run[b, u] = run[b, u] + 1 if turn == 0 else 1
+                heading[b, u] = ha
+            else:
+                turn = 0
+                e = hover_energy
+                run[b, u] = 0
+            r = r_action[aa]
+            if blk:
+                r = np.float32(r + r_obstacle)
+            if revisit[u]:
+                r = np.float32(r + r_revisit)
+            if entered:
+                r = np.float32(r + r_nfz)
+            if coll[u]:
+                r = np.float32(r + r_uav)
+            if use_e1:
+                rn = run[b, u]
+                if rn == 2:
+                    r = np.float32(r + r_s2)
+                elif rn >= 3:
+                    r = np.float32(r + r_s3)
+            if use_e2 and turn == 4:
+                r = np.float32(r + r_reversal)
+            if r_new != 0:
+                r = np.float32(r + np.float32(r_new * newly[u]))
+            if action_idle[aa]:
+                r = np.float32(0.0)
+            reward[b, u] = r
+            pos[b, u] = nt
+            c_obstacle[b, u] += blk
+            c_uav[b, u] += coll[u]
+            c_nfz[b, u] += entered
+            c_revisit[b, u] += revisit[u]
+            c_turns[b, u] += turn > 0
+            energy[b, u] += e
+        t[b] += 1
+        term = n_covered[b] == n_coverable
+        if term and full_step[b] < 0:
+            full_step[b] = t[b]
+        trunc = (t[b] >= i_max) and not term
+        terminated[b] = term
+        truncated[b] = trunc
+        if term or trunc:
+            if use_r2:
+                bonus = np.float32(r_terminal)
+            else:
+                bonus = np.float32(r_terminal * (n_covered[b] * i_max) / (n_coverable * t[b]))
+            for u in range(U):
+                reward[b, u] = np.float32(reward[b, u] + bonus)
+        for u in range(U):
+            ret[b, u] += reward[b, u]
+    return reward, terminated, truncated, any_coll_batch
