@@ -16,6 +16,10 @@ from planners.base import OfflinePlanner, Planner
 _REGISTRY: dict[str, str] = {
     "random": "planners.reference:RandomPlanner",
     "greedy": "planners.reference:GreedyPlanner",
+    "ppo": "planners.rl.sb3_planners:PPOPlanner",
+    "a2c": "planners.rl.sb3_planners:A2CPlanner",
+    "recurrent_ppo": "planners.rl.sb3_planners:RecurrentPPOPlanner",
+    "pg": "planners.rl.sb3_planners:PGPlanner",
 }
 
 

@@ -28,14 +28,21 @@ class CoverageVecEnv(VecEnv):
     :param task: the task (config or resolved scenario)
     :param n_copies: number of simulator copies
     :param seed: seeds the simulator's start generator
+    :param tag_agents: write ``u + 1`` instead of 1 at the UAV's own cell in the self channel, so a
+        decentralized policy can route each sample to UAV ``u``'s network
+    :param bootstrap_truncation: report ``TimeLimit.truncated`` at ``i_max`` so SB3 bootstraps the value
+        there; off for Monte-Carlo methods (REINFORCE), which treat ``i_max`` as the end of the episode
     """
 
-    def __init__(self, task: Scenario | EnvConfig, n_copies: int = 16, seed: int | None = 0):
+    def __init__(self, task: Scenario | EnvConfig, n_copies: int = 16, seed: int | None = 0,
+                 tag_agents: bool = False, bootstrap_truncation: bool = True):
         self.sim = CoverageSim(task, n_copies, seed=seed)
         self.scenario = self.sim.sc
         self.n_copies, self.n_uavs = n_copies, self.sim.U
+        self.tag_agents = tag_agents
+        self.bootstrap_truncation = bootstrap_truncation
         shape = self.sim.observation_shape()
-        obs_space = gymnasium.spaces.Box(0, 2, shape, np.uint8)
+        obs_space = gymnasium.spaces.Box(0, max(2, self.n_uavs) if tag_agents else 2, shape, np.uint8)
         act_space = gymnasium.spaces.Discrete(self.scenario.n_actions)
         super().__init__(n_copies * self.n_uavs, obs_space, act_space)
         self._actions: np.ndarray | None = None
@@ -65,7 +72,7 @@ class CoverageVecEnv(VecEnv):
             now = round(time.time() - self._t_start, 6)
             for b in np.flatnonzero(done):
                 m = self.sim.episode_metrics(int(b)).to_dict()
-                trunc = bool(res.truncated[b])
+                trunc = bool(res.truncated[b]) and self.bootstrap_truncation
                 for u in range(self.n_uavs):
                     i = b * self.n_uavs + u
                     infos[i] = {"terminal_observation": obs[i], "TimeLimit.truncated": trunc,
@@ -80,6 +87,8 @@ class CoverageVecEnv(VecEnv):
 
     def _flat_obs(self) -> np.ndarray:
         o = self.sim.observe()
+        if self.tag_agents:
+            o[:, :, 1] *= np.arange(1, self.n_uavs + 1, dtype=np.uint8)[None, :, None, None]
         return o.reshape(self.num_envs, *o.shape[2:])
 
     def close(self) -> None:
@@ -108,3 +117,69 @@ class CoverageVecEnv(VecEnv):
         if isinstance(indices, int):
             return [indices]
         return list(indices)
+
+
+class MultiMapVecEnv(VecEnv):
+    """Several :class:`CoverageVecEnv` (one per task, e.g. one per map) side by side as one VecEnv.
+
+    The tasks must give the same observation shape (the ``ego`` view does on any map) and action set.
+    ``n_copies`` copies in all, split as evenly as possible over the tasks; sub-envs are the tasks' sub-envs
+    in order. Used to train on extra maps (augmentation).
+    """
+
+    def __init__(self, tasks: Sequence[Scenario | EnvConfig], n_copies: int = 16, seed: int | None = 0, **kw: Any):
+        if not tasks:
+            raise ValueError("MultiMapVecEnv needs at least one task")
+        k = len(tasks)
+        counts = [n_copies // k + (1 if i < n_copies % k else 0) for i in range(k)]
+        if min(counts) < 1:
+            raise ValueError(f"{n_copies} copies cannot be split over {k} maps")
+        ss = np.random.SeedSequence(seed)
+        seeds = [int(s.generate_state(1)[0]) for s in ss.spawn(k)]
+        self.envs = [CoverageVecEnv(t, c, seed=s, **kw) for t, c, s in zip(tasks, counts, seeds, strict=True)]
+        spaces = {(e.observation_space.shape, e.action_space.n) for e in self.envs}  # type: ignore[attr-defined]
+        if len(spaces) != 1:
+            raise ValueError(f"maps give different observation shapes or action sets {sorted(spaces)}: "
+                             f"use the ego view")
+        self._bounds = np.cumsum([0] + [e.num_envs for e in self.envs])
+        e0 = self.envs[0]
+        super().__init__(int(self._bounds[-1]), e0.observation_space, e0.action_space)
+        self.render_mode = None
+
+    def reset(self) -> VecEnvObs:
+        return np.concatenate([e.reset() for e in self.envs])
+
+    def step_async(self, actions: np.ndarray) -> None:
+        a = np.asarray(actions)
+        for i, e in enumerate(self.envs):
+            e.step_async(a[self._bounds[i]:self._bounds[i + 1]])
+
+    def step_wait(self) -> VecEnvStepReturn:
+        parts = [e.step_wait() for e in self.envs]
+        obs = np.concatenate([p[0] for p in parts])
+        rew = np.concatenate([p[1] for p in parts])
+        done = np.concatenate([p[2] for p in parts])
+        infos = [i for p in parts for i in p[3]]
+        return obs, rew, done, infos
+
+    def close(self) -> None:
+        pass
+
+    def get_attr(self, attr_name: str, indices: VecEnvIndices = None) -> list[Any]:
+        return [None if attr_name == "render_mode" else getattr(self, attr_name) for _ in self._idx(indices)]
+
+    def set_attr(self, attr_name: str, value: Any, indices: VecEnvIndices = None) -> None:
+        setattr(self, attr_name, value)
+
+    def env_method(self, method_name: str, *method_args: Any, indices: VecEnvIndices = None,
+                   **method_kwargs: Any) -> list[Any]:
+        fn = getattr(self, method_name)
+        return [fn(*method_args, **method_kwargs) for _ in self._idx(indices)]
+
+    def env_is_wrapped(self, wrapper_class: type[gymnasium.Wrapper], indices: VecEnvIndices = None) -> list[bool]:
+        return [False for _ in self._idx(indices)]
+
+    def _idx(self, indices: VecEnvIndices) -> Sequence[int]:
+        if indices is None:
+            return range(self.num_envs)
+        return [indices] if isinstance(indices, int) else list(indices)

@@ -1,0 +1,156 @@
+"""Networks of the RL planners: a small CNN for the 4-channel coverage image, and the decentralized policy.
+
+``CoverageCNN`` (the paper's Fig. 2, sized for 12x12 maps and ego windows): SB3's NatureCNN needs at least
+36x36 inputs (8x8 stride-4 kernels); this one is three 3x3 convolutions, the last two with stride 2, then
+one linear layer::
+
+    (4, h, w) -> conv3x3 16 -> conv3x3/2 32 -> conv3x3/2 32 -> flatten -> linear features_dim
+
+Channel 0 of the observation holds 0/1/2 (free/no-fly/obstacle) and is fed as is (no /255 scaling).
+
+The LSTM configurations of the paper's Fig. 3 are sb3-contrib's ``RecurrentActorCriticPolicy`` on top of
+this CNN (``lstm="actor"``: LSTM feature extractor in the actor, feed-forward critic; ``lstm="both"``: an
+LSTM in the critic as well); see :mod:`planners.rl.sb3_planners`.
+
+``DecentralizedPolicy``: one independent actor-critic per UAV (no shared parameters). The UAV index
+travels in the observation itself (the self channel holds ``u + 1`` at the UAV's cell, written by
+:class:`planners.rl.vec_env.CoverageVecEnv` with ``tag_agents=True``), so every sample of a batch is
+routed to its own UAV's network and UAV ``u``'s parameters get gradients only from UAV ``u``'s
+experience, while all UAVs step the same environment in lock-step.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import gymnasium
+import torch
+import torch.nn as nn
+from stable_baselines3.common.policies import ActorCriticPolicy, BasePolicy
+from stable_baselines3.common.torch_layers import BaseFeaturesExtractor
+
+
+class CoverageCNN(BaseFeaturesExtractor):
+    """Small CNN feature extractor for (4, h, w) coverage images (any h, w >= 3).
+
+    :param observation_space: the image space
+    :param features_dim: size of the output feature vector
+    :param channels: output channels of the three convolutions
+    """
+
+    def __init__(self, observation_space: gymnasium.spaces.Box, features_dim: int = 128,
+                 channels: tuple[int, int, int] = (16, 32, 32)):
+        super().__init__(observation_space, features_dim)
+        c_in = observation_space.shape[0]
+        c1, c2, c3 = channels
+        self.conv = nn.Sequential(
+            nn.Conv2d(c_in, c1, 3, padding=1), nn.ReLU(),
+            nn.Conv2d(c1, c2, 3, stride=2, padding=1), nn.ReLU(),
+            nn.Conv2d(c2, c3, 3, stride=2, padding=1), nn.ReLU(),
+            nn.Flatten())
+        with torch.no_grad():
+            n = self.conv(torch.zeros(1, *observation_space.shape)).shape[1]
+        self.head = nn.Sequential(nn.Linear(n, features_dim), nn.ReLU())
+
+    def forward(self, obs: torch.Tensor) -> torch.Tensor:
+        return self.head(self.conv(obs))
+
+
+# ---- decentralized: one actor-critic per UAV ---------------------------------------------------------------
+def split_agent_tag(obs: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+    """``(ids, clean_obs)`` from a tagged observation batch: ``ids`` = 0-based UAV index of each sample
+    (the self channel's maximum minus one), ``clean_obs`` with the self channel back to 0/1."""
+    self_ch = obs[:, 1]
+    ids = self_ch.flatten(1).amax(1).long() - 1
+    clean = obs.clone()
+    clean[:, 1] = (self_ch > 0).to(obs.dtype)
+    return ids, clean
+
+
+class DecentralizedPolicy(BasePolicy):
+    """``n_agents`` independent :class:`ActorCriticPolicy` networks; each sample goes to its UAV's one.
+
+    Accepts the same keyword arguments as ``ActorCriticPolicy`` (passed to every per-UAV policy) plus
+    ``n_agents``. One optimizer holds all parameters; Adam's state is per parameter, so the per-UAV
+    networks are updated independently (only gradient-norm clipping sees them together).
+    """
+
+    def __init__(self, observation_space: gymnasium.spaces.Space, action_space: gymnasium.spaces.Space,
+                 lr_schedule: Any, n_agents: int = 3, **kwargs: Any):
+        optimizer_class = kwargs.get("optimizer_class", torch.optim.Adam)
+        optimizer_kwargs = kwargs.get("optimizer_kwargs") or {}
+        super().__init__(observation_space, action_space, normalize_images=False,
+                         optimizer_class=optimizer_class, optimizer_kwargs=optimizer_kwargs)
+        self.n_agents = n_agents
+        self._kwargs = kwargs
+        self.agents = nn.ModuleList(ActorCriticPolicy(observation_space, action_space, lr_schedule, **kwargs)
+                                    for _ in range(n_agents))
+        for a in self.agents:
+            a.optimizer = None  # type: ignore[assignment]  # the one optimizer below holds them all
+        self.optimizer = optimizer_class(self.parameters(), lr=lr_schedule(1), **optimizer_kwargs)
+
+    def _get_constructor_parameters(self) -> dict[str, Any]:
+        data = super()._get_constructor_parameters()
+        data.update(self._kwargs, n_agents=self.n_agents)
+        return data
+
+    def _route(self, obs: torch.Tensor) -> tuple[torch.Tensor, list[torch.Tensor]]:
+        ids, clean = split_agent_tag(obs.float())
+        if ids.min() < 0 or ids.max() >= self.n_agents:
+            raise ValueError(f"decentralized policy for {self.n_agents} UAVs got an observation tagged "
+                             f"{int(ids.max()) + 1} (untagged or wrong UAV count)")
+        return clean, [torch.nonzero(ids == u).squeeze(1) for u in range(self.n_agents)]
+
+    def forward(self, obs: torch.Tensor, deterministic: bool = False
+                ) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
+        clean, groups = self._route(obs)
+        n = obs.shape[0]
+        actions = torch.zeros(n, dtype=torch.long, device=obs.device)
+        values = torch.zeros(n, 1, device=obs.device)
+        logp = torch.zeros(n, device=obs.device)
+        for agent, idx in zip(self.agents, groups, strict=True):
+            if len(idx):
+                a, v, lp = agent(clean[idx], deterministic)
+                actions[idx], values[idx], logp[idx] = a.long(), v, lp
+        return actions, values, logp
+
+    def evaluate_actions(self, obs: torch.Tensor, actions: torch.Tensor
+                         ) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
+        clean, groups = self._route(obs)
+        n = obs.shape[0]
+        values = torch.zeros(n, 1, device=obs.device)
+        logp = torch.zeros(n, device=obs.device)
+        ent = torch.zeros(n, device=obs.device)
+        for agent, idx in zip(self.agents, groups, strict=True):
+            if len(idx):
+                v, lp, e = agent.evaluate_actions(clean[idx], actions[idx])
+                values = values.index_put((idx,), v)
+                logp = logp.index_put((idx,), lp)
+                ent = ent.index_put((idx,), e)
+        return values, logp, ent
+
+    def predict_values(self, obs: torch.Tensor) -> torch.Tensor:
+        clean, groups = self._route(obs)
+        values = torch.zeros(obs.shape[0], 1, device=obs.device)
+        for agent, idx in zip(self.agents, groups, strict=True):
+            if len(idx):
+                values[idx] = agent.predict_values(clean[idx])
+        return values
+
+    def _predict(self, observation: torch.Tensor, deterministic: bool = False) -> torch.Tensor:
+        return self.forward(observation, deterministic)[0]
+
+    def action_logits(self, obs: torch.Tensor, agent_ids: torch.Tensor) -> torch.Tensor:
+        """Action logits of untagged observations ``obs`` for UAVs ``agent_ids`` (used by ``act``)."""
+        out = torch.empty(obs.shape[0], int(self.action_space.n), device=obs.device)  # type: ignore[attr-defined]
+        for u, agent in enumerate(self.agents):
+            idx = torch.nonzero(agent_ids == u).squeeze(1)
+            if len(idx):
+                out[idx] = policy_logits(agent, obs[idx])
+        return out
+
+
+def policy_logits(policy: ActorCriticPolicy, obs: torch.Tensor) -> torch.Tensor:
+    """Action logits of a feed-forward actor-critic policy: the raw network, no SB3 ``predict`` overhead."""
+    feats = policy.pi_features_extractor(obs) if not policy.share_features_extractor else policy.features_extractor(obs)
+    return policy.action_net(policy.mlp_extractor.forward_actor(feats))

@@ -1,0 +1,416 @@
+"""The RL planners: ``ppo``, ``a2c`` ("A2C (sync. A3C)"), ``recurrent_ppo`` and ``pg`` (REINFORCE).
+
+All four share :class:`SB3Planner`: it builds the training VecEnv (every UAV of every copy one sub-env),
+the network (:class:`~planners.rl.networks.CoverageCNN`; the LSTM configurations for ``recurrent_ppo``),
+trains, saves/loads a zip that records its config, and acts with the raw network (no SB3 ``predict``).
+
+Settings common to all (``--set key=value`` on the CLI):
+
+================= ====================================================================================
+``mode``          ``centralized``: all UAVs share one actor-critic and pool their experience;
+                  ``decentralized``: one actor-critic per UAV, each learning only from its own samples
+``view``          observation: ``ego`` (window centred on the UAV, runs on any map size and UAV count)
+                  or ``full`` (the paper's H x W image; runs only on maps of the trained size)
+``ego_radius``    half side of the ego window (11: a 12x12 map is fully visible from every cell)
+``train_starts``  start rule while training: ``random`` (augmentation) or ``map``
+``train_maps``    extra training maps (names/paths) mixed with the task map, one per group of copies
+``n_copies``      simulator copies while training (sub-envs = copies x UAVs)
+``threads``       torch threads (set explicitly; results depend on it)
+``deterministic`` act by argmax (True) or by sampling from the planner's own generator (False)
+================= ====================================================================================
+
+plus each algorithm's hyper-parameters (``learning_rate``, ``n_steps``, ...). Randomness: SB3 is given no
+seed (it would seed the global generators); the planner keeps private torch/numpy generator states and
+swaps them in around every SB3 call (:func:`private_rng`), so the process' global state is untouched and
+the same seed gives the same parameters.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import json
+import os
+import platform
+import random
+import zipfile
+from collections.abc import Iterator
+from pathlib import Path
+from typing import Any, ClassVar
+
+import numpy as np
+import torch
+
+from envs.config import EnvConfig
+from envs.sim import CoverageSim, Scenario
+from planners.base import Planner
+from planners.rl.networks import CoverageCNN, DecentralizedPolicy, policy_logits
+
+MODEL_DIR = Path(__file__).resolve().parents[2] / "results" / "models"
+META_NAME = "uavbench.json"
+MODES = ("centralized", "decentralized")
+
+
+def package_versions() -> dict[str, str]:
+    import gymnasium
+    import sb3_contrib
+    import stable_baselines3
+
+    try:
+        from importlib.metadata import version
+
+        ub = version("uavbench")
+    except Exception:  # pragma: no cover - not installed
+        ub = "unknown"
+    return {"uavbench": ub, "python": platform.python_version(), "numpy": np.__version__,
+            "torch": torch.__version__, "stable_baselines3": stable_baselines3.__version__,
+            "sb3_contrib": sb3_contrib.__version__, "gymnasium": gymnasium.__version__}
+
+
+def read_meta(path: str | Path) -> dict[str, Any]:
+    """The config record stored in a saved model zip."""
+    path = Path(path)
+    if not path.exists():
+        raise ValueError(f"{path}: no such model file")
+    try:
+        with zipfile.ZipFile(path) as zf:
+            return json.loads(zf.read(META_NAME))
+    except (zipfile.BadZipFile, KeyError) as exc:
+        raise ValueError(f"{path}: not a uavbench model ({exc})") from None
+
+
+@contextlib.contextmanager
+def private_rng(owner: Any) -> Iterator[None]:
+    """Swap the owner's private torch/numpy/random states into the global generators for the duration
+    (SB3 samples actions and shuffles minibatches from them), then restore the caller's states."""
+    saved = (torch.get_rng_state(), np.random.get_state(), random.getstate())  # noqa: NPY002
+    torch.set_rng_state(owner._rng_torch)
+    np.random.set_state(owner._rng_np)  # noqa: NPY002
+    random.setstate(owner._rng_py)
+    try:
+        yield
+    finally:
+        owner._rng_torch, owner._rng_py = torch.get_rng_state(), random.getstate()
+        owner._rng_np = np.random.get_state()  # noqa: NPY002
+        torch.set_rng_state(saved[0])
+        np.random.set_state(saved[1])  # noqa: NPY002
+        random.setstate(saved[2])
+
+
+def _seed_states(seed: int) -> tuple[torch.Tensor, Any, Any]:
+    g = torch.Generator().manual_seed(seed)
+    rs = np.random.RandomState(seed)
+    r = random.Random(seed)
+    return g.get_state(), rs.get_state(), r.getstate()
+
+
+COMMON: dict[str, Any] = {
+    "mode": "centralized", "view": "ego", "ego_radius": 11, "train_starts": "random", "train_maps": [],
+    "n_copies": 32, "threads": 2, "deterministic": False, "features_dim": 128, "channels": [16, 32, 32],
+    "net_arch": [64], "learning_rate": 5e-4, "gamma": 0.99, "ent_coef": 0.01, "vf_coef": 0.5,
+    "max_grad_norm": 0.5,
+}
+
+
+class SB3Planner(Planner):
+    """Base of the SB3-backed planners (see the module doc for the settings)."""
+
+    learns = True
+    defaults: ClassVar[dict[str, Any]] = dict(COMMON)
+    #: algorithm hyper-parameter names passed through to the SB3 constructor
+    algo_keys: ClassVar[tuple[str, ...]] = ()
+
+    def __init__(self, config: EnvConfig, seed: int = 0, **params: Any):
+        super().__init__(config, seed, **params)
+        p = self.params
+        if p["mode"] not in MODES:
+            raise ValueError(f"planner {self.name!r}: mode must be one of {', '.join(MODES)}, got {p['mode']!r}")
+        if p["mode"] == "decentralized" and self.recurrent:
+            raise ValueError(f"planner {self.name!r}: decentralized mode is not supported for the LSTM policy")
+        # the observation is part of the policy: act with the view it was trained on
+        self.config = config.replace(view=p["view"], ego_radius=int(p["ego_radius"]))
+        self.scenario = Scenario(self.config)
+        self.model: Any = None
+        self.trained_on: dict[str, Any] | None = None
+        self._rng_torch, self._rng_np, self._rng_py = _seed_states(seed)
+        self._env: Any = None
+
+    # ---- settings -----------------------------------------------------------------------------------------
+    @property
+    def decentralized(self) -> bool:
+        return self.params["mode"] == "decentralized"
+
+    def train_config(self) -> EnvConfig:
+        return self.config.replace(starts=self.params["train_starts"])
+
+    def policy_kwargs(self) -> dict[str, Any]:
+        p = self.params
+        kw: dict[str, Any] = {"features_extractor_class": CoverageCNN, "normalize_images": False,
+                              "features_extractor_kwargs": {"features_dim": int(p["features_dim"]),
+                                                            "channels": tuple(p["channels"])},
+                              "net_arch": dict(pi=list(p["net_arch"]), vf=list(p["net_arch"]))}
+        if self.decentralized:
+            kw["n_agents"] = self.config.n_uavs
+        return kw
+
+    def policy_class(self) -> Any:
+        from stable_baselines3.common.policies import ActorCriticPolicy
+
+        return DecentralizedPolicy if self.decentralized else ActorCriticPolicy
+
+    def algo_class(self) -> Any:
+        raise NotImplementedError
+
+    def algo_kwargs(self) -> dict[str, Any]:
+        return {k: self.params[k] for k in self.algo_keys}
+
+    # ---- training -----------------------------------------------------------------------------------------
+    def make_env(self, seed: int | None = None) -> Any:
+        """The training VecEnv: the task map (and ``train_maps``) with the training start rule."""
+        from planners.rl.vec_env import CoverageVecEnv, MultiMapVecEnv
+
+        seed = self.seed if seed is None else seed
+        cfg = self.train_config()
+        kw = {"tag_agents": self.decentralized, "bootstrap_truncation": self.name != "pg"}
+        maps = list(self.params["train_maps"])
+        if not maps:
+            return CoverageVecEnv(cfg, int(self.params["n_copies"]), seed=seed, **kw)
+        return MultiMapVecEnv([cfg.replace(map=m) for m in [cfg.map, *maps]], int(self.params["n_copies"]),
+                              seed=seed, **kw)
+
+    def build(self, env: Any = None, tensorboard_log: str | None = None) -> Any:
+        """Create the SB3 model (untrained) on ``env`` (default: :meth:`make_env`)."""
+        torch.set_num_threads(int(self.params["threads"]))
+        self._env = env if env is not None else self.make_env()
+        with private_rng(self):
+            self.model = self.algo_class()(self.policy_class(), self._env, policy_kwargs=self.policy_kwargs(),
+                                           device="cpu", seed=None, verbose=0, tensorboard_log=tensorboard_log,
+                                           **self.algo_kwargs())
+        self.trained_on = self._meta_config()
+        return self.model
+
+    def learn(self, timesteps: int, callback: Any = None, progress_bar: bool = False,
+              tb_log_name: str | None = None) -> None:
+        """Train ``timesteps`` more agent-steps, continuing the model's timestep counter."""
+        if self.model is None:
+            self.build()
+        elif self.model.env is None:
+            self.model.set_env(self.make_env(seed=self.seed + int(self.model.num_timesteps)))
+        torch.set_num_threads(int(self.params["threads"]))
+        with private_rng(self):
+            self.model.learn(int(timesteps), callback=callback, progress_bar=progress_bar,
+                             reset_num_timesteps=False, tb_log_name=tb_log_name or self.name)
+
+    def _fit(self, budget: int | None) -> None:
+        self.learn(budget if budget is not None else 100_000)
+
+    @property
+    def num_timesteps(self) -> int:
+        return int(self.model.num_timesteps) if self.model is not None else 0
+
+    # ---- acting -------------------------------------------------------------------------------------------
+    def _require_model(self) -> None:
+        if self.model is None:
+            raise ValueError(f"planner {self.name!r} has no trained model: fit() or load() it first")
+
+    def logits(self, obs: np.ndarray, state: Any = None) -> tuple[torch.Tensor, Any]:
+        """Raw network: action logits of a (N, 4, h, w) uint8 batch (UAV-major within each copy)."""
+        x = torch.from_numpy(obs).float()
+        pol = self.model.policy
+        if self.decentralized:
+            ids = torch.arange(x.shape[0]) % self.config.n_uavs
+            return pol.action_logits(x, ids), state
+        return policy_logits(pol, x), state
+
+    def _act(self, sim: CoverageSim, state: Any) -> tuple[np.ndarray, Any]:
+        self._require_model()
+        obs = sim.observe()
+        B, U = obs.shape[:2]
+        with torch.inference_mode():
+            logits, state = self.logits(obs.reshape(B * U, *obs.shape[2:]), state)
+            lg = logits.numpy()
+        if not self.params["deterministic"]:  # Gumbel-max sampling from the planner's own generator
+            lg = lg - np.log(-np.log(self.rng.random(lg.shape)))
+        return lg.argmax(1).reshape(B, U), state
+
+    # ---- persistence --------------------------------------------------------------------------------------
+    def _meta_config(self) -> dict[str, Any]:
+        return self.train_config().to_dict()
+
+    def save(self, path: str | Path) -> Path:
+        """Write the model zip atomically (temporary file in the same folder, then rename), with a
+        ``uavbench.json`` member recording the planner, its settings, the task it was trained on, the seed,
+        the timestep counter and the package versions."""
+        self._require_model()
+        path = Path(path)
+        if path.suffix != ".zip":
+            path = path.with_suffix(".zip")
+        path.parent.mkdir(parents=True, exist_ok=True)
+        tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp.zip")
+        meta = {"planner": self.name, "params": self.params, "config": self.trained_on or self._meta_config(),
+                "seed": self.seed, "num_timesteps": self.num_timesteps, "versions": package_versions()}
+        self.model.save(tmp)
+        with zipfile.ZipFile(tmp, "a") as zf:
+            zf.writestr(META_NAME, json.dumps(meta, indent=1, sort_keys=True))
+        with open(tmp, "rb") as fh:
+            os.fsync(fh.fileno())
+        os.replace(tmp, path)
+        return path
+
+    def check_compatible(self, meta: dict[str, Any], source: str = "model") -> None:
+        """Raise ``ValueError`` (one line) if a model with this record cannot run this planner's task."""
+        if meta.get("planner") != self.name:
+            raise ValueError(f"{source} was trained by planner {meta.get('planner')!r}, not {self.name!r}")
+        cfg = meta["config"]
+        if int(cfg["actions"]) != self.config.actions:
+            raise ValueError(f"{source} was trained with {cfg['actions']} actions; the task asks for "
+                             f"{self.config.actions} (use --actions {cfg['actions']})")
+        if list(cfg.get("footprint", [1, 1])) != list(self.config.footprint):
+            raise ValueError(f"{source} was trained with footprint {cfg['footprint']}; the task asks for "
+                             f"{list(self.config.footprint)}")
+        view = meta["params"]["view"]
+        if view == "full":
+            trained = Scenario(EnvConfig(**{**cfg, "footprint": tuple(cfg["footprint"])}))
+            if (trained.H, trained.W) != (self.scenario.H, self.scenario.W):
+                raise ValueError(f"{source} uses the full-map view of a {trained.H}x{trained.W} map and cannot "
+                                 f"run on the {self.scenario.H}x{self.scenario.W} map {self.config.map!r} "
+                                 f"(train with --set view=ego to run on any map size)")
+        if meta["params"]["mode"] == "decentralized" and int(cfg["n_uavs"]) != self.config.n_uavs:
+            raise ValueError(f"{source} is decentralized (one network per UAV) for {cfg['n_uavs']} UAVs and "
+                             f"cannot fly {self.config.n_uavs}")
+
+    def load(self, path: str | Path, env: Any = None) -> SB3Planner:
+        """Load a saved model (its settings replace this planner's); refuses a model that does not fit."""
+        meta = read_meta(path)
+        self.check_compatible(meta, source=str(path))
+        self.params = {**self.defaults, **meta["params"]}
+        self.config = self.config.replace(view=self.params["view"], ego_radius=int(self.params["ego_radius"]))
+        self.scenario = Scenario(self.config)
+        self.trained_on = meta["config"]
+        torch.set_num_threads(int(self.params["threads"]))
+        custom = {"policy_kwargs": self.policy_kwargs()} if not self.decentralized else None
+        self.model = self.algo_class().load(path, env=env, device="cpu", custom_objects=custom)
+        self.info["model"] = str(path)
+        self.info["model_timesteps"] = self.num_timesteps
+        return self
+
+    def default_model_path(self) -> Path:
+        return MODEL_DIR / f"{self.name}_E1_3uav.zip"
+
+    def load_default(self) -> SB3Planner:
+        path = self.default_model_path()
+        if not path.exists():
+            raise ValueError(f"no shipped model for {self.name!r} at {path}; train one with "
+                             f"`uavbench train --planner {self.name}` and pass --model")
+        return self.load(path)
+
+    def transfer(self, config: EnvConfig) -> SB3Planner:
+        """A planner for ``config`` that runs this planner's trained policy (same network object)."""
+        other = type(self)(config, seed=self.seed, **self.params)
+        if self.model is not None:
+            meta = {"planner": self.name, "params": self.params, "config": self.trained_on or self._meta_config()}
+            other.check_compatible(meta, source=f"{self.name} policy trained on {meta['config']['map']}")
+            other.model, other.trained_on = self.model, self.trained_on
+        return other
+
+
+# ---- the four planners ------------------------------------------------------------------------------------
+class PPOPlanner(SB3Planner):
+    """SB3 PPO with the small CNN (clipped surrogate, GAE)."""
+
+    name = "ppo"
+    label = "PPO"
+    defaults: ClassVar[dict[str, Any]] = {**COMMON, "n_steps": 64, "batch_size": 1024, "n_epochs": 3,
+                                          "gae_lambda": 0.95, "clip_range": 0.2}
+    algo_keys = ("learning_rate", "n_steps", "batch_size", "n_epochs", "gamma", "gae_lambda", "clip_range",
+                 "ent_coef", "vf_coef", "max_grad_norm")
+
+    def algo_class(self) -> Any:
+        from stable_baselines3 import PPO
+
+        return PPO
+
+
+class A2CPlanner(SB3Planner):
+    """SB3 A2C: the synchronous, deterministic form of A3C (n-step returns, one update per rollout)."""
+
+    name = "a2c"
+    label = "A2C (sync. A3C)"
+    defaults: ClassVar[dict[str, Any]] = {**COMMON, "n_steps": 16, "gae_lambda": 1.0, "learning_rate": 7e-4,
+                                          "rms_prop": False}
+    algo_keys = ("learning_rate", "n_steps", "gamma", "gae_lambda", "ent_coef", "vf_coef", "max_grad_norm")
+
+    def algo_class(self) -> Any:
+        from stable_baselines3 import A2C
+
+        return A2C
+
+    def algo_kwargs(self) -> dict[str, Any]:
+        kw = super().algo_kwargs()
+        kw["use_rms_prop"] = bool(self.params["rms_prop"])
+        return kw
+
+
+class PGPlanner(SB3Planner):
+    """REINFORCE: Monte-Carlo returns, optional learned baseline (:mod:`planners.rl.pg`)."""
+
+    name = "pg"
+    label = "PG (REINFORCE)"
+    defaults: ClassVar[dict[str, Any]] = {**COMMON, "n_steps": 512, "baseline": True, "learning_rate": 1e-3,
+                                          "normalize_advantage": True, "batch_size": 4096}
+    algo_keys = ("learning_rate", "n_steps", "gamma", "ent_coef", "vf_coef", "max_grad_norm", "baseline",
+                 "normalize_advantage", "batch_size")
+
+    def algo_class(self) -> Any:
+        from planners.rl.pg import REINFORCE
+
+        return REINFORCE
+
+
+class RecurrentPPOPlanner(SB3Planner):
+    """sb3-contrib RecurrentPPO: the CNN, then an LSTM (the paper's Fig. 3). ``lstm="actor"``: LSTM feature
+    extractor in the actor, feed-forward critic; ``lstm="both"``: an LSTM in the critic too."""
+
+    name = "recurrent_ppo"
+    label = "PPO + LSTM"
+    recurrent = True
+    defaults: ClassVar[dict[str, Any]] = {**COMMON, "n_steps": 64, "batch_size": 1024, "n_epochs": 3,
+                                          "gae_lambda": 0.95, "clip_range": 0.2, "lstm": "both",
+                                          "lstm_hidden_size": 64}
+    algo_keys = PPOPlanner.algo_keys
+
+    def __init__(self, config: EnvConfig, seed: int = 0, **params: Any):
+        super().__init__(config, seed, **params)
+        if self.params["lstm"] not in ("actor", "both"):
+            raise ValueError(f"planner {self.name!r}: lstm must be 'actor' or 'both', got {self.params['lstm']!r}")
+
+    def algo_class(self) -> Any:
+        from sb3_contrib import RecurrentPPO
+
+        return RecurrentPPO
+
+    def policy_class(self) -> Any:
+        from sb3_contrib.common.recurrent.policies import RecurrentActorCriticPolicy
+
+        return RecurrentActorCriticPolicy
+
+    def policy_kwargs(self) -> dict[str, Any]:
+        kw = super().policy_kwargs()
+        kw.update(lstm_hidden_size=int(self.params["lstm_hidden_size"]), n_lstm_layers=1, shared_lstm=False,
+                  enable_critic_lstm=self.params["lstm"] == "both")
+        return kw
+
+    def _reset(self, sim: CoverageSim) -> Any:
+        self._require_model()
+        n = self.model.policy.lstm_actor.hidden_size
+        z = torch.zeros(1, sim.B * sim.U, n)
+        return (z, z.clone())
+
+    def logits(self, obs: np.ndarray, state: Any = None) -> tuple[torch.Tensor, Any]:
+        pol = self.model.policy
+        x = torch.from_numpy(obs).float()
+        if state is None:
+            n = pol.lstm_actor.hidden_size
+            state = (torch.zeros(1, x.shape[0], n), torch.zeros(1, x.shape[0], n))
+        feats = pol.pi_features_extractor(x) if not pol.share_features_extractor else pol.features_extractor(x)
+        out, state = pol.lstm_actor(feats.unsqueeze(0), state)
+        return pol.action_net(pol.mlp_extractor.forward_actor(out.squeeze(0))), state
