@@ -1,0 +1,194 @@
+"""``ga``: a single-objective genetic algorithm on DEAP over multiple-TSP tours (see :mod:`planners.tours`).
+
+Encoding: one permutation of the ``N`` target cells and ``U - 1`` separators (UAV ``k`` flies the ``k``-th
+run, leg by leg along shortest paths), so every genome covers the whole map. Fitness (minimised)::
+
+    w_coverage * uncovered + w_time * makespan + w_energy * energy + w_collision * conflicts
+
+(``uncovered``: targets reached after ``i_max``; ``makespan``: the longest tour in steps; ``energy``: moves
+and turns of all tours; ``conflicts``: UAV-UAV conflicts of the tours flown without waiting.) A whole
+generation is evaluated in one vectorised call.
+
+Loop: the population starts from earliest-UAV nearest-neighbour tours (jittered) and their mutants;
+each generation draws parents by tournament, makes children by order crossover (probability ``cx_prob``)
+and 1..``mut_moves`` moves of inversion / relocation / swap, and keeps the best ``population`` distinct
+genomes of parents and children ((mu + lambda) survival). The flown plan: the ``final_check`` best
+genomes are timed collision-free by :func:`planners.tours.schedule` and the one that reaches full coverage
+first (then: fewest UAV conflicts, least energy) is flown.
+
+DEAP supplies the toolbox, the fitness class and the logbook. Its own operators (``tools.cxOrdered``,
+``tools.selTournament``, ``algorithms.eaSimple``) draw from the global ``random`` module (DEAP #624), so the
+ones registered here take the planner's seeded ``numpy.random.Generator`` instead: the same seed gives the
+same plan, and no global random state is touched. ``fit(budget)`` sets the number of generations.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+from deap import base, tools
+
+from planners.base import OfflinePlanner
+from planners.tours import TourModel, cx_ordered, mutate, schedule
+
+
+class _Fitness(base.Fitness):
+    weights = (-1.0,)
+
+
+def _check_params(name: str, p: dict[str, Any]) -> None:
+    def bad(msg: str) -> None:
+        raise ValueError(f"planner {name!r}: {msg}")
+
+    for key in ("population", "generations", "mut_moves", "tournament", "final_check", "n_seeds"):
+        if not isinstance(p[key], (int, np.integer)) or isinstance(p[key], bool):
+            bad(f"{key} must be an integer, got {p[key]!r}")
+    if p["population"] < 4:
+        bad(f"population must be >= 4, got {p['population']}")
+    if p["generations"] < 0:
+        bad(f"generations must be >= 0, got {p['generations']}")
+    if not 0.0 <= float(p["cx_prob"]) <= 1.0:
+        bad(f"cx_prob must lie in [0, 1], got {p['cx_prob']}")
+    if p["mut_moves"] < 1:
+        bad(f"mut_moves must be >= 1, got {p['mut_moves']}")
+    if not 1 <= p["tournament"] <= p["population"]:
+        bad(f"tournament must lie in 1..population, got {p['tournament']}")
+    if not 1 <= p["final_check"] <= p["population"]:
+        bad(f"final_check must lie in 1..population, got {p['final_check']}")
+    if not 1 <= p["n_seeds"] <= p["population"]:
+        bad(f"n_seeds must lie in 1..population, got {p['n_seeds']}")
+    for key in ("w_coverage", "w_time", "w_energy", "w_collision"):
+        if float(p[key]) < 0:
+            bad(f"{key} must be >= 0, got {p[key]}")
+
+
+class GAPlanner(OfflinePlanner):
+    """Genetic algorithm (DEAP) over per-UAV cell tours; weighted single objective."""
+
+    name = "ga"
+    label = "GA (DEAP, tours)"
+    defaults = {
+        "population": 32,  # genomes kept per generation
+        "generations": 90,  # generations (fit(budget) overrides)
+        "cx_prob": 0.3,  # probability that a child comes from order crossover
+        "mut_moves": 3,  # at most this many inversion/relocation/swap moves per child
+        "tournament": 3,  # tournament size of parent selection
+        "n_seeds": 6,  # nearest-neighbour constructions in the first population (the rest: their mutants)
+        "final_check": 4,  # best genomes timed collision-free at the end; the best of them is flown
+        "w_coverage": 100.0,  # per target reached after i_max
+        "w_time": 1.0,  # per step of makespan
+        "w_energy": 0.02,  # per unit of energy (moves + turns, all UAVs)
+        "w_collision": 1.0,  # per UAV-UAV conflict before timing
+    }
+
+    def __init__(self, config: Any, seed: int = 0, **params: Any):
+        super().__init__(config, seed, **params)
+        _check_params(self.name, self.params)
+        self._models: dict[tuple[int, ...], TourModel] = {}
+        self.logbook: tools.Logbook | None = None
+
+    def _fit(self, budget: int | None) -> None:
+        if budget is not None:
+            self.params["generations"] = int(budget)
+
+    def model(self, starts: np.ndarray) -> TourModel:
+        key = tuple(int(s) for s in starts)
+        if key not in self._models:
+            self._models[key] = TourModel(self.scenario, starts)
+        return self._models[key]
+
+    def fitness(self, tm: TourModel, G: np.ndarray) -> tuple[np.ndarray, dict[str, np.ndarray]]:
+        p = self.params
+        ev = tm.evaluate(G, conflicts=p["w_collision"] > 0)
+        f = (p["w_coverage"] * ev["uncovered"] + p["w_time"] * ev["makespan"] + p["w_energy"] * ev["energy"]
+             + p["w_collision"] * ev["conflicts"])
+        return f.astype(np.float64), ev
+
+    def _plan(self, starts: np.ndarray) -> np.ndarray:
+        p = self.params
+        # one generator per plan, derived from the seed and the starts: same seed + starts, same plan
+        rng = np.random.default_rng([self.seed, *(int(s) for s in starts)])
+        tm = self.model(starts)
+        P = int(p["population"])
+        if tm.N < 2:  # nothing to optimise
+            sch = schedule(tm, tm.decode(np.arange(tm.L)))
+            self.info.update(n_evals=0, generations=0)
+            return sch.actions
+
+        tb = base.Toolbox()
+        tb.register("evaluate", self.fitness, tm)
+        tb.register("mate", cx_ordered, rng=rng)
+        tb.register("mutate", mutate, rng=rng, n_moves=int(p["mut_moves"]))
+
+        def select(fit: np.ndarray, k: int) -> np.ndarray:
+            draw = rng.integers(0, len(fit), (k, int(p["tournament"])))
+            return draw[np.arange(k), np.argmin(fit[draw], 1)]
+
+        tb.register("select", select)
+        stats = tools.Statistics()
+        stats.register("min", np.min)
+        stats.register("median", np.median)
+        log = tools.Logbook()
+        log.header = ["gen", "evals", "min", "median"]
+
+        # ---- initial population ----
+        seeds = tm.seed_genomes(rng, int(p["n_seeds"]))
+        pop = [seeds[i % len(seeds)] if i < len(seeds) else tb.mutate(seeds[i % len(seeds)]) for i in range(P)]
+        G = np.stack(pop)
+        fit, _ = tb.evaluate(G)
+        n_evals = len(G)
+        log.record(gen=0, evals=len(G), **stats.compile(fit))
+        seed_best = float(fit.min())
+
+        # ---- generations: tournament, crossover + mutation, (mu + lambda) survival ----
+        for gen in range(1, int(p["generations"]) + 1):
+            par = tb.select(fit, 2 * P)
+            kids = np.empty_like(G)
+            cx = rng.random(P) < float(p["cx_prob"])
+            for i in range(P):
+                a = G[par[2 * i]]
+                child = tb.mate(a, G[par[2 * i + 1]]) if cx[i] else a
+                kids[i] = tb.mutate(child)
+            kfit, _ = tb.evaluate(kids)
+            n_evals += P
+            G, fit = _survive(np.concatenate([G, kids]), np.concatenate([fit, kfit]), P)
+            log.record(gen=gen, evals=P, **stats.compile(fit))
+
+        # ---- the flown plan: time the best few collision-free, fly the best of them ----
+        order = np.argsort(fit, kind="stable")[: int(p["final_check"])]
+        _, ev = tb.evaluate(G[order])
+        best, best_key = None, None
+        for j, i in enumerate(order):
+            sch = schedule(tm, tm.decode(G[i]))
+            key = (sch.makespan, sch.forced, float(ev["energy"][j]), j)
+            if best_key is None or key < best_key:
+                best, best_key, best_j = sch, key, j
+        assert best is not None
+        self.logbook = log
+        self.info.update(
+            n_evals=int(n_evals), generations=int(p["generations"]), population=P,
+            fitness_seed=round(seed_best, 3), fitness_best=round(float(fit.min()), 3),
+            tour_makespan=int(ev["makespan"][best_j]), tour_conflicts=int(ev["conflicts"][best_j]),
+            scheduled_makespan=best.full_step, waits=best.waits,
+        )
+        return best.actions
+
+
+def _survive(G: np.ndarray, fit: np.ndarray, k: int) -> tuple[np.ndarray, np.ndarray]:
+    """The ``k`` best distinct genomes (stable order: earlier ones win ties)."""
+    order = np.argsort(fit, kind="stable")
+    seen: set[bytes] = set()
+    keep: list[int] = []
+    for i in order:
+        b = G[i].tobytes()
+        if b in seen:
+            continue
+        seen.add(b)
+        keep.append(int(i))
+        if len(keep) == k:
+            break
+    if len(keep) < k:  # fewer distinct genomes than slots: fill with the best duplicates
+        keep += [int(i) for i in order if int(i) not in keep][: k - len(keep)]
+    idx = np.asarray(keep)
+    return G[idx], fit[idx]

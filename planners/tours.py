@@ -1,0 +1,536 @@
+"""Tours: the encoding, decoding, objectives and collision-free timing shared by ``ga``, ``moead`` and ``darp``.
+
+A plan is an ordered list of *target cells* per UAV (every coverable cell not seen from the starts is the
+target of exactly one UAV), flown leg by leg along shortest paths. The evolutionary planners encode it as
+one permutation of ``N + U - 1`` integers: ``0..N-1`` are targets, ``N..N+U-2`` are separators, and the
+``k``-th run between separators is UAV ``k``'s tour (the classic multiple-TSP encoding). Every genome
+covers every cell, so coverage can only be lost to the step limit ``i_max``.
+
+==================  ==========================================================================================
+:class:`TourModel`  all-pairs shortest paths (avoiding no-fly zones where possible), next-hop table, targets
+``evaluate``        objectives of a whole population at once (numpy, no Python loop over individuals)
+``decode``          a genome -> per-UAV target orders
+:func:`schedule`    per-UAV orders -> an (U, T) action array, collision-free under the simulator's rules
+``seed_genomes``    constructive tours (earliest-UAV nearest-neighbour) to start a population from
+operators           inversion, relocation, swap, order crossover; each takes an explicit numpy Generator
+==================  ==========================================================================================
+
+Objectives per genome (all minimised; legs are shortest-path lengths, so they ignore waits for other UAVs):
+
+* ``uncovered``: targets reached after ``i_max`` (lost coverage), 0 for any plan that fits;
+* ``makespan``: the longest UAV tour, in steps (mission time);
+* ``energy``: moves x move energy + turns x turn energy (a turn counted on every heading change between
+  one-step legs and once per longer leg), summed over UAVs;
+* ``conflicts``: UAV-UAV conflicts (same cell or swap at one step) when the tours are flown as planned,
+  with a finished UAV staying on its last cell; this is what :func:`schedule` must then resolve by waits.
+
+:func:`schedule` flies the orders step by step with the simulator's rules: each UAV heads for the next
+target of its tour not covered yet (targets seen on the way are skipped), preferring shortest-path moves
+that keep its heading. Moves are committed in rounds by a fixed priority (the longest tour first): a move
+is taken only into a cell no committed UAV will occupy, that no undecided UAV stands on, and never as a
+swap. A UAV that cannot move waits: hover (5 actions), else a sideways step, else a blocked move against a
+wall or the border (counted as an obstacle collision by the simulator), else a step back; a UAV that a
+higher-priority one wants to pass steps aside first. So the flown plan has no UAV collisions unless a UAV
+is boxed in on every side (then one is counted). A UAV whose tour is done lands (``IDLE`` for the rest of
+the episode, never before), and others route around it.
+"""
+
+from __future__ import annotations
+
+from collections import deque
+from dataclasses import dataclass
+
+import numpy as np
+from scipy.sparse import csr_matrix
+from scipy.sparse.csgraph import shortest_path
+
+from envs.sim import IDLE, Scenario
+
+BIG = 10**6  #: distance of an unreachable pair
+
+
+# =========================================================================================================
+# The model: distances, next hops, targets
+# =========================================================================================================
+def _all_pairs(sc: Scenario, allowed: np.ndarray) -> np.ndarray:
+    """(HW, HW) int64 step distances over cells where ``allowed``, BIG where unreachable."""
+    moves = [a for a in range(sc.n_actions) if sc.action_moves[a]]
+    src, dst = [], []
+    cells = np.arange(sc.HW)
+    for a in moves:
+        n = sc.next_cell[:, a]
+        ok = (n != cells) & allowed & allowed[n]
+        src.append(cells[ok])
+        dst.append(n[ok])
+    s, d = np.concatenate(src), np.concatenate(dst)
+    g = csr_matrix((np.ones(len(s)), (s, d)), shape=(sc.HW, sc.HW))
+    dist = shortest_path(g, method="D", directed=True, unweighted=True)
+    out = np.where(np.isfinite(dist), dist, BIG).astype(np.int64)
+    return out
+
+
+class TourModel:
+    """Everything the tour planners need for one scenario and one start configuration.
+
+    :param sc: the scenario
+    :param starts: (U,) flat start cells
+    """
+
+    def __init__(self, sc: Scenario, starts: np.ndarray):
+        self.sc = sc
+        self.U = sc.U
+        self.starts = np.asarray(starts, np.int64)
+        HW = sc.HW
+        # shortest paths that avoid no-fly zones, falling back to paths through them where needed
+        free = ~sc.obstacle & ~sc.nfz
+        free[self.starts] = True
+        d_free = _all_pairs(sc, free)
+        d_all = _all_pairs(sc, ~sc.obstacle)
+        use_free = d_free < BIG
+        self.D = np.where(use_free, d_free, d_all)  # (HW, HW)
+        # next hop: the first move (in action order) that keeps to a shortest path of the graph used
+        moves = [a for a in range(sc.n_actions) if sc.action_moves[a]]
+        self.moves = moves
+        hop = np.full((HW, HW), -1, np.int64)
+        cells = np.arange(HW)
+        for a in moves:
+            n = sc.next_cell[:, a]
+            real = n != cells
+            ok_free = real[:, None] & use_free & free[n][:, None] & (d_free[n] == d_free - 1)
+            ok_all = real[:, None] & ~use_free & (d_all[n] == d_all - 1)
+            hit = (hop < 0) & (ok_free | ok_all)
+            hop = np.where(hit, n[:, None], hop)
+        hop[cells, cells] = cells
+        self.hop = hop
+        # targets: coverable cells not seen from the starts
+        seen = np.zeros(HW + 1, bool)
+        seen[sc.footprint[self.starts].ravel()] = True
+        self.targets = np.flatnonzero(sc.coverable & ~seen[:HW])
+        self.N = len(self.targets)
+        self.L = self.N + self.U - 1  #: genome length
+        # node space: targets 0..N-1, then the starts N..N+U-1
+        self.node_cell = np.concatenate([self.targets, self.starts])
+        self.DN = self.D[np.ix_(self.node_cell, self.node_cell)]
+        e = sc.config.energy
+        self.move_energy = float(e.move)
+        self.turn_energy = float(e.turn90)
+        self.i_max = sc.i_max
+        self.lower_bound = sc.lower_bound(self.starts)
+
+    # ---- genome <-> orders ----------------------------------------------------------------------
+    def decode(self, genome: np.ndarray) -> list[list[int]]:
+        """Per-UAV lists of target cells (flat indices) in visiting order."""
+        orders: list[list[int]] = [[] for _ in range(self.U)]
+        u = 0
+        for g in np.asarray(genome):
+            if g >= self.N:
+                u += 1
+            else:
+                orders[u].append(int(self.targets[g]))
+        return orders
+
+    def encode(self, orders: list[list[int]]) -> np.ndarray:
+        """The genome of per-UAV target orders (inverse of :meth:`decode`)."""
+        index = {int(c): i for i, c in enumerate(self.targets)}
+        out: list[int] = []
+        for u, order in enumerate(orders):
+            if u:
+                out.append(self.N + u - 1)
+            out += [index[int(c)] for c in order]
+        g = np.asarray(out, np.int64)
+        if len(g) != self.L or len(np.unique(g)) != self.L:
+            raise ValueError("orders must list every target exactly once")
+        return g
+
+    # ---- batched objectives ---------------------------------------------------------------------
+    def _legs(self, G: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        """For a population (P, L): node sequence (P, L+1) with separators replaced by the next UAV's
+        start, leg lengths (P, L) (0 into a start), UAV of each leg (P, L), and 'leg ends at a start'."""
+        P = len(G)
+        N = self.N
+        nodes = np.where(G >= N, G + 1, G)  # separator N+k -> start node N+k+1
+        seq = np.concatenate([np.full((P, 1), N, np.int64), nodes], 1)
+        into_start = seq[:, 1:] >= N
+        legs = np.where(into_start, 0, self.DN[seq[:, :-1], seq[:, 1:]])
+        uav = np.cumsum(into_start, 1)
+        return seq, legs, uav, into_start
+
+    def evaluate(self, G: np.ndarray, conflicts: bool = True) -> dict[str, np.ndarray]:
+        """Objectives of a population ``G`` (P, L) of genomes: ``uncovered``, ``makespan``, ``energy``,
+        ``conflicts`` (P,) and ``lengths`` (P, U)."""
+        G = np.asarray(G, np.int64)
+        P, U, N = len(G), self.U, self.N
+        seq, legs, uav, into_start = self._legs(G)
+        rows = np.arange(P)[:, None]
+        lengths = np.zeros((P, U), np.int64)
+        np.add.at(lengths, (np.broadcast_to(rows, uav.shape), uav), legs)
+        cs = np.cumsum(legs, 1)
+        base = np.maximum.accumulate(np.where(into_start, cs, 0), 1)
+        arrive = cs - base  # arrival time of each target at its UAV
+        uncovered = ((arrive > self.i_max) & ~into_start).sum(1)
+        # turns: heading change between consecutive one-step legs of a UAV; a longer leg counts one
+        cell = self.node_cell[seq]
+        step = cell[:, 1:] - cell[:, :-1]
+        one = (legs == 1)
+        same_uav = ~into_start[:, 1:] & ~into_start[:, :-1]
+        turn_pair = one[:, 1:] & one[:, :-1] & same_uav & (step[:, 1:] != step[:, :-1])
+        turns = turn_pair.sum(1) + ((legs > 1) & ~into_start).sum(1)
+        energy = lengths.sum(1) * self.move_energy + turns * self.turn_energy
+        out = {"uncovered": uncovered, "makespan": lengths.max(1), "energy": energy.astype(np.float64),
+               "lengths": lengths, "turns": turns}
+        out["conflicts"] = self._conflicts(seq, legs, uav, into_start, lengths) if conflicts else np.zeros(P, np.int64)
+        return out
+
+    def _conflicts(self, seq: np.ndarray, legs: np.ndarray, uav: np.ndarray, into_start: np.ndarray,
+                   lengths: np.ndarray) -> np.ndarray:
+        """UAV-UAV conflicts of the tours flown without waiting (vectorised time expansion)."""
+        P, U = lengths.shape
+        if U < 2:
+            return np.zeros(P, np.int64)
+        T = int(min(lengths.max(), self.i_max)) + 1
+        pos = np.full((P, U, T + 1), -1, np.int64)
+        pos[:, :, 0] = self.starts[None, :]
+        cs = np.cumsum(legs, 1)
+        base = np.maximum.accumulate(np.where(into_start, cs, 0), 1)
+        t_end = cs - base  # arrival time at the leg's end
+        t0 = t_end - legs
+        cell = self.node_cell[seq]
+        pp, ll = np.nonzero((legs > 0) & (t0 < T))
+        cur = cell[pp, ll]  # leg start cells
+        dst = cell[pp, ll + 1]
+        uu = uav[pp, ll]
+        tt = t0[pp, ll]
+        rem = legs[pp, ll]
+        while len(cur):
+            cur = self.hop[cur, dst]
+            tt = tt + 1
+            rem = rem - 1
+            ok = tt <= T
+            pos[pp[ok], uu[ok], tt[ok]] = cur[ok]
+            keep = (rem > 0) & ok
+            pp, uu, cur, dst, tt, rem = pp[keep], uu[keep], cur[keep], dst[keep], tt[keep], rem[keep]
+        # a UAV stays where it is after its tour (forward fill)
+        idx = np.where(pos >= 0, np.arange(T + 1), 0)
+        np.maximum.accumulate(idx, 2, out=idx)
+        pos = np.take_along_axis(pos, idx, 2)
+        n = np.zeros(P, np.int64)
+        for u in range(U):
+            for v in range(u + 1, U):
+                a, b = pos[:, u], pos[:, v]
+                same = a[:, 1:] == b[:, 1:]
+                swap = (a[:, 1:] == b[:, :-1]) & (b[:, 1:] == a[:, :-1])
+                n += (same | swap).sum(1)
+        return n
+
+    # ---- construction ---------------------------------------------------------------------------
+    def seed_genomes(self, rng: np.random.Generator, k: int, noise: float = 0.5) -> np.ndarray:
+        """``k`` genomes built by the earliest-UAV nearest-neighbour rule: the UAV that is free first
+        takes its nearest unassigned target (distances jittered by up to ``noise`` steps, 0 for the first
+        genome, so ties are broken at random and the genomes differ)."""
+        out = np.empty((k, self.L), np.int64)
+        N, U = self.N, self.U
+        for i in range(k):
+            jitter = 0.0 if i == 0 else noise * (1 + i / max(k - 1, 1))
+            out[i] = self._nearest_neighbour(rng, jitter)
+        return out
+
+    def _nearest_neighbour(self, rng: np.random.Generator, jitter: float) -> np.ndarray:
+        N, U = self.N, self.U
+        DN = self.DN.astype(np.float64)
+        if jitter > 0:
+            DN = DN + jitter * rng.random(DN.shape)
+        free = np.ones(N, bool)
+        cur = np.arange(N, N + U)
+        time = np.zeros(U)
+        orders: list[list[int]] = [[] for _ in range(U)]
+        big = np.float64(BIG)
+        for _ in range(N):
+            u = int(np.argmin(time + 1e-6 * np.arange(U)))
+            d = np.where(free, DN[cur[u], :N], big)
+            j = int(np.argmin(d))
+            free[j] = False
+            time[u] += self.DN[cur[u], j]
+            cur[u] = j
+            orders[u].append(j)
+        g: list[int] = []
+        for u in range(U):
+            if u:
+                g.append(N + u - 1)
+            g += orders[u]
+        return np.asarray(g, np.int64)
+
+
+# =========================================================================================================
+# Variation operators (one genome at a time, explicit generator)
+# =========================================================================================================
+def mut_inversion(g: np.ndarray, rng: np.random.Generator, max_len: int | None = None) -> np.ndarray:
+    """Reverse a random slice (a 2-opt move; across a separator it exchanges tour ends between UAVs)."""
+    L = len(g)
+    m = max(2, min(L, max_len or L))
+    i = int(rng.integers(0, L - 1))
+    j = min(L, i + int(rng.integers(2, m + 1)))
+    out = g.copy()
+    out[i:j] = out[i:j][::-1]
+    return out
+
+
+def mut_relocate(g: np.ndarray, rng: np.random.Generator, max_seg: int = 3) -> np.ndarray:
+    """Move a random segment of 1..``max_seg`` genes to a random position (or-opt; it may move cells to
+    another UAV, which rebalances tour lengths)."""
+    L = len(g)
+    k = int(rng.integers(1, min(max_seg, L - 1) + 1))
+    i = int(rng.integers(0, L - k + 1))
+    seg = g[i:i + k]
+    rest = np.concatenate([g[:i], g[i + k:]])
+    j = int(rng.integers(0, len(rest) + 1))
+    if rng.random() < 0.5:
+        seg = seg[::-1]
+    return np.concatenate([rest[:j], seg, rest[j:]])
+
+
+def mut_swap(g: np.ndarray, rng: np.random.Generator) -> np.ndarray:
+    """Exchange two random genes."""
+    i, j = rng.choice(len(g), 2, replace=False)
+    out = g.copy()
+    out[i], out[j] = out[j], out[i]
+    return out
+
+
+def mutate(g: np.ndarray, rng: np.random.Generator, n_moves: int = 2) -> np.ndarray:
+    """1..``n_moves`` random moves drawn from inversion (short slices), relocation and swap."""
+    out = g
+    for _ in range(int(rng.integers(1, n_moves + 1))):
+        r = rng.random()
+        if r < 0.45:
+            out = mut_inversion(out, rng, max_len=max(4, len(g) // 4))
+        elif r < 0.9:
+            out = mut_relocate(out, rng)
+        else:
+            out = mut_swap(out, rng)
+    return out
+
+
+def cx_ordered(a: np.ndarray, b: np.ndarray, rng: np.random.Generator) -> np.ndarray:
+    """Order crossover (OX1): a slice of ``a`` kept in place, the other genes in ``b``'s order."""
+    L = len(a)
+    i, j = sorted(int(v) for v in rng.choice(L + 1, 2, replace=False))
+    child = np.empty(L, np.int64)
+    keep = a[i:j]
+    mask = np.ones(L, bool)
+    mask[keep] = False
+    rest = b[mask[b]]
+    child[i:j] = keep
+    child[:i] = rest[:i]
+    child[j:] = rest[i:]
+    return child
+
+
+# =========================================================================================================
+# Collision-free timing
+# =========================================================================================================
+@dataclass
+class Schedule:
+    """A flown plan: actions and what the scheduler saw while timing it."""
+
+    actions: np.ndarray  #: (U, T) int, IDLE only after a UAV has finished
+    full_step: int | None  #: the step at which every coverable cell was covered (None: not reached)
+    covered: int  #: coverable cells covered
+    waits: int  #: steps some UAV could not advance (hover, bump, detour)
+    bumps: int  #: blocked moves used as a wait (obstacle collisions)
+    forced: int  #: steps some UAV was boxed in and had to collide
+
+    @property
+    def makespan(self) -> float:
+        return float(self.full_step) if self.full_step is not None else float("inf")
+
+
+def schedule(model: TourModel, orders: list[list[int]]) -> Schedule:
+    """Fly per-UAV target orders step by step under the simulator's rules without UAV collisions."""
+    sc = model.sc
+    U, HW = model.U, sc.HW
+    D = model.D
+    nc = sc.next_cell
+    moves = model.moves
+    hover = [a for a in range(sc.n_actions) if sc.action_hover[a]]
+    head = sc.action_heading
+    nfz = sc.nfz
+    fp = sc.footprint
+    covered = np.zeros(HW + 1, bool)
+    covered[fp[model.starts].ravel()] = True
+    covered[HW] = False
+    n_cov = int(covered[:HW].sum())
+    total = sc.n_coverable
+    pos = [int(s) for s in model.starts]
+    ptr = [0] * U
+    parked = [False] * U
+    heading = [-1] * U
+    tour_len = [0] * U
+    for u in range(U):
+        c = pos[u]
+        for t in orders[u]:
+            tour_len[u] += int(D[c, t])
+            c = t
+    prio = sorted(range(U), key=lambda u: (-tour_len[u], u))  # longest tour first
+    acts: list[list[int]] = [[] for _ in range(U)]
+    avoid_cache: dict[tuple[int, frozenset[int]], np.ndarray] = {}
+    waits = bumps = forced = 0
+    full_step = 0 if n_cov == total else None
+
+    def dist_avoiding(b: int, static: frozenset[int]) -> np.ndarray:
+        key = (b, static)
+        if key not in avoid_cache:
+            dist = np.full(HW, BIG, np.int64)
+            dist[b] = 0
+            q = deque([b])
+            while q:
+                c = q.popleft()
+                for a in moves:
+                    n = int(nc[c, a])
+                    if dist[n] == BIG and n not in static:
+                        dist[n] = dist[c] + 1
+                        q.append(n)
+            avoid_cache[key] = dist
+        return avoid_cache[key]
+
+    for t in range(sc.i_max):
+        if n_cov == total:
+            break
+        tgt = [-1] * U
+        for u in range(U):
+            if parked[u]:
+                continue
+            q, k = orders[u], ptr[u]
+            while k < len(q) and covered[q[k]]:
+                k += 1
+            ptr[u] = k
+            if k == len(q):
+                parked[u] = True
+            else:
+                tgt[u] = q[k]
+        if all(parked):
+            break
+        static = frozenset(pos[u] for u in range(U) if parked[u])
+        # candidate moves per UAV: shortest-path moves first (same heading, then outside no-fly zones)
+        prefs: list[list[tuple[int, int]]] = [[] for _ in range(U)]
+        others: list[list[tuple[int, int, int]]] = [[] for _ in range(U)]
+        for u in range(U):
+            if parked[u]:
+                continue
+            p, b = pos[u], tgt[u]
+            dist_b = D[:, b]
+            if static:
+                blocked_by_static = True
+                for a in moves:
+                    n = int(nc[p, a])
+                    if n != p and dist_b[n] == dist_b[p] - 1 and n not in static:
+                        blocked_by_static = False
+                        break
+                if blocked_by_static:
+                    dist_b = dist_avoiding(b, static)
+            dp = int(dist_b[p])
+            best, rest = [], []
+            for a in moves:
+                n = int(nc[p, a])
+                if n == p:
+                    continue
+                dn = int(dist_b[n])
+                if dn == dp - 1:
+                    best.append((0 if head[a] == heading[u] else 1, int(nfz[n]), a, n))
+                else:
+                    rest.append((dn - dp, int(nfz[n]), a, n))
+            best.sort()
+            rest.sort()
+            prefs[u] = [(a, n) for _, _, a, n in best]
+            others[u] = [(d, a, n) for d, _, a, n in rest]
+        # commit in rounds by priority
+        choice = [IDLE] * U
+        nxt = [-1] * U
+        undecided = [u for u in prio if not parked[u]]
+        for u in range(U):
+            if parked[u]:
+                nxt[u] = pos[u]
+
+        def safe(u: int, n: int, undecided: list[int]) -> bool:
+            for v in range(U):
+                if v == u:
+                    continue
+                if nxt[v] >= 0:
+                    if nxt[v] == n or (nxt[v] == pos[u] and pos[v] == n):
+                        return False
+                elif v in undecided and pos[v] == n:
+                    return False
+            return True
+
+        while undecided:
+            progress = True
+            while progress:  # first choices that are safe now
+                progress = False
+                for u in list(undecided):
+                    for a, n in prefs[u]:
+                        if safe(u, n, undecided):
+                            choice[u], nxt[u] = a, n
+                            undecided.remove(u)
+                            progress = True
+                            break
+            if not undecided:
+                break
+            u = undecided[-1]  # the lowest priority UAV left yields
+            p = pos[u]
+            pushed = any(prefs[v] and prefs[v][0][1] == p for v in undecided if v != u)
+            options: list[tuple[int, int]] = []
+            side = [(a, n) for d, a, n in others[u] if d <= 0]
+            back = [(a, n) for d, a, n in others[u] if d > 0]
+            stay = [(a, p) for a in hover] + [(a, p) for a in moves if nc[p, a] == p]
+            options = side + back + stay if pushed else (stay[:len(hover)] + side + stay + back)
+            undecided.remove(u)
+            for a, n in options:
+                if n == p or safe(u, n, undecided):
+                    choice[u], nxt[u] = a, n
+                    break
+            else:  # boxed in: push against a UAV that stays (the simulator counts a UAV collision)
+                stayers = [(a, n) for _, a, n in others[u] if any(nxt[v] == n == pos[v] for v in range(U))]
+                a, n = (stayers or prefs[u] or [(moves[0], p)])[0]
+                choice[u], nxt[u] = a, p
+                forced += 1
+            waits += 1
+            if nxt[u] == p and choice[u] not in hover:
+                bumps += 1
+        # apply
+        for u in range(U):
+            if parked[u]:
+                acts[u].append(IDLE)
+                continue
+            a = choice[u]
+            acts[u].append(a)
+            n = nxt[u]
+            if n != pos[u]:
+                heading[u] = int(head[a])
+            pos[u] = n
+            cells = fp[n]
+            new = cells[~covered[cells]]
+            if len(new):
+                new = new[new < HW]
+                covered[new] = True
+                n_cov += len(new)
+        if n_cov == total:
+            full_step = t + 1
+    T = max((len(a) for a in acts), default=0)
+    out = np.full((U, T), IDLE, np.int64)
+    for u in range(U):
+        out[u, :len(acts[u])] = acts[u]
+    # IDLE only at the end: drop trailing columns where everybody idles, check the rule
+    for u in range(U):
+        row = out[u]
+        idle = np.flatnonzero(row == IDLE)
+        if len(idle) and (row[idle[0]:] != IDLE).any():
+            raise AssertionError("scheduler produced IDLE before the end of a plan")
+    return Schedule(out, full_step, n_cov, waits, bumps, forced)
+
+
+def first_idle_ok(actions: np.ndarray) -> bool:
+    """True when every row of ``actions`` is IDLE from its first IDLE on (IDLE only after a plan ends)."""
+    for row in np.asarray(actions):
+        idle = np.flatnonzero(row == IDLE)
+        if len(idle) and (row[idle[0]:] != IDLE).any():
+            return False
+    return True
