@@ -3,10 +3,12 @@
 Encoding: one permutation of the ``N`` target cells and ``U - 1`` separators (UAV ``k`` flies the ``k``-th
 run, leg by leg along shortest paths), so every genome covers the whole map. Fitness (minimised)::
 
-    w_coverage * uncovered + w_time * makespan + w_energy * energy + w_collision * conflicts
+    w_coverage * uncovered + w_time * makespan + w_balance * rms_length + w_energy * energy
+        + w_collision * conflicts
 
 (``uncovered``: targets reached after ``i_max``; ``makespan``: the longest tour in steps; ``energy``: moves
-and turns of all tours; ``conflicts``: UAV-UAV conflicts of the tours flown without waiting.) A whole
+and turns of all tours; ``rms_length``: the root-mean-square tour length, which falls whenever a cell moves
+from a long tour to a shorter one, so it guides the search across the plateaus of the makespan; ``conflicts``: UAV-UAV conflicts of the tours flown without waiting.) A whole
 generation is evaluated in one vectorised call.
 
 Loop: the population starts from earliest-UAV nearest-neighbour tours (jittered) and their mutants;
@@ -30,7 +32,7 @@ import numpy as np
 from deap import base, tools
 
 from planners.base import OfflinePlanner
-from planners.tours import TourModel, cx_ordered, mutate, schedule
+from planners.tours import TourModel, cx_ordered, mutate_batch, schedule
 
 
 class _Fitness(base.Fitness):
@@ -41,15 +43,19 @@ def _check_params(name: str, p: dict[str, Any]) -> None:
     def bad(msg: str) -> None:
         raise ValueError(f"planner {name!r}: {msg}")
 
-    for key in ("population", "generations", "mut_moves", "tournament", "final_check", "n_seeds"):
+    for key in ("population", "offspring", "generations", "mut_moves", "tournament", "final_check", "n_seeds"):
         if not isinstance(p[key], (int, np.integer)) or isinstance(p[key], bool):
             bad(f"{key} must be an integer, got {p[key]!r}")
     if p["population"] < 4:
         bad(f"population must be >= 4, got {p['population']}")
+    if p["offspring"] < 1:
+        bad(f"offspring must be >= 1, got {p['offspring']}")
     if p["generations"] < 0:
         bad(f"generations must be >= 0, got {p['generations']}")
     if not 0.0 <= float(p["cx_prob"]) <= 1.0:
         bad(f"cx_prob must lie in [0, 1], got {p['cx_prob']}")
+    if not 0.0 <= float(p["guided"]) <= 1.0:
+        bad(f"guided must lie in [0, 1], got {p['guided']}")
     if p["mut_moves"] < 1:
         bad(f"mut_moves must be >= 1, got {p['mut_moves']}")
     if not 1 <= p["tournament"] <= p["population"]:
@@ -58,7 +64,7 @@ def _check_params(name: str, p: dict[str, Any]) -> None:
         bad(f"final_check must lie in 1..population, got {p['final_check']}")
     if not 1 <= p["n_seeds"] <= p["population"]:
         bad(f"n_seeds must lie in 1..population, got {p['n_seeds']}")
-    for key in ("w_coverage", "w_time", "w_energy", "w_collision"):
+    for key in ("w_coverage", "w_time", "w_balance", "w_energy", "w_collision"):
         if float(p[key]) < 0:
             bad(f"{key} must be >= 0, got {p[key]}")
 
@@ -71,13 +77,16 @@ class GAPlanner(OfflinePlanner):
     defaults = {
         "population": 32,  # genomes kept per generation
         "generations": 90,  # generations (fit(budget) overrides)
+        "offspring": 64,  # children per generation
         "cx_prob": 0.3,  # probability that a child comes from order crossover
         "mut_moves": 3,  # at most this many inversion/relocation/swap moves per child
+        "guided": 0.8,  # share of mutation moves aimed at grid neighbours (see tours.mutate_batch)
         "tournament": 3,  # tournament size of parent selection
         "n_seeds": 6,  # nearest-neighbour constructions in the first population (the rest: their mutants)
         "final_check": 4,  # best genomes timed collision-free at the end; the best of them is flown
         "w_coverage": 100.0,  # per target reached after i_max
         "w_time": 1.0,  # per step of makespan
+        "w_balance": 0.5,  # per step of the root-mean-square tour length (guides across makespan plateaus)
         "w_energy": 0.02,  # per unit of energy (moves + turns, all UAVs)
         "w_collision": 1.0,  # per UAV-UAV conflict before timing
     }
@@ -101,8 +110,9 @@ class GAPlanner(OfflinePlanner):
     def fitness(self, tm: TourModel, G: np.ndarray) -> tuple[np.ndarray, dict[str, np.ndarray]]:
         p = self.params
         ev = tm.evaluate(G, conflicts=p["w_collision"] > 0)
-        f = (p["w_coverage"] * ev["uncovered"] + p["w_time"] * ev["makespan"] + p["w_energy"] * ev["energy"]
-             + p["w_collision"] * ev["conflicts"])
+        rms = np.sqrt((ev["lengths"].astype(np.float64) ** 2).mean(1))
+        f = (p["w_coverage"] * ev["uncovered"] + p["w_time"] * ev["makespan"] + p["w_balance"] * rms
+             + p["w_energy"] * ev["energy"] + p["w_collision"] * ev["conflicts"])
         return f.astype(np.float64), ev
 
     def _plan(self, starts: np.ndarray) -> np.ndarray:
@@ -119,7 +129,8 @@ class GAPlanner(OfflinePlanner):
         tb = base.Toolbox()
         tb.register("evaluate", self.fitness, tm)
         tb.register("mate", cx_ordered, rng=rng)
-        tb.register("mutate", mutate, rng=rng, n_moves=int(p["mut_moves"]))
+        tb.register("mutate", mutate_batch, rng=rng, n_moves=int(p["mut_moves"]), nbr=tm.nbr,
+                    guided=float(p["guided"]))
 
         def select(fit: np.ndarray, k: int) -> np.ndarray:
             draw = rng.integers(0, len(fit), (k, int(p["tournament"])))
@@ -132,28 +143,26 @@ class GAPlanner(OfflinePlanner):
         log = tools.Logbook()
         log.header = ["gen", "evals", "min", "median"]
 
-        # ---- initial population ----
-        seeds = tm.seed_genomes(rng, int(p["n_seeds"]))
-        pop = [seeds[i % len(seeds)] if i < len(seeds) else tb.mutate(seeds[i % len(seeds)]) for i in range(P)]
-        G = np.stack(pop)
+        # ---- initial population: constructions and their mutants ----
+        seeds = tm.seed_genomes(rng, min(int(p["n_seeds"]), P))
+        G = np.concatenate([seeds, tb.mutate(seeds[np.arange(P - len(seeds)) % len(seeds)])])
         fit, _ = tb.evaluate(G)
         n_evals = len(G)
         log.record(gen=0, evals=len(G), **stats.compile(fit))
-        seed_best = float(fit.min())
+        seed_best = float(fit[: len(seeds)].min())
 
-        # ---- generations: tournament, crossover + mutation, (mu + lambda) survival ----
+        # ---- generations: tournament, crossover, mutation, (mu + lambda) survival ----
+        n_off = int(p["offspring"])
         for gen in range(1, int(p["generations"]) + 1):
-            par = tb.select(fit, 2 * P)
-            kids = np.empty_like(G)
-            cx = rng.random(P) < float(p["cx_prob"])
-            for i in range(P):
-                a = G[par[2 * i]]
-                child = tb.mate(a, G[par[2 * i + 1]]) if cx[i] else a
-                kids[i] = tb.mutate(child)
+            par = tb.select(fit, 2 * n_off)
+            kids = G[par[:n_off]].copy()
+            for i in np.flatnonzero(rng.random(n_off) < float(p["cx_prob"])):
+                kids[i] = tb.mate(kids[i], G[par[n_off + i]])
+            kids = tb.mutate(kids)
             kfit, _ = tb.evaluate(kids)
-            n_evals += P
+            n_evals += n_off
             G, fit = _survive(np.concatenate([G, kids]), np.concatenate([fit, kfit]), P)
-            log.record(gen=gen, evals=P, **stats.compile(fit))
+            log.record(gen=gen, evals=n_off, **stats.compile(fit))
 
         # ---- the flown plan: time the best few collision-free, fly the best of them ----
         order = np.argsort(fit, kind="stable")[: int(p["final_check"])]

@@ -107,6 +107,10 @@ class TourModel:
         seen[sc.footprint[self.starts].ravel()] = True
         self.targets = np.flatnonzero(sc.coverable & ~seen[:HW])
         self.N = len(self.targets)
+        self.target_of = np.full(HW, -1, np.int64)  # cell -> target index (-1: not a target)
+        self.target_of[self.targets] = np.arange(self.N)
+        nb = np.stack([sc.next_cell[self.targets, a] for a in moves], 1)  # (N, n_moves) neighbour cells
+        self.nbr = np.where(nb != self.targets[:, None], self.target_of[nb], -1)  # neighbour targets or -1
         self.L = self.N + self.U - 1  #: genome length
         # node space: targets 0..N-1, then the starts N..N+U-1
         self.node_cell = np.concatenate([self.targets, self.starts])
@@ -148,7 +152,8 @@ class TourModel:
         start, leg lengths (P, L) (0 into a start), UAV of each leg (P, L), and 'leg ends at a start'."""
         P = len(G)
         N = self.N
-        nodes = np.where(G >= N, G + 1, G)  # separator N+k -> start node N+k+1
+        sep = G >= N
+        nodes = np.where(sep, N + np.cumsum(sep, 1), G)  # the k-th separator -> start node of UAV k
         seq = np.concatenate([np.full((P, 1), N, np.int64), nodes], 1)
         into_start = seq[:, 1:] >= N
         legs = np.where(into_start, 0, self.DN[seq[:, :-1], seq[:, 1:]])
@@ -187,40 +192,42 @@ class TourModel:
         P, U = lengths.shape
         if U < 2:
             return np.zeros(P, np.int64)
-        T = int(min(lengths.max(), self.i_max)) + 1
-        pos = np.full((P, U, T + 1), -1, np.int64)
+        T = int(lengths.max()) + 1
+        HW = self.sc.HW
+        pos = np.full((P, U, T), -1, np.int64)
         pos[:, :, 0] = self.starts[None, :]
         cs = np.cumsum(legs, 1)
         base = np.maximum.accumulate(np.where(into_start, cs, 0), 1)
-        t_end = cs - base  # arrival time at the leg's end
-        t0 = t_end - legs
+        t0 = cs - base - legs  # departure time of each leg
         cell = self.node_cell[seq]
-        pp, ll = np.nonzero((legs > 0) & (t0 < T))
-        cur = cell[pp, ll]  # leg start cells
-        dst = cell[pp, ll + 1]
-        uu = uav[pp, ll]
-        tt = t0[pp, ll]
+        pp, ll = np.nonzero(legs > 0)
         rem = legs[pp, ll]
-        while len(cur):
-            cur = self.hop[cur, dst]
-            tt = tt + 1
-            rem = rem - 1
-            ok = tt <= T
-            pos[pp[ok], uu[ok], tt[ok]] = cur[ok]
-            keep = (rem > 0) & ok
-            pp, uu, cur, dst, tt, rem = pp[keep], uu[keep], cur[keep], dst[keep], tt[keep], rem[keep]
+        order = np.argsort(-rem, kind="stable")  # longest legs first: the active ones are a prefix
+        pp, ll, rem = pp[order], ll[order], rem[order]
+        cur = cell[pp, ll]
+        dst = cell[pp, ll + 1]
+        flat = (pp * U + uav[pp, ll]) * T + t0[pp, ll]
+        counts = np.bincount(rem, minlength=int(rem.max(initial=0)) + 1)
+        active = len(rem) - np.cumsum(counts)  # active[k] = legs longer than k
+        hop = self.hop.reshape(-1)
+        pos_flat = pos.reshape(-1)
+        n = len(rem)
+        k = 0
+        while n > 0:
+            cur = hop[cur[:n] * HW + dst[:n]]
+            flat = flat[:n] + 1
+            pos_flat[flat] = cur
+            k += 1
+            n = int(active[k]) if k < len(active) else 0
         # a UAV stays where it is after its tour (forward fill)
-        idx = np.where(pos >= 0, np.arange(T + 1), 0)
+        idx = np.where(pos >= 0, np.arange(T), 0)
         np.maximum.accumulate(idx, 2, out=idx)
         pos = np.take_along_axis(pos, idx, 2)
-        n = np.zeros(P, np.int64)
-        for u in range(U):
-            for v in range(u + 1, U):
-                a, b = pos[:, u], pos[:, v]
-                same = a[:, 1:] == b[:, 1:]
-                swap = (a[:, 1:] == b[:, :-1]) & (b[:, 1:] == a[:, :-1])
-                n += (same | swap).sum(1)
-        return n
+        a, b = pos[:, :, None, :], pos[:, None, :, :]
+        same = a[..., 1:] == b[..., 1:]
+        swap = (a[..., 1:] == b[..., :-1]) & (b[..., 1:] == a[..., :-1])
+        iu = np.triu(np.ones((U, U), bool), 1)
+        return ((same | swap) & iu[None, :, :, None]).sum((1, 2, 3))
 
     # ---- construction ---------------------------------------------------------------------------
     def seed_genomes(self, rng: np.random.Generator, k: int, noise: float = 0.5) -> np.ndarray:
@@ -244,14 +251,22 @@ class TourModel:
         time = np.zeros(U)
         orders: list[list[int]] = [[] for _ in range(U)]
         big = np.float64(BIG)
-        for _ in range(N):
+        left = N
+        while left:
             u = int(np.argmin(time + 1e-6 * np.arange(U)))
             d = np.where(free, DN[cur[u], :N], big)
             j = int(np.argmin(d))
-            free[j] = False
             time[u] += self.DN[cur[u], j]
+            # targets passed on the way are taken in passing
+            c, end = int(self.node_cell[cur[u]]), int(self.targets[j])
+            while c != end:
+                c = int(self.hop[c, end])
+                k = int(self.target_of[c])
+                if k >= 0 and free[k]:
+                    free[k] = False
+                    orders[u].append(k)
+                    left -= 1
             cur[u] = j
-            orders[u].append(j)
         g: list[int] = []
         for u in range(U):
             if u:
@@ -308,6 +323,73 @@ def mutate(g: np.ndarray, rng: np.random.Generator, n_moves: int = 2) -> np.ndar
         else:
             out = mut_swap(out, rng)
     return out
+
+
+def mutate_batch(G: np.ndarray, rng: np.random.Generator, n_moves: int = 3, max_inv: int | None = None,
+                 max_seg: int = 3, nbr: np.ndarray | None = None, guided: float = 0.0) -> np.ndarray:
+    """Vectorised mutation of a whole population (P, L): each row gets 1..``n_moves`` moves, each an
+    inversion of a slice of 2..``max_inv`` genes (a 2-opt move), a relocation of a segment of 1..``max_seg``
+    genes to another place (or-opt; it moves cells between UAVs too, rebalancing tours), or a swap.
+    With ``nbr`` (the model's (N, moves) neighbour-target table), a share ``guided`` of the inversions and
+    relocations is aimed: they make a random gene adjacent in its tour to one of its grid neighbours (the
+    neighbour-list moves of TSP local search), which is where improving moves are."""
+    G = np.asarray(G, np.int64).copy()
+    P, L = G.shape
+    if L < 3:
+        return G
+    max_inv = max(2, min(L, max_inv or max(4, L // 4)))
+    K = np.arange(L)[None, :]
+    rows = np.arange(P)[:, None]
+    todo = rng.integers(1, n_moves + 1, P)
+    guide = nbr is not None and guided > 0
+    for m in range(n_moves):
+        act = todo > m
+        kind = rng.random(P)
+        idx = np.broadcast_to(K, (P, L)).copy()
+        if guide:  # where each gene sits, and a random grid neighbour's position for a random gene
+            where = np.empty_like(G)
+            where[rows, G] = K
+            g_at = rng.integers(0, L, P)
+            gene = G[np.arange(P), g_at]
+            is_t = gene < nbr.shape[0]
+            nb = nbr[np.where(is_t, gene, 0), rng.integers(0, nbr.shape[1], P)]
+            use = is_t & (nb >= 0) & (rng.random(P) < guided)
+            q = where[np.arange(P), np.where(use, nb, 0)]
+        # inversion of [i, j); guided: [min+1, max+1) of a gene and its neighbour's positions (2-opt)
+        inv = act & (kind < 0.45)
+        ln = rng.integers(2, max_inv + 1, P)
+        i = rng.integers(0, L - 1, P)
+        j = np.minimum(L, i + ln)
+        if guide:
+            gi, gj = np.minimum(g_at, q) + 1, np.maximum(g_at, q) + 1
+            i, j = np.where(use, gi, i), np.where(use, gj, j)
+        inside = (K >= i[:, None]) & (K < j[:, None])
+        idx = np.where(inv[:, None] & inside, (i + j - 1)[:, None] - K, idx)
+        # relocation: segment [a, a+k) moved to start at b (in the sequence without it); a rotation
+        rel = act & (kind >= 0.45) & (kind < 0.9)
+        k = rng.integers(1, max_seg + 1, P)
+        k = np.minimum(k, L - 1)
+        a = (rng.random(P) * (L - k + 1)).astype(np.int64)
+        b = (rng.random(P) * (L - k + 1)).astype(np.int64)
+        if guide:  # move the segment starting at the gene next to its grid neighbour
+            a_g = np.minimum(g_at, L - k)
+            ok = use & ((q < a_g) | (q >= a_g + k))
+            q2 = np.where(q < a_g, q, q - k) + rng.integers(0, 2, P)  # before or after the neighbour
+            a, b = np.where(ok, a_g, a), np.where(ok, np.clip(q2, 0, L - k), b)
+        lo, hi = np.minimum(a, b), np.maximum(a, b) + k  # the rotated range
+        shift = np.where(b >= a, k, hi - lo - k)  # rotate left by k (move right) or by the rest (left)
+        span = np.maximum(hi - lo, 1)
+        rot = lo[:, None] + (K - lo[:, None] + shift[:, None]) % span[:, None]
+        in_rng = (K >= lo[:, None]) & (K < hi[:, None])
+        idx = np.where(rel[:, None] & in_rng, rot, idx)
+        # swap of two genes
+        sw = act & (kind >= 0.9)
+        x = rng.integers(0, L, P)
+        y = (x + rng.integers(1, L, P)) % L
+        idx = np.where(sw[:, None] & (K == x[:, None]), y[:, None], idx)
+        idx = np.where(sw[:, None] & (K == y[:, None]), x[:, None], idx)
+        G = G[rows, idx]
+    return G
 
 
 def cx_ordered(a: np.ndarray, b: np.ndarray, rng: np.random.Generator) -> np.ndarray:
@@ -392,6 +474,53 @@ def schedule(model: TourModel, orders: list[list[int]]) -> Schedule:
             avoid_cache[key] = dist
         return avoid_cache[key]
 
+    park_at = [-1] * U
+
+    def reach(src: int, avoid: set[int]) -> np.ndarray:
+        seen = np.zeros(HW, bool)
+        seen[src] = True
+        stack = [src]
+        while stack:
+            c = stack.pop()
+            for a in moves:
+                n = int(nc[c, a])
+                if not seen[n] and n not in avoid:
+                    seen[n] = True
+                    stack.append(n)
+        return seen
+
+    def blocks(cell: int, u: int, tgt: list[int]) -> bool:
+        """Would a UAV landed on ``cell`` cut another flying UAV off a target it still has to reach?"""
+        avoid = {pos[v] for v in range(U) if parked[v]} | {cell}
+        for v in range(U):
+            if v == u or parked[v] or tgt[v] < 0:
+                continue
+            if pos[v] == cell:
+                return True
+            left = [c for c in orders[v][ptr[v]:] if not covered[c]]
+            seen = reach(pos[v], avoid)
+            if not all(seen[c] for c in left):
+                return True
+        return False
+
+    def parking_cell(u: int, tgt: list[int]) -> int:
+        """The nearest cell (by flight from the UAV's position) where it can land without blocking."""
+        if not blocks(pos[u], u, tgt):
+            return pos[u]
+        avoid = {pos[v] for v in range(U) if parked[v]}
+        dist = {pos[u]: 0}
+        q = deque([pos[u]])
+        while q:
+            c = q.popleft()
+            if c != pos[u] and not any(pos[v] == c for v in range(U)) and not blocks(c, u, tgt):
+                return c
+            for a in moves:
+                n = int(nc[c, a])
+                if n not in dist and n not in avoid:
+                    dist[n] = dist[c] + 1
+                    q.append(n)
+        return pos[u]
+
     for t in range(sc.i_max):
         if n_cov == total:
             break
@@ -403,10 +532,17 @@ def schedule(model: TourModel, orders: list[list[int]]) -> Schedule:
             while k < len(q) and covered[q[k]]:
                 k += 1
             ptr[u] = k
-            if k == len(q):
+            if k < len(q):
+                tgt[u] = q[k]
+        for u in range(U):  # tour done: land here, or first fly to a cell where landing blocks nobody
+            if parked[u] or tgt[u] >= 0:
+                continue
+            if park_at[u] < 0:
+                park_at[u] = parking_cell(u, tgt)
+            if pos[u] == park_at[u]:
                 parked[u] = True
             else:
-                tgt[u] = q[k]
+                tgt[u] = park_at[u]
         if all(parked):
             break
         static = frozenset(pos[u] for u in range(U) if parked[u])
