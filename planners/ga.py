@@ -14,7 +14,9 @@ generation is evaluated in one vectorised call.
 Loop: the population starts from earliest-UAV nearest-neighbour tours (jittered) and their mutants;
 each generation draws parents by tournament, makes children by order crossover (probability ``cx_prob``)
 and 1..``mut_moves`` moves of inversion / relocation / swap, and keeps the best ``population`` distinct
-genomes of parents and children ((mu + lambda) survival). The flown plan: the ``final_check`` best
+genomes of parents and children ((mu + lambda) survival). Every ``normalise_every`` generations the 4 best genomes are also re-ordered
+as they are flown (:meth:`TourModel.normalise`: targets crossed on the way are taken when crossed), a
+Lamarckian local step that lets the tour length see what the flight skips. The flown plan: the ``final_check`` best
 genomes are timed collision-free by :func:`planners.tours.schedule` and the one that reaches full coverage
 first (then: fewest UAV conflicts, least energy) is flown.
 
@@ -43,11 +45,13 @@ def _check_params(name: str, p: dict[str, Any]) -> None:
     def bad(msg: str) -> None:
         raise ValueError(f"planner {name!r}: {msg}")
 
-    for key in ("population", "offspring", "generations", "mut_moves", "tournament", "final_check", "n_seeds"):
+    for key in ("population", "offspring", "generations", "normalise_every", "mut_moves", "tournament", "final_check", "n_seeds"):
         if not isinstance(p[key], (int, np.integer)) or isinstance(p[key], bool):
             bad(f"{key} must be an integer, got {p[key]!r}")
     if p["population"] < 4:
         bad(f"population must be >= 4, got {p['population']}")
+    if p["normalise_every"] < 1:
+        bad(f"normalise_every must be >= 1, got {p['normalise_every']}")
     if p["offspring"] < 1:
         bad(f"offspring must be >= 1, got {p['offspring']}")
     if p["generations"] < 0:
@@ -78,12 +82,13 @@ class GAPlanner(OfflinePlanner):
         "population": 32,  # genomes kept per generation
         "generations": 90,  # generations (fit(budget) overrides)
         "offspring": 64,  # children per generation
-        "cx_prob": 0.3,  # probability that a child comes from order crossover
-        "mut_moves": 3,  # at most this many inversion/relocation/swap moves per child
+        "cx_prob": 0.2,  # probability that a child comes from order crossover
+        "mut_moves": 2,  # at most this many inversion/relocation/swap moves per child
         "guided": 0.8,  # share of mutation moves aimed at grid neighbours (see tours.mutate_batch)
         "tournament": 3,  # tournament size of parent selection
         "n_seeds": 6,  # nearest-neighbour constructions in the first population (the rest: their mutants)
-        "final_check": 4,  # best genomes timed collision-free at the end; the best of them is flown
+        "normalise_every": 5,  # every so many generations the 4 best genomes are re-ordered as flown
+        "final_check": 8,  # best genomes timed collision-free at the end; the best of them is flown
         "w_coverage": 100.0,  # per target reached after i_max
         "w_time": 1.0,  # per step of makespan
         "w_balance": 0.5,  # per step of the root-mean-square tour length (guides across makespan plateaus)
@@ -146,6 +151,7 @@ class GAPlanner(OfflinePlanner):
         # ---- initial population: constructions and their mutants ----
         seeds = tm.seed_genomes(rng, min(int(p["n_seeds"]), P))
         G = np.concatenate([seeds, tb.mutate(seeds[np.arange(P - len(seeds)) % len(seeds)])])
+        G = np.stack([tm.normalise(g) for g in G])
         fit, _ = tb.evaluate(G)
         n_evals = len(G)
         log.record(gen=0, evals=len(G), **stats.compile(fit))
@@ -161,6 +167,12 @@ class GAPlanner(OfflinePlanner):
             kids = tb.mutate(kids)
             kfit, _ = tb.evaluate(kids)
             n_evals += n_off
+            if gen % int(p["normalise_every"]) == 0:  # Lamarckian step: best genomes in flown order
+                top = np.argsort(fit, kind="stable")[:4]
+                norm = np.stack([tm.normalise(G[i]) for i in top])
+                nfit, _ = tb.evaluate(norm)
+                n_evals += len(norm)
+                kids, kfit = np.concatenate([kids, norm]), np.concatenate([kfit, nfit])
             G, fit = _survive(np.concatenate([G, kids]), np.concatenate([fit, kfit]), P)
             log.record(gen=gen, evals=n_off, **stats.compile(fit))
 

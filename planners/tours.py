@@ -102,6 +102,7 @@ class TourModel:
             hop = np.where(hit, n[:, None], hop)
         hop[cells, cells] = cells
         self.hop = hop
+        self.hop32 = hop.reshape(-1).astype(np.int32)
         # targets: coverable cells not seen from the starts
         seen = np.zeros(HW + 1, bool)
         seen[sc.footprint[self.starts].ravel()] = True
@@ -145,6 +146,31 @@ class TourModel:
         if len(g) != self.L or len(np.unique(g)) != self.L:
             raise ValueError("orders must list every target exactly once")
         return g
+
+    def normalise(self, genome: np.ndarray) -> np.ndarray:
+        """The genome with each UAV's targets in the order its shortest-path legs first pass over them
+        (a target crossed on the way to another is taken then): never longer, often shorter."""
+        N = self.N
+        out: list[int] = []
+        u = 0
+        taken = np.zeros(N, bool)
+        cur = int(self.starts[0])
+        for g in np.asarray(genome):
+            if g >= N:
+                u += 1
+                out.append(N + u - 1)
+                cur = int(self.starts[u])
+                continue
+            if taken[g]:
+                continue
+            end = int(self.targets[g])
+            while cur != end:
+                cur = int(self.hop[cur, end])
+                k = int(self.target_of[cur])
+                if k >= 0 and not taken[k]:
+                    taken[k] = True
+                    out.append(k)
+        return np.asarray(out, np.int64)
 
     # ---- batched objectives ---------------------------------------------------------------------
     def _legs(self, G: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
@@ -194,12 +220,22 @@ class TourModel:
             return np.zeros(P, np.int64)
         T = int(lengths.max()) + 1
         HW = self.sc.HW
-        pos = np.full((P, U, T), -1, np.int64)
-        pos[:, :, 0] = self.starts[None, :]
         cs = np.cumsum(legs, 1)
         base = np.maximum.accumulate(np.where(into_start, cs, 0), 1)
         t0 = cs - base - legs  # departure time of each leg
-        cell = self.node_cell[seq]
+        cell = self.node_cell[seq].astype(np.int32)
+        # where each UAV ends: the cell of its last node (its start if it has no target)
+        last_pos = np.full((P, U), -1, np.int64)
+        L1 = seq.shape[1]
+        nxt_is_start = np.concatenate([into_start, np.ones((P, 1), bool)], 1)  # node i is a UAV's last
+        pi, li = np.nonzero(nxt_is_start)
+        uv = np.concatenate([np.zeros((P, 1), np.int64), uav], 1)[pi, li]
+        last_pos[pi, uv] = li
+        del L1
+        last = cell[np.arange(P)[:, None], last_pos]  # (P, U)
+        tt = np.arange(T)
+        pos = np.where(tt[None, None, :] > lengths[:, :, None], last[:, :, None], np.int32(-1)).astype(np.int32)
+        pos[:, :, 0] = self.starts[None, :]
         pp, ll = np.nonzero(legs > 0)
         rem = legs[pp, ll]
         order = np.argsort(-rem, kind="stable")  # longest legs first: the active ones are a prefix
@@ -209,7 +245,7 @@ class TourModel:
         flat = (pp * U + uav[pp, ll]) * T + t0[pp, ll]
         counts = np.bincount(rem, minlength=int(rem.max(initial=0)) + 1)
         active = len(rem) - np.cumsum(counts)  # active[k] = legs longer than k
-        hop = self.hop.reshape(-1)
+        hop = self.hop32
         pos_flat = pos.reshape(-1)
         n = len(rem)
         k = 0
@@ -219,10 +255,6 @@ class TourModel:
             pos_flat[flat] = cur
             k += 1
             n = int(active[k]) if k < len(active) else 0
-        # a UAV stays where it is after its tour (forward fill)
-        idx = np.where(pos >= 0, np.arange(T), 0)
-        np.maximum.accumulate(idx, 2, out=idx)
-        pos = np.take_along_axis(pos, idx, 2)
         a, b = pos[:, :, None, :], pos[:, None, :, :]
         same = a[..., 1:] == b[..., 1:]
         swap = (a[..., 1:] == b[..., :-1]) & (b[..., 1:] == a[..., :-1])

@@ -1,0 +1,214 @@
+"""``moead``: multi-objective tours with pymoo's MOEA/D (the parallel variant), over the tour encoding of
+:mod:`planners.tours`.
+
+Objectives (all minimised, normalised so that 1 is a natural scale):
+
+=====  ====================================  ==========================================================
+f1     mission time                          longest tour (steps) / makespan lower bound; coverage is full
+                                             unless a tour runs past ``i_max``, so f1 also stands for it
+f2     energy                                moves and turns of all tours / (number of targets x move energy)
+f3     collisions                            UAV-UAV conflicts of the tours flown without waiting / U
+=====  ====================================  ==========================================================
+
+Algorithm: ``ParallelMOEAD`` (pymoo 0.6.2) with Das-Dennis reference directions (``n_partitions``),
+Tchebicheff decomposition, neighbourhood mating; operators are the tour operators of :mod:`planners.tours`
+(order crossover, inversion / relocation / swap moves aimed at grid neighbours) wrapped as pymoo
+operators that draw from pymoo's seeded generator; the first population comes from nearest-neighbour
+tours and their mutants, each re-ordered as flown (:meth:`TourModel.normalise`). **Behaviour change from the classic MOEA/D** (pymoo's ``MOEAD``): instead of
+breeding and evaluating one offspring at a time and replacing at once, ``ParallelMOEAD`` breeds one
+offspring per subproblem from the population as it is at the start of a generation, evaluates the whole
+batch in one vectorised ``Problem._evaluate`` call, then does the neighbourhood replacements in order; so
+an offspring cannot use a parent improved earlier in the same generation. pymoo's MOEA/D takes no
+constraints, hence collisions are an objective, not a constraint.
+
+The Pareto front kept (``self.front``, summarised in ``info``) is the non-dominated set of *every* genome
+evaluated during the run (an external archive), not only of the last population. Its hypervolume is
+computed with pymoo's ``HV`` in the normalised space against the reference point ``hv_ref`` (default
+(2, 2, 2): twice the lower bound, twice one move per target, two conflicts per UAV).
+
+**Flown plan** (the documented rule): the ``final_check`` front members with the smallest f1 (ties: f3,
+then f2) are timed collision-free by :func:`planners.tours.schedule`; the one that reaches full coverage
+first is flown (ties: fewer forced collisions, then less energy). ``fit(budget)`` sets the generations.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+
+from planners.base import OfflinePlanner
+from planners.tours import TourModel, cx_ordered, mutate_batch, schedule
+
+
+def non_dominated(F: np.ndarray) -> np.ndarray:
+    """Indices of the non-dominated rows of ``F`` (minimisation); of equal rows only the first is kept."""
+    F = np.asarray(F, np.float64)
+    le = (F[:, None, :] <= F[None, :, :]).all(2)
+    lt = (F[:, None, :] < F[None, :, :]).any(2)
+    dominated = (le & lt).any(0)
+    n = len(F)
+    same = (F[:, None, :] == F[None, :, :]).all(2) & (np.arange(n)[:, None] < np.arange(n)[None, :])
+    dup = same.any(0)
+    return np.flatnonzero(~dominated & ~dup)
+
+
+class MOEADPlanner(OfflinePlanner):
+    """MOEA/D (pymoo) over per-UAV cell tours: mission time, energy and collisions."""
+
+    name = "moead"
+    label = "MOEA/D (pymoo, tours)"
+    defaults = {
+        "n_partitions": 8,  # Das-Dennis partitions of the 3 objectives: 45 subproblems (= population)
+        "generations": 120,  # generations (fit(budget) overrides)
+        "n_neighbors": 10,  # neighbourhood size of each subproblem
+        "prob_neighbor_mating": 0.9,  # probability to mate inside the neighbourhood
+        "cx_prob": 0.2,  # probability of order crossover (else the first parent is mutated alone)
+        "mut_moves": 2,  # at most this many mutation moves per child
+        "guided": 0.8,  # share of mutation moves aimed at grid neighbours
+        "n_seeds": 6,  # nearest-neighbour constructions in the first population
+        "final_check": 8,  # front members timed collision-free; the best of them is flown
+        "hv_ref": (2.0, 2.0, 2.0),  # hypervolume reference point in the normalised objectives
+    }
+
+    def __init__(self, config: Any, seed: int = 0, **params: Any):
+        super().__init__(config, seed, **params)
+        self._check()
+        self.front: dict[str, np.ndarray] = {}
+
+    def _check(self) -> None:
+        p = self.params
+
+        def bad(msg: str) -> None:
+            raise ValueError(f"planner {self.name!r}: {msg}")
+
+        for key in ("n_partitions", "generations", "n_neighbors", "mut_moves", "n_seeds", "final_check"):
+            if not isinstance(p[key], (int, np.integer)) or isinstance(p[key], bool):
+                bad(f"{key} must be an integer, got {p[key]!r}")
+        if p["n_partitions"] < 1:
+            bad(f"n_partitions must be >= 1, got {p['n_partitions']}")
+        n_dirs = (p["n_partitions"] + 1) * (p["n_partitions"] + 2) // 2
+        if p["generations"] < 0:
+            bad(f"generations must be >= 0, got {p['generations']}")
+        if not 2 <= p["n_neighbors"] <= n_dirs:
+            bad(f"n_neighbors must lie in 2..{n_dirs} (the number of subproblems), got {p['n_neighbors']}")
+        for key in ("prob_neighbor_mating", "cx_prob", "guided"):
+            if not 0.0 <= float(p[key]) <= 1.0:
+                bad(f"{key} must lie in [0, 1], got {p[key]}")
+        if p["mut_moves"] < 1:
+            bad(f"mut_moves must be >= 1, got {p['mut_moves']}")
+        if not 1 <= p["n_seeds"] <= n_dirs:
+            bad(f"n_seeds must lie in 1..{n_dirs}, got {p['n_seeds']}")
+        if p["final_check"] < 1:
+            bad(f"final_check must be >= 1, got {p['final_check']}")
+        ref = tuple(float(v) for v in p["hv_ref"])
+        if len(ref) != 3 or min(ref) <= 0:
+            bad(f"hv_ref must be 3 positive numbers, got {p['hv_ref']!r}")
+
+    def _fit(self, budget: int | None) -> None:
+        if budget is not None:
+            self.params["generations"] = int(budget)
+
+    def objectives(self, tm: TourModel, G: np.ndarray) -> tuple[np.ndarray, dict[str, np.ndarray]]:
+        """(P, 3) normalised objectives of genomes ``G`` and the raw evaluation."""
+        ev = tm.evaluate(G)
+        F = np.stack([ev["makespan"] / tm.lower_bound, ev["energy"] / (max(tm.N, 1) * tm.move_energy),
+                      ev["conflicts"] / tm.U], 1).astype(np.float64)
+        return F, ev
+
+    def _plan(self, starts: np.ndarray) -> np.ndarray:
+        # pymoo is imported here only (pinned API, see STYLE.md)
+        from pymoo.algorithms.moo.moead import ParallelMOEAD
+        from pymoo.core.crossover import Crossover
+        from pymoo.core.mutation import Mutation
+        from pymoo.core.problem import Problem
+        from pymoo.core.sampling import Sampling
+        from pymoo.decomposition.tchebicheff import Tchebicheff
+        from pymoo.indicators.hv import HV
+        from pymoo.optimize import minimize
+        from pymoo.util.ref_dirs import get_reference_directions
+
+        p = self.params
+        tm = TourModel(self.scenario, starts)
+        seed = int(np.random.SeedSequence([self.seed, *(int(s) for s in starts)]).generate_state(1)[0])
+        if tm.N < 2:
+            sch = schedule(tm, tm.decode(np.arange(tm.L)))
+            self.info.update(n_evals=0, hypervolume=0.0, front_size=0)
+            return sch.actions
+        planner = self
+        archive: dict[str, np.ndarray] = {"X": np.zeros((0, tm.L), np.int64), "F": np.zeros((0, 3))}
+        counter = {"n": 0}
+
+        class Tours(Problem):
+            def __init__(self) -> None:
+                super().__init__(n_var=tm.L, n_obj=3, xl=0, xu=tm.L - 1, vtype=int)
+
+            def _evaluate(self, X: np.ndarray, out: dict[str, Any], *args: Any, **kwargs: Any) -> None:
+                G = np.asarray(X).astype(np.int64)
+                F, _ = planner.objectives(tm, G)
+                out["F"] = F
+                counter["n"] += len(G)
+                AX, AF = np.concatenate([archive["X"], G]), np.concatenate([archive["F"], F])
+                keep = non_dominated(AF)
+                archive["X"], archive["F"] = AX[keep], AF[keep]
+
+        class SeedSampling(Sampling):
+            def _do(self, problem: Problem, n_samples: int, *args: Any, random_state: Any = None,
+                    **kwargs: Any) -> np.ndarray:
+                seeds = tm.seed_genomes(random_state, min(int(p["n_seeds"]), n_samples))
+                rest = seeds[np.arange(n_samples - len(seeds)) % len(seeds)]
+                G = np.concatenate([seeds, mutate_batch(rest, random_state, 3, nbr=tm.nbr, guided=0.8)])
+                return np.stack([tm.normalise(g) for g in G])  # each in the order it is flown
+
+        class OX(Crossover):
+            def __init__(self) -> None:
+                super().__init__(n_parents=2, n_offsprings=1, prob=1.0)
+
+            def _do(self, problem: Problem, X: np.ndarray, *args: Any, random_state: Any = None,
+                    **kwargs: Any) -> np.ndarray:
+                _, n, L = X.shape
+                X = X.astype(np.int64)
+                Y = X[0].copy()
+                for i in np.flatnonzero(random_state.random(n) < float(p["cx_prob"])):
+                    Y[i] = cx_ordered(X[0, i], X[1, i], random_state)
+                return Y[None]
+
+        class TourMutation(Mutation):
+            def __init__(self) -> None:
+                super().__init__(prob=1.0)
+
+            def _do(self, problem: Problem, X: np.ndarray, *args: Any, random_state: Any = None,
+                    **kwargs: Any) -> np.ndarray:
+                return mutate_batch(X.astype(np.int64), random_state, int(p["mut_moves"]), nbr=tm.nbr,
+                                    guided=float(p["guided"]))
+
+        ref_dirs = get_reference_directions("das-dennis", 3, n_partitions=int(p["n_partitions"]))
+        algo = ParallelMOEAD(ref_dirs, n_neighbors=int(p["n_neighbors"]), decomposition=Tchebicheff(),
+                             prob_neighbor_mating=float(p["prob_neighbor_mating"]), sampling=SeedSampling(),
+                             crossover=OX(), mutation=TourMutation())
+        problem = Tours()
+        hv = HV(ref_point=np.asarray(p["hv_ref"], np.float64))
+        # generation 0 only evaluates the first population; pymoo counts it as generation 1
+        res = minimize(problem, algo, ("n_gen", int(p["generations"]) + 1), seed=seed, verbose=False)
+        del res
+
+        # ---- the flown plan from the archive's front ----
+        X, F = archive["X"], archive["F"]
+        order = np.lexsort((F[:, 1], F[:, 2], F[:, 0]))[: int(p["final_check"])]
+        best, best_key, best_i = None, None, -1
+        for i in order:
+            sch = schedule(tm, tm.decode(X[i]))
+            key = (sch.makespan, sch.forced, float(F[i, 1]), int(i))
+            if best_key is None or key < best_key:
+                best, best_key, best_i = sch, key, int(i)
+        assert best is not None
+        self.front = {"X": X.copy(), "F": F.copy()}
+        self.info.update(
+            n_evals=int(counter["n"]), generations=int(p["generations"]), population=len(ref_dirs),
+            hypervolume=round(float(hv(F)), 4), hv_ref=[float(v) for v in p["hv_ref"]],
+            front_size=len(F), front_f1_min=round(float(F[:, 0].min()), 4),
+            front_f2_min=round(float(F[:, 1].min()), 4), front_f3_min=round(float(F[:, 2].min()), 4),
+            flown_objectives=[round(float(v), 4) for v in F[best_i]], scheduled_makespan=best.full_step,
+            waits=best.waits,
+        )
+        return best.actions
