@@ -16,6 +16,9 @@ from planners.base import OfflinePlanner, Planner
 _REGISTRY: dict[str, str] = {
     "random": "planners.reference:RandomPlanner",
     "greedy": "planners.reference:GreedyPlanner",
+    "ga": "planners.ga:GAPlanner",
+    "moead": "planners.moead:MOEADPlanner",
+    "boustrophedon": "planners.classical:BoustrophedonPlanner",
     "ppo": "planners.rl.sb3_planners:PPOPlanner",
     "a2c": "planners.rl.sb3_planners:A2CPlanner",
     "recurrent_ppo": "planners.rl.sb3_planners:RecurrentPPOPlanner",
