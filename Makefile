@@ -16,8 +16,17 @@ $(STAMP): pyproject.toml
 	$(BIN)/pip install -q -e '.[$(EXTRAS)]'
 	touch $(STAMP)
 
+# the paper's Tables 3-5 (bench/experiments/paper.toml): <= 45 min on 2 cores; resumable (rerun after a kill)
+JOBS       ?= 2
+BENCH_ARGS ?=
 bench: venv
-	$(BIN)/python -m bench.default_bench
+	$(BIN)/uavbench run paper --out results --jobs $(JOBS) $(BENCH_ARGS)
+	$(BIN)/uavbench report paper --out results
+
+# larger budgets, 10 seeds (bench/experiments/paper_full.toml); e.g. BENCH_ARGS="--backend ray --address auto"
+bench-full: venv
+	$(BIN)/uavbench run paper_full --out results/full --jobs $(JOBS) $(BENCH_ARGS)
+	$(BIN)/uavbench report paper_full --out results/full
 
 test: venv
 	$(BIN)/python -m pytest -q

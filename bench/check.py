@@ -25,7 +25,7 @@ from typing import Any, TextIO
 
 from bench.experiment import load_experiment
 from bench.report import Row, aggregate
-from bench.runner import git_commit, load_records, machine, package_versions, run_experiment
+from bench.runner import git_commit, load_records, machine, package_versions, records_path, run_experiment
 
 #: checked metrics and the smallest half-width of their band (absolute, in the metric's unit)
 FLOORS: dict[str, float] = {"coverage": 0.01, "full_coverage_rate": 0.05, "steps": 1.0, "makespan_ratio": 0.02,
@@ -110,7 +110,7 @@ def run_check(baseline: str | Path, experiment: str = "quick", out: str | Path |
     with tempfile.TemporaryDirectory(prefix="uavbench-check-") as tmp:
         where = Path(out) if out else Path(tmp)
         summary = run_experiment(exp, out=where, jobs=jobs)
-        records = load_records(where / "records" / exp.name)
+        records = load_records(records_path(where, exp.name))
     if not summary.ok:
         print(f"uavbench check: {len(summary.failed)} group(s) of {exp.name} failed to run", file=stream)
         return 1

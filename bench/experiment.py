@@ -18,7 +18,8 @@ An experiment is a product of axes (BenchMARL's ``Benchmark(algorithms, tasks, s
 
     [planners.ppo]                            # one table per planner (registry name)
     budgets  = [60000]                        # agent-steps for learners, the planner's unit otherwise
-    settings = { n_envs = 8 }                 # planner settings (checked against its defaults)
+    budget_unit = "agent-steps"               # optional: what the budget counts, for the tables
+    settings = { n_copies = 8 }               # planner settings (checked against its defaults)
     env      = { starts = "random" }          # optional EnvConfig overrides for this planner
 
 Cells: for every planner, ``train_maps x test_maps x uavs x actions x rewards x seeds x budgets``.
@@ -59,6 +60,8 @@ class PlannerSpec:
     """Planner settings, passed as keyword arguments to the planner's constructor."""
     env: dict[str, Any] = field(default_factory=dict)
     """EnvConfig overrides for this planner only (on top of the experiment's ``[env]``)."""
+    budget_unit: str = ""
+    """What the budget counts, for the tables (when the planner class does not say it itself)."""
 
 
 @dataclass(frozen=True)
@@ -110,7 +113,8 @@ class Experiment:
                                 for s in self.seeds:
                                     for test in self.test_maps:
                                         out.append(Cell(spec.name, train, test, u, a, r, s, budget, self.episodes,
-                                                        dict(spec.settings), {**self.env, **spec.env}))
+                                                        dict(spec.settings), {**self.env, **spec.env},
+                                                        spec.budget_unit))
         return sorted(out, key=lambda c: not PLANNERS[c.planner].learns)
 
     def budget_of(self, planner: str) -> tuple[int | None, ...]:
@@ -135,9 +139,12 @@ class Cell:
     episodes: int
     settings: dict[str, Any] = field(default_factory=dict)
     env: dict[str, Any] = field(default_factory=dict)
+    budget_unit: str = ""
 
     def key(self) -> dict[str, Any]:
-        return asdict(self)
+        k = asdict(self)
+        del k["budget_unit"]  # documentation only: not part of what defines the run
+        return k
 
     @property
     def config_hash(self) -> str:
@@ -189,7 +196,7 @@ def _stem(map_ref: str | None) -> str:
 _TOP = {"name": str, "description": str, "episodes": int, "train_maps": list, "test_maps": list, "uavs": list,
         "actions": list, "rewards": list, "seeds": list, "skip_unregistered": bool, "env": dict,
         "planners": dict}
-_PLANNER = {"budgets": list, "settings": dict, "env": dict}
+_PLANNER = {"budgets": list, "settings": dict, "env": dict, "budget_unit": str}
 _ENV_FIELDS = {"footprint", "i_max", "view", "ego_radius", "starts", "reward", "energy"}
 
 
@@ -284,6 +291,13 @@ def parse_experiment(data: dict[str, Any], source: str = "<experiment>") -> Expe
                 skipped.append(pname)
                 continue
             raise fail(f"unknown planner {pname!r} (registered: {', '.join(PLANNERS)})")
+        try:
+            cls = PLANNERS[pname]
+        except ImportError as exc:  # registered, but its module (or a dependency) does not import
+            if skip:
+                skipped.append(f"{pname} (import failed: {exc})")
+                continue
+            raise fail(f"planner {pname!r} is registered but does not import: {exc}") from None
         budgets: tuple[int | None, ...] = (None,)
         if "budgets" in table:
             budgets = _check_list(table["budgets"], int, f"{where} budgets", fail)
@@ -291,16 +305,15 @@ def parse_experiment(data: dict[str, Any], source: str = "<experiment>") -> Expe
                 if b is not None and b < 0:
                     raise fail(f"{where} budgets: budget must be >= 0, got {b}")
         settings = table.get("settings", {})
-        cls = PLANNERS[pname]
         unknown = sorted(set(settings) - set(cls.defaults))
         if unknown:
             known = ", ".join(sorted(cls.defaults)) or "none"
             raise fail(f"{where} settings: unknown setting(s) {', '.join(unknown)} for {pname!r} (known: {known})")
         penv = table.get("env", {})
         _check_env(penv, f"{where} env", fail)
-        specs.append(PlannerSpec(pname, budgets, dict(settings), dict(penv)))
+        specs.append(PlannerSpec(pname, budgets, dict(settings), dict(penv), table.get("budget_unit", "")))
     if skipped:
-        msg = (f"{source}: skipping planner(s) not registered yet: {', '.join(skipped)} "
+        msg = (f"{source}: skipping planner(s) not available yet: {', '.join(skipped)} "
                f"(registered: {', '.join(PLANNERS)})")
         print(f"uavbench: warning: {msg}", file=sys.stderr)
     if not specs:

@@ -2,8 +2,11 @@
 
 Layout under ``OUT`` (default ``results/``)::
 
-    OUT/records/NAME/<run id>.json     one record per cell (written atomically: tmp file + rename)
-    OUT/runs/NAME/models/<hash>.*      trained models, so a resumed run does not train again
+    OUT/runs/NAME/records/<run id>.json   one record per cell (written atomically: tmp file + rename)
+    OUT/runs/NAME/models/<hash>.*         trained models, so a resumed run does not train again
+
+(``results/runs/`` is not committed, so ``make bench`` on a fresh clone runs everything; the reports it
+writes, ``runs.csv`` included, are.)
 
 Work is grouped by training: a learner is built on the train map, ``fit(budget)`` once, then
 ``transfer``-red to every test map and evaluated there; a non-learner is built per test map, ``fit`` and
@@ -138,9 +141,12 @@ def run_group(group: Group, models_dir: str | None = None, threads: int = 1) -> 
     records: list[dict[str, Any]] = []
     fit_s, train_info, model_note = 0.0, {}, None
 
+    # planners with a ``threads`` setting (the torch ones) get the worker's share unless the file sets it;
+    # it is recorded in the manifest, not in the config hash, so changing --jobs does not rerun finished cells
+    extra = {"threads": threads} if "threads" in cls.defaults and "threads" not in head.settings else {}
     if group.learns:
         try:
-            planner = cls(head.env_config(head.train_map), seed=head.seed, **head.settings)
+            planner = cls(head.env_config(head.train_map), seed=head.seed, **head.settings, **extra)
         except ValueError as exc:
             return [_skipped(c, group, f"{exc}", started) for c in group.cells]
         set_threads(threads)  # the planner may have imported torch just now
@@ -153,6 +159,9 @@ def run_group(group: Group, models_dir: str | None = None, threads: int = 1) -> 
         else:
             fit_s, model_note = loaded, "loaded from cache"
         train_info = dict(planner.info)
+        steps = getattr(planner, "num_timesteps", None)  # what was trained (rollouts may overshoot the budget)
+        if isinstance(steps, int):
+            train_info["trained_steps"] = steps
         for c in group.cells:
             try:
                 test = planner.transfer(c.env_config(c.test_map))
@@ -163,7 +172,7 @@ def run_group(group: Group, models_dir: str | None = None, threads: int = 1) -> 
     else:
         for c in group.cells:
             try:
-                planner = cls(c.env_config(c.test_map), seed=c.seed, **c.settings)
+                planner = cls(c.env_config(c.test_map), seed=c.seed, **c.settings, **extra)
             except ValueError as exc:
                 records.append(_skipped(c, group, f"{exc}", started))
                 continue
@@ -220,11 +229,17 @@ def _base_record(c: Cell, group: Group, status: str, started: str) -> dict[str, 
         "config_hash": c.config_hash, "train_hash": c.train_hash if group.learns else None,
         "cell": {**c.key(), "label": cls.label or c.planner, "learns": cls.learns, "offline": cls.offline,
                  "recurrent": cls.recurrent,
-                 "budget_unit": "agent-steps" if cls.learns else getattr(cls, "budget_unit", "planner units")},
+                 "budget_unit": budget_unit(cls, c)},
         "manifest": {"config_hash": c.config_hash, "seed": c.seed, "budget": c.budget, "started": started,
                      "git": dict(git_commit()), "packages": dict(package_versions()), "machine": dict(machine()),
                      "pid": os.getpid()},
     }
+
+
+def budget_unit(cls: Any, c: Cell) -> str:
+    """What a budget counts: the planner's ``budget_unit`` attribute, else the experiment's, else a default."""
+    unit = getattr(cls, "budget_unit", None) or c.budget_unit
+    return unit or ("agent-steps" if cls.learns else "planner units")
 
 
 def _skipped(c: Cell, group: Group, reason: str, started: str) -> dict[str, Any]:
@@ -286,6 +301,11 @@ def write_record(records_dir: Path, rec: dict[str, Any]) -> Path:
     path = records_dir / f"{rec['id']}.json"
     _atomic_write(path, json.dumps(rec, indent=1, sort_keys=True) + "\n")
     return path
+
+
+def records_path(out: str | Path, experiment: str) -> Path:
+    """Where the records of ``experiment`` live under ``out``."""
+    return Path(out) / "runs" / experiment / "records"
 
 
 def load_records(records_dir: Path) -> list[dict[str, Any]]:
@@ -369,14 +389,14 @@ class RunSummary:
 def run_experiment(exp: Experiment, out: str | Path = "results", jobs: int = 1, backend: str = "local",
                    address: str | None = None, threads: int | None = None, stream: TextIO | None = None,
                    ray_init: dict[str, Any] | None = None) -> RunSummary:
-    """Run every unfinished cell of ``exp``; records go to ``OUT/records/NAME/``."""
+    """Run every unfinished cell of ``exp``; records go to ``OUT/runs/NAME/records/``."""
     if jobs < 1:
         raise ValueError(f"--jobs must be >= 1, got {jobs}")
     if backend not in ("local", "ray"):
         raise ValueError(f"--backend must be local or ray, got {backend!r}")
     stream = stream or sys.stderr
     out = Path(out)
-    records_dir = out / "records" / exp.name
+    records_dir = records_path(out, exp.name)
     models_dir = out / "runs" / exp.name / "models"
     cores = os.cpu_count() or 1
     threads = threads or max(1, cores // jobs)

@@ -46,7 +46,7 @@ def register(sub: Any) -> None:
     r = sub.add_parser("run", help="run an experiment (resumable: finished cells are skipped)")
     r.add_argument("experiment", nargs="?", default="paper",
                    help="experiment file or built-in name (paper, quick; default paper)")
-    r.add_argument("--out", default="results", help="output folder (records in OUT/records/NAME/)")
+    r.add_argument("--out", default="results", help="output folder (records in OUT/runs/NAME/records/)")
     r.add_argument("--jobs", type=_jobs, default=min(2, os.cpu_count() or 1), help="parallel workers")
     r.add_argument("--threads", type=_jobs, help="torch threads per worker (default: cores / jobs)")
     r.add_argument("--backend", choices=("local", "ray"), default="local")
@@ -56,7 +56,7 @@ def register(sub: Any) -> None:
     p = sub.add_parser("report", help="tables, figures and REPORT.md from an experiment's records")
     p.add_argument("experiment", nargs="?", default="paper", help="experiment name (default paper)")
     p.add_argument("--out", default="results", help="folder holding records/ (writes tables/, figures/, REPORT.md)")
-    p.add_argument("--records", help="read records from this folder instead of OUT/records/NAME/")
+    p.add_argument("--records", help="read records from this folder instead of OUT/runs/NAME/records/")
     p.set_defaults(func=cmd_report)
 
     c = sub.add_parser("check", help="run quick.toml and compare with a baseline (non-zero exit on regression)")

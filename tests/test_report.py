@@ -57,7 +57,7 @@ def _record(planner: str, label: str, test_map: str, seed: int, coverage: float,
 
 @pytest.fixture
 def records_dir(tmp_path: Path) -> Path:
-    d = tmp_path / "records" / "paper"
+    d = tmp_path / "runs" / "paper" / "records"
     d.mkdir(parents=True)
     recs = []
     for s in range(5):
@@ -94,10 +94,12 @@ def test_report_writes_every_table_and_figure(records_dir):
     rep = (records_dir / "REPORT.md").read_text()
     assert "tables/table3.csv" in rep and "figures/coverage.png" in rep and "abc1234567" in rep
     assert len(list(csv.reader(io.StringIO((records_dir / "tables" / "planners.csv").read_text())))) == 1 + 9
+    runs = list(csv.DictReader(io.StringIO((records_dir / "tables" / "runs.csv").read_text())))
+    assert len(runs) == 45 and {r["git_commit"] for r in runs} == {"abc1234567"}
 
 
 def test_aggregate_ignores_skipped(records_dir):
-    recs = [json.loads(p.read_text()) for p in (records_dir / "records" / "paper").glob("*.json")]
+    recs = [json.loads(p.read_text()) for p in (records_dir / "runs" / "paper" / "records").glob("*.json")]
     recs.append({**recs[0], "status": "skipped", "reason": "x"})
     rows = aggregate(recs)
     assert len(rows) == 9 and all(r.n == 5 for r in rows)

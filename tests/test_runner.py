@@ -88,7 +88,7 @@ def test_skip_unregistered_warns(tmp_path, capsys):
     exp = load_experiment(write(tmp_path, 'name = "x"\ntest_maps = ["E1"]\nskip_unregistered = true\n'
                                           '[planners.random]\n[planners.not_yet]\n'))
     assert [p.name for p in exp.planners] == ["random"] and exp.skipped == ("not_yet",)
-    assert "skipping planner(s) not registered yet: not_yet" in capsys.readouterr().err
+    assert "skipping planner(s) not available yet: not_yet" in capsys.readouterr().err
 
 
 def test_builtin_experiments_parse():
@@ -114,7 +114,7 @@ def test_records_have_manifest_and_rerun_skips(tmp_path):
     exp = load_experiment(write(tmp_path, SMALL))
     s = run_experiment(exp, out=tmp_path, jobs=1, stream=open(os.devnull, "w"))
     assert s.ok and s.ran == 8
-    recs = load_records(tmp_path / "records" / "small")
+    recs = load_records(tmp_path / "runs" / "small" / "records")
     assert len(recs) == 8 and {r["status"] for r in recs} == {"ok"}
     r = recs[0]
     m = r["manifest"]
@@ -124,10 +124,10 @@ def test_records_have_manifest_and_rerun_skips(tmp_path):
     assert m["machine"]["cpu"] and m["packages"]["numpy"] and "commit" in m["git"]
     assert 0 <= r["metrics"]["coverage"] <= 1 and r["metrics"]["decision_ms"] > 0
     assert len(r["episodes"]) == 1
-    mtimes = {p.name: p.stat().st_mtime_ns for p in (tmp_path / "records" / "small").iterdir()}
+    mtimes = {p.name: p.stat().st_mtime_ns for p in (tmp_path / "runs" / "small" / "records").iterdir()}
     s2 = run_experiment(exp, out=tmp_path, jobs=1, stream=open(os.devnull, "w"))
     assert s2.ran == 0 and s2.skipped_done == 8
-    assert mtimes == {p.name: p.stat().st_mtime_ns for p in (tmp_path / "records" / "small").iterdir()}
+    assert mtimes == {p.name: p.stat().st_mtime_ns for p in (tmp_path / "runs" / "small" / "records").iterdir()}
 
 
 def test_same_seed_same_metrics(tmp_path):
@@ -138,7 +138,7 @@ def test_same_seed_same_metrics(tmp_path):
 
     def metrics(d: Path) -> dict[str, Any]:
         return {r["id"]: {k: v for k, v in r["metrics"].items() if k not in ("decision_ms", "plan_s", "fit_s")}
-                for r in load_records(d / "records" / "small")}
+                for r in load_records(d / "runs" / "small" / "records")}
 
     assert metrics(tmp_path / "a") == metrics(tmp_path / "b")
 
@@ -147,7 +147,7 @@ def test_kill_and_resume_loses_nothing_finished(tmp_path):
     """A real subprocess is killed with SIGKILL mid-run; the rerun skips exactly what was finished."""
     exp_path = write(tmp_path, 'name = "killme"\ntest_maps = ["E1", "E2", "E3"]\nseeds = [0, 1, 2, 3, 4, 5]\n'
                                'episodes = 4\n[planners.greedy]\n')
-    rec_dir = tmp_path / "records" / "killme"
+    rec_dir = tmp_path / "runs" / "killme" / "records"
     env = {**os.environ, "PYTHONUNBUFFERED": "1"}
     proc = subprocess.Popen([sys.executable, "-m", "bench", "run", str(exp_path), "--out", str(tmp_path),
                              "--jobs", "1"], cwd=REPO, env=env, stdout=subprocess.DEVNULL,
@@ -225,16 +225,16 @@ def test_learner_trains_once_per_group_and_transfers(tmp_path, toy_learner):
     s = run_experiment(exp, out=tmp_path, stream=open(os.devnull, "w"))
     assert s.ok and s.ran == 12
     assert FITS == [("E1", 100), ("E1", 100)]  # one training per seed, shared by the three test maps
-    recs = [r for r in load_records(tmp_path / "records" / "learn") if r["cell"]["planner"] == "toy_learner"]
+    recs = [r for r in load_records(tmp_path / "runs" / "learn" / "records") if r["cell"]["planner"] == "toy_learner"]
     assert len(recs) == 6 and {r["cell"]["train_map"] for r in recs} == {"E1"}
     assert {r["cell"]["test_map"] for r in recs} == {"E1", "E2", "E3"}
     assert all(r["info"]["trained_on"] == "E1" and r["cell"]["budget_unit"] == "agent-steps" for r in recs)
     # a lost record of a trained group: the model comes from the cache, no new training
     victim = next(r for r in recs if r["cell"]["test_map"] == "E3" and r["cell"]["seed"] == 0)
-    (tmp_path / "records" / "learn" / f"{victim['id']}.json").unlink()
+    (tmp_path / "runs" / "learn" / "records" / f"{victim['id']}.json").unlink()
     s2 = run_experiment(exp, out=tmp_path, stream=open(os.devnull, "w"))
     assert s2.ran == 1 and FITS == [("E1", 100), ("E1", 100)]
-    again = next(r for r in load_records(tmp_path / "records" / "learn") if r["id"] == victim["id"])
+    again = next(r for r in load_records(tmp_path / "runs" / "learn" / "records") if r["id"] == victim["id"])
     assert again["manifest"]["model"] == "loaded from cache"
     assert again["metrics"]["coverage"] == victim["metrics"]["coverage"]
 
@@ -254,7 +254,7 @@ def test_refused_combination_is_skipped_with_reason(tmp_path, monkeypatch):
     exp = load_experiment(write(tmp_path, 'name = "skip"\ntest_maps = ["E1"]\nactions = [4, 8]\nepisodes = 1\n'
                                           '[planners.four_only]\nbudgets = [1]\n'))
     s = run_experiment(exp, out=tmp_path, stream=open(os.devnull, "w"))
-    recs = {r["cell"]["actions"]: r for r in load_records(tmp_path / "records" / "skip")}
+    recs = {r["cell"]["actions"]: r for r in load_records(tmp_path / "runs" / "skip" / "records")}
     assert s.ok and recs[4]["status"] == "ok"
     assert recs[8]["status"] == "skipped" and recs[8]["reason"] == "only the 4-action set"
 
@@ -268,10 +268,10 @@ def test_pool_backend_matches_inline(tmp_path):
     assert s.ok and s.ran == 8
 
     def cov(d: Path) -> dict[str, float]:
-        return {r["id"]: r["metrics"]["coverage"] for r in load_records(d / "records" / "small")}
+        return {r["id"]: r["metrics"]["coverage"] for r in load_records(d / "runs" / "small" / "records")}
 
     assert cov(tmp_path / "inline") == cov(tmp_path / "pool")
-    recs = load_records(tmp_path / "pool" / "records" / "small")
+    recs = load_records(tmp_path / "pool" / "runs" / "small" / "records")
     assert {r["manifest"]["threads"] for r in recs} == {max(1, (os.cpu_count() or 1) // 2)}
     assert len({r["manifest"]["pid"] for r in recs}) >= 1 and all(r["manifest"]["pid"] != os.getpid() for r in recs)
 
@@ -285,8 +285,8 @@ def test_ray_backend_on_a_local_instance(tmp_path):
                        ray_init={"num_cpus": 2, "object_store_memory": 80 * 1024 * 1024})
     assert s.ok and s.ran == 8
     run_experiment(exp, out=tmp_path / "local", jobs=1, stream=devnull)
-    ray_recs = {r["id"]: r for r in load_records(tmp_path / "ray" / "records" / "ray")}
-    local = {r["id"]: r for r in load_records(tmp_path / "local" / "records" / "ray")}
+    ray_recs = {r["id"]: r for r in load_records(tmp_path / "ray" / "runs" / "ray" / "records")}
+    local = {r["id"]: r for r in load_records(tmp_path / "local" / "runs" / "ray" / "records")}
     assert ray_recs.keys() == local.keys()
     assert all(ray_recs[k]["metrics"]["coverage"] == local[k]["metrics"]["coverage"] for k in local)
     assert {r["manifest"]["backend"] for r in ray_recs.values()} == {"ray"}
