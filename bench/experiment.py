@@ -98,7 +98,7 @@ class Experiment:
     """Planners left out because they are not registered (``skip_unregistered``)."""
 
     def cells(self) -> list[Cell]:
-        """Every run of the experiment, learners first (they take longest), in file order otherwise."""
+        """Every run of the experiment, in the order the runner starts them (see below)."""
         from planners import PLANNERS
 
         out: list[Cell] = []
@@ -115,7 +115,11 @@ class Experiment:
                                         out.append(Cell(spec.name, train, test, u, a, r, s, budget, self.episodes,
                                                         dict(spec.settings), {**self.env, **spec.env},
                                                         spec.budget_unit))
-        return sorted(out, key=lambda c: not PLANNERS[c.planner].learns)
+        # non-learners first (seconds each), then the learners seed by seed: any prefix of a run, e.g.
+        # what finished before a kill, is then a balanced subset (every planner, the first k seeds)
+        seed_rank = {s: i for i, s in enumerate(self.seeds)}
+        return sorted(out, key=lambda c: (PLANNERS[c.planner].learns,
+                                          seed_rank[c.seed] if PLANNERS[c.planner].learns else 0))
 
     def budget_of(self, planner: str) -> tuple[int | None, ...]:
         for spec in self.planners:

@@ -122,7 +122,24 @@ def set_threads(threads: int) -> None:
 
 
 def _worker_init(threads: int) -> None:
+    _die_with_parent()
     set_threads(threads)
+
+
+def _die_with_parent() -> None:
+    """Linux: the kernel kills this worker when the runner dies (even by SIGKILL), so a killed run leaves
+    no orphan training on the cores; elsewhere workers stop when they next read their closed queue."""
+    if not sys.platform.startswith("linux"):
+        return
+    import ctypes
+    import signal
+
+    try:
+        ctypes.CDLL(None, use_errno=True).prctl(1, int(signal.SIGKILL))  # PR_SET_PDEATHSIG
+    except (OSError, AttributeError):
+        pass
+    if os.getppid() == 1:  # the parent died before prctl took effect
+        os._exit(1)
 
 
 def run_group(group: Group, models_dir: str | None = None, threads: int = 1) -> list[dict[str, Any]]:
@@ -350,19 +367,23 @@ class Progress:
         self._cell_s.setdefault(group.head.planner, []).extend([seconds / n] * n)
         self._say(f"done  {group.describe()} in {seconds:.1f}s{note}")
 
-    def time_left(self) -> float | None:
-        if not self._cell_s:
-            return None
-        every = [s for v in self._cell_s.values() for s in v]
-        mean_all = sum(every) / len(every)
-        work = sum(n * (sum(self._cell_s[p]) / len(self._cell_s[p]) if p in self._cell_s else mean_all)
-                   for p, n in self._pending.items())
-        return work / max(1, self.jobs)
+    def time_left(self) -> tuple[float, int]:
+        """Seconds left for the cells of planners already timed (their mean cell time x cells left /
+        workers), and the number of cells left of planners not timed yet (no honest guess for those)."""
+        work, untimed = 0.0, 0
+        for p, n in self._pending.items():
+            if p in self._cell_s:
+                work += n * sum(self._cell_s[p]) / len(self._cell_s[p])
+            else:
+                untimed += n
+        return work / max(1, self.jobs), untimed
 
     def _say(self, msg: str) -> None:
-        left = self.time_left()
-        eta = "?" if left is None else _hms(left)
-        print(f"[{self.done}/{self.total} cells, {_hms(time.perf_counter() - self.t0)} elapsed, ~{eta} left] {msg}",
+        left, untimed = self.time_left()
+        eta = f"~{_hms(left)} left" if self._cell_s else "time left unknown"
+        if untimed and self._cell_s:
+            eta += f" + {untimed} untimed cells"
+        print(f"[{self.done}/{self.total} cells, {_hms(time.perf_counter() - self.t0)} elapsed, {eta}] {msg}",
               file=self.stream, flush=True)
 
 

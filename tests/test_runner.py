@@ -143,25 +143,54 @@ def test_same_seed_same_metrics(tmp_path):
     assert metrics(tmp_path / "a") == metrics(tmp_path / "b")
 
 
-def test_kill_and_resume_loses_nothing_finished(tmp_path):
-    """A real subprocess is killed with SIGKILL mid-run; the rerun skips exactly what was finished."""
+def _children(pid: int) -> list[int]:
+    out = []
+    for stat in Path("/proc").glob("[0-9]*/stat"):
+        try:
+            fields = stat.read_text().rsplit(")", 1)[1].split()
+        except OSError:
+            continue
+        if int(fields[1]) == pid:
+            out.append(int(stat.parent.name))
+    return out
+
+
+def _alive(pid: int) -> bool:
+    try:
+        return Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()[0] != "Z"
+    except OSError:
+        return False
+
+
+@pytest.mark.parametrize("jobs", [1, 2])
+def test_kill_and_resume_loses_nothing_finished(tmp_path, jobs):
+    """A real subprocess is killed with SIGKILL mid-run; the rerun skips exactly what was finished, and
+    (Linux) its worker processes die with it."""
     exp_path = write(tmp_path, 'name = "killme"\ntest_maps = ["E1", "E2", "E3"]\nseeds = [0, 1, 2, 3, 4, 5]\n'
-                               'episodes = 4\n[planners.greedy]\n')
+                               'episodes = 2\n[planners.greedy]\n')
     rec_dir = tmp_path / "runs" / "killme" / "records"
     env = {**os.environ, "PYTHONUNBUFFERED": "1"}
     proc = subprocess.Popen([sys.executable, "-m", "bench", "run", str(exp_path), "--out", str(tmp_path),
-                             "--jobs", "1"], cwd=REPO, env=env, stdout=subprocess.DEVNULL,
+                             "--jobs", str(jobs)], cwd=REPO, env=env, stdout=subprocess.DEVNULL,
                             stderr=subprocess.DEVNULL)
+    workers: list[int] = []
     try:
-        deadline = time.monotonic() + 60
+        deadline = time.monotonic() + 90
         while time.monotonic() < deadline:
             if rec_dir.exists() and len(list(rec_dir.glob("*.json"))) >= 3:
                 break
             time.sleep(0.02)
+        workers = _children(proc.pid) if sys.platform.startswith("linux") else []
         os.kill(proc.pid, signal.SIGKILL)
     finally:
         proc.wait(timeout=30)
     assert proc.returncode == -signal.SIGKILL
+    if jobs > 1 and sys.platform.startswith("linux"):
+        assert workers, "the pool had no worker processes"
+        deadline = time.monotonic() + 10
+        while any(_alive(w) for w in workers) and time.monotonic() < deadline:
+            time.sleep(0.05)
+        assert not any(_alive(w) for w in workers), "workers outlived the killed runner"
     before = {p.name: (p.stat().st_mtime_ns, p.read_text()) for p in rec_dir.glob("*.json")}
     assert 3 <= len(before) < 18, f"kill came too late or too early: {len(before)} of 18 records"
     for text in (t for _, t in before.values()):  # every finished record is complete JSON
