@@ -1,0 +1,267 @@
+"""``python -m bench.planbench``: plan time and plan quality of the offline tour planners.
+
+Two tables, each a product of axes with one record per cell (rendering is a separate step):
+
+1. **main**: planners (``ga``, ``moead``, ``boustrophedon``, and ``greedy`` as the online reference) x
+   maps E1-E3 x seeds, 3 UAVs, 4 actions, the maps' start cells. Per record: plan time (the median of
+   ``--repeats`` fresh planners, each planning once; the plans are identical by seeding), coverage,
+   makespan ratio (full-coverage step / lower bound), UAV and obstacle collisions, energy, fitness
+   evaluations, hypervolume (``moead``). Summaries give the mean and a 95% confidence interval (Student t)
+   over seeds, plan time as the median over seeds.
+2. **scaling**: plan time of each planner on random connected maps of 12x12, 18x18 and 24x24
+   (:func:`envs.maps.random_map`, seeded) with 3, 5 and 8 UAVs, median over seeds.
+
+Every flown plan is executed in the shared simulator by :func:`bench.evaluate.evaluate`, so the metrics are
+the ones every planner gets. The machine (CPU count, load average before and after) is printed with the
+tables because timings on a shared machine are noisy.
+
+    python -m bench.planbench                  # both tables, markdown
+    python -m bench.planbench --json           # one JSON record per line, then the summaries
+    python -m bench.planbench --quick          # 2 seeds, 1 repeat, sizes 12/24, UAVs 3/8
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import os
+import platform
+import statistics
+import sys
+import tempfile
+import time
+from pathlib import Path
+from typing import Any
+
+from bench.evaluate import evaluate
+from envs.config import EnvConfig
+from envs.maps import random_map
+from planners import PLANNERS
+
+MAIN_PLANNERS = ("ga", "moead", "boustrophedon", "greedy")
+SCALING_PLANNERS = ("ga", "moead", "boustrophedon")
+#: the targets of issue 4 (plan time in seconds, makespan ratio)
+TARGETS = {"ga": {"plan_s": 0.5}, "moead": {"plan_s": 5.0}, "makespan_ratio": 1.15}
+
+_T95 = {1: 12.706, 2: 4.303, 3: 3.182, 4: 2.776, 5: 2.571, 6: 2.447, 7: 2.365, 8: 2.306, 9: 2.262}
+
+
+def ci95(values: list[float]) -> tuple[float, float]:
+    """Mean and half width of the 95% confidence interval (Student t) of ``values``."""
+    n = len(values)
+    mean = statistics.fmean(values)
+    if n < 2:
+        return mean, float("nan")
+    t = _T95.get(n - 1, 1.96)
+    return mean, t * statistics.stdev(values) / math.sqrt(n)
+
+
+def machine() -> dict[str, Any]:
+    load = os.getloadavg() if hasattr(os, "getloadavg") else (float("nan"),) * 3
+    return {"python": platform.python_version(), "platform": platform.platform(), "cpus": os.cpu_count(),
+            "load_avg_1_5_15": [round(v, 2) for v in load]}
+
+
+def _timed_plan(planner: Any) -> tuple[float, float]:
+    """Plan from the map's starts on a fresh planner: (wall seconds as the base class times it, CPU s)."""
+    starts = planner.scenario.fixed_starts
+    if starts is None:
+        raise ValueError(f"map {planner.config.map}: the benchmark needs start cells (S) in the map")
+    c0 = time.process_time()
+    planner.plan(starts)
+    return planner.timings.plan_s, time.process_time() - c0
+
+
+def run_one(name: str, cfg: EnvConfig, seed: int, repeats: int) -> dict[str, Any]:
+    """One record: ``repeats`` fresh planners with the same seed each plan once (timed: wall and CPU, the
+    median is kept); the first one's plan is then flown by :func:`evaluate` for the metrics."""
+    cls = PLANNERS[name]
+    planner = cls(cfg, seed=seed).fit()
+    wall, cpu = [], []
+    if cls.offline:
+        for i in range(repeats):
+            w, c = _timed_plan(planner if i == 0 else cls(cfg, seed=seed).fit())
+            wall.append(w)
+            cpu.append(c)
+    res = evaluate(planner, episodes=1, seed=seed)  # flies the plan made above (plans are cached)
+    m = res.episodes[0]
+    rec: dict[str, Any] = {
+        "planner": name, "map": Path(cfg.map).stem, "n_uavs": cfg.n_uavs, "actions": cfg.actions, "seed": seed,
+        "plan_s": statistics.median(wall) if wall else 0.0, "plan_cpu_s": statistics.median(cpu) if cpu else 0.0,
+        "plan_s_all": [round(t, 4) for t in wall],
+        "decision_ms": res.decision_ms, "coverage": m.coverage, "full_coverage": m.full_coverage,
+        "steps": m.steps, "lower_bound": m.lower_bound, "makespan_ratio": m.makespan_ratio,
+        "collisions_uav": m.collisions_uav, "collisions_obstacle": m.collisions_obstacle, "energy": m.energy,
+        "n_evals": res.info.get("n_evals", 0),
+    }
+    for k in ("hypervolume", "front_size", "generations", "population"):
+        if k in res.info:
+            rec[k] = res.info[k]
+    return rec
+
+
+def main_table(seeds: int, repeats: int, planners: tuple[str, ...], emit: Any) -> list[dict[str, Any]]:
+    out = []
+    for name in planners:
+        for map_name in ("E1", "E2", "E3"):
+            for seed in range(seeds):
+                rec = run_one(name, EnvConfig(map=map_name, n_uavs=3, actions=4), seed, repeats)
+                emit({"table": "main", **rec})
+                out.append(rec)
+    return out
+
+
+def scaling_table(seeds: int, sizes: tuple[int, ...], uavs: tuple[int, ...], planners: tuple[str, ...],
+                  emit: Any) -> list[dict[str, Any]]:
+    out = []
+    with tempfile.TemporaryDirectory() as tmp:
+        paths = {}
+        for size in sizes:
+            p = Path(tmp) / f"random{size}x{size}.txt"
+            p.write_text(random_map(size, size, seed=size).text)
+            paths[size] = str(p)
+        for name in planners:
+            for size in sizes:
+                for u in uavs:
+                    for seed in range(seeds):
+                        rec = run_one(name, EnvConfig(map=paths[size], n_uavs=u, actions=4), seed, 1)
+                        rec["size"] = size
+                        emit({"table": "scaling", **rec})
+                        out.append(rec)
+    return out
+
+
+def summarize_main(recs: list[dict[str, Any]]) -> list[dict[str, Any]]:
+    rows = []
+    keys = sorted({(r["planner"], r["map"]) for r in recs}, key=lambda k: (MAIN_PLANNERS.index(k[0])
+                                                                            if k[0] in MAIN_PLANNERS else 99, k[1]))
+    for name, map_name in keys:
+        rs = [r for r in recs if r["planner"] == name and r["map"] == map_name]
+        mr, mr_ci = ci95([r["makespan_ratio"] for r in rs])
+        cov, cov_ci = ci95([r["coverage"] for r in rs])
+        row = {"planner": name, "map": map_name, "seeds": len(rs),
+               "plan_s_median": statistics.median(r["plan_s"] for r in rs),
+               "plan_s_max": max(r["plan_s"] for r in rs),
+               "plan_cpu_s_median": statistics.median(r["plan_cpu_s"] for r in rs),
+               "coverage_mean": cov, "coverage_min": min(r["coverage"] for r in rs),
+               "makespan_ratio_mean": mr, "makespan_ratio_ci95": mr_ci,
+               "makespan_ratio_min": min(r["makespan_ratio"] for r in rs),
+               "makespan_ratio_max": max(r["makespan_ratio"] for r in rs),
+               "steps": [r["steps"] for r in rs], "lower_bound": rs[0]["lower_bound"],
+               "collisions_uav_max": max(r["collisions_uav"] for r in rs),
+               "collisions_obstacle_mean": statistics.fmean(r["collisions_obstacle"] for r in rs),
+               "n_evals_median": statistics.median(r["n_evals"] for r in rs),
+               "decision_ms_median": statistics.median(r["decision_ms"] for r in rs)}
+        if "hypervolume" in rs[0]:
+            row["hypervolume_mean"], row["hypervolume_ci95"] = ci95([r["hypervolume"] for r in rs])
+            row["front_size_median"] = statistics.median(r["front_size"] for r in rs)
+        rows.append(row)
+    return rows
+
+
+def summarize_scaling(recs: list[dict[str, Any]]) -> list[dict[str, Any]]:
+    rows = []
+    for name in dict.fromkeys(r["planner"] for r in recs):
+        for size in sorted({r["size"] for r in recs}):
+            for u in sorted({r["n_uavs"] for r in recs}):
+                rs = [r for r in recs if r["planner"] == name and r["size"] == size and r["n_uavs"] == u]
+                if rs:
+                    rows.append({"planner": name, "size": size, "n_uavs": u, "seeds": len(rs),
+                                 "plan_s_median": statistics.median(r["plan_s"] for r in rs),
+                                 "plan_cpu_s_median": statistics.median(r["plan_cpu_s"] for r in rs),
+                                 "coverage_min": min(r["coverage"] for r in rs),
+                                 "makespan_ratio_mean": statistics.fmean(r["makespan_ratio"] for r in rs),
+                                 "collisions_uav_max": max(r["collisions_uav"] for r in rs),
+                                 "n_evals_median": statistics.median(r["n_evals"] for r in rs)})
+    return rows
+
+
+def render_main(rows: list[dict[str, Any]]) -> str:
+    head = ("| planner | map | plan s, wall (CPU) | coverage (min) | makespan / LB, mean ± 95% CI [min, max] "
+            "| steps (LB) | UAV coll. (max) | obstacle coll. (mean) | fitness evals | hypervolume |")
+    lines = [head, "|" + "---|" * 10]
+    for r in rows:
+        hv = (f"{r['hypervolume_mean']:.3f} ± {r['hypervolume_ci95']:.3f}" if "hypervolume_mean" in r else "-")
+        plan = f"{r['plan_s_median']:.3f} ({r['plan_cpu_s_median']:.3f})" if r["planner"] != "greedy" else f"online, {r['decision_ms_median']:.1f} ms/step"
+        lines.append(f"| {r['planner']} | {r['map']} | {plan} | {r['coverage_min']:.3f} | "
+                     f"{r['makespan_ratio_mean']:.3f} ± {r['makespan_ratio_ci95']:.3f} "
+                     f"[{r['makespan_ratio_min']:.3f}, {r['makespan_ratio_max']:.3f}] | "
+                     f"{','.join(str(s) for s in r['steps'])} ({r['lower_bound']}) | {r['collisions_uav_max']} | "
+                     f"{r['collisions_obstacle_mean']:.1f} | {int(r['n_evals_median'])} | {hv} |")
+    return "\n".join(lines)
+
+
+def render_scaling(rows: list[dict[str, Any]]) -> str:
+    sizes = sorted({r["size"] for r in rows})
+    uavs = sorted({r["n_uavs"] for r in rows})
+    cols = [(s, u) for s in sizes for u in uavs]
+    lines = ["| planner | " + " | ".join(f"{s}x{s}, {u} UAVs" for s, u in cols) + " |",
+             "|" + "---|" * (len(cols) + 1)]
+    for name in dict.fromkeys(r["planner"] for r in rows):
+        cells = []
+        for s, u in cols:
+            r = next((x for x in rows if x["planner"] == name and x["size"] == s and x["n_uavs"] == u), None)
+            cells.append("-" if r is None else f"{r['plan_s_median']:.2f} s ({r['plan_cpu_s_median']:.2f} CPU; "
+                         f"{r['makespan_ratio_mean']:.2f} LB, cov {r['coverage_min']:.2f})")
+        lines.append(f"| {name} | " + " | ".join(cells) + " |")
+    return "\n".join(lines)
+
+
+def main(argv: list[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(prog="python -m bench.planbench", description=__doc__.split("\n")[0])
+    ap.add_argument("--json", action="store_true", help="print one JSON record per line and the summaries")
+    ap.add_argument("--seeds", type=int, default=5, help="seeds per cell of the main table (default 5)")
+    ap.add_argument("--repeats", type=int, default=3, help="timed plans per record, median (default 3)")
+    ap.add_argument("--scaling-seeds", type=int, default=3, help="seeds per cell of the scaling table")
+    ap.add_argument("--planners", default=",".join(MAIN_PLANNERS), help="comma-separated planner names")
+    ap.add_argument("--skip", choices=("main", "scaling"), action="append", default=[], help="skip a table")
+    ap.add_argument("--quick", action="store_true", help="2 seeds, 1 repeat, sizes 12/24 and UAVs 3/8")
+    ap.add_argument("--out", help="also write all records and summaries to this JSON file")
+    a = ap.parse_args(argv)
+    planners = tuple(p for p in a.planners.split(",") if p)
+    for p in planners:
+        if p not in PLANNERS:
+            print(f"planbench: error: unknown planner {p!r} (known: {', '.join(PLANNERS)})", file=sys.stderr)
+            return 2
+    if a.seeds < 1 or a.repeats < 1 or a.scaling_seeds < 1:
+        print("planbench: error: --seeds, --repeats and --scaling-seeds must be >= 1", file=sys.stderr)
+        return 2
+    seeds, repeats, sseeds = (2, 1, 2) if a.quick else (a.seeds, a.repeats, a.scaling_seeds)
+    sizes, uavs = ((12, 24), (3, 8)) if a.quick else ((12, 18, 24), (3, 5, 8))
+
+    def emit(rec: dict[str, Any]) -> None:
+        if a.json:
+            print(json.dumps(rec, sort_keys=True), flush=True)
+
+    before = machine()
+    t0 = time.perf_counter()
+    main_recs = [] if "main" in a.skip else main_table(seeds, repeats, planners, emit)
+    scal_recs = ([] if "scaling" in a.skip else
+                 scaling_table(sseeds, sizes, uavs, tuple(p for p in planners if p in SCALING_PLANNERS), emit))
+    after = machine()
+    summary = {"machine_before": before, "load_avg_after": after["load_avg_1_5_15"],
+               "wall_s": round(time.perf_counter() - t0, 1),
+               "main": summarize_main(main_recs) if main_recs else [],
+               "scaling": summarize_scaling(scal_recs) if scal_recs else []}
+    if a.json:
+        print(json.dumps({"table": "summary", **summary}, sort_keys=True))
+    else:
+        print(f"machine: {before['platform']}, {before['cpus']} CPUs, python {before['python']}; load average "
+              f"(1/5/15 min) before {before['load_avg_1_5_15']}, after {after['load_avg_1_5_15']}; "
+              f"wall {summary['wall_s']} s")
+        if summary["main"]:
+            print(f"\nE1-E3, 3 UAVs, 4 actions, map starts; {seeds} seeds; plan time: median over seeds of the "
+                  f"median of {repeats} plans, wall (process CPU)\n")
+            print(render_main(summary["main"]))
+        if summary["scaling"]:
+            print(f"\nScaling: plan time wall, median over {sseeds} seeds (CPU time; mean makespan/LB; min coverage), random "
+                  "maps (random_map(n, n, seed=n)), 4 actions\n")
+            print(render_scaling(summary["scaling"]))
+    if a.out:
+        Path(a.out).write_text(json.dumps({"records": main_recs + scal_recs, **summary}, indent=1, sort_keys=True))
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
