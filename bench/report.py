@@ -224,7 +224,8 @@ def table3(rows: list[Row], ctx: Context) -> Table:
         cs.append(crow)
     caption = [f"Coverage of the test maps (mean ± 95% CI over seeds; each seed: mean of {ctx.episodes} "
                f"episodes). Learners are trained on {', '.join(train)} and transferred; the others plan or act on "
-               f"each map directly. Paper: Table 3 (A3C, PPO, PG trained on E1).",
+               f"each map directly. Paper: Table 3 (A3C, PPO, PG trained on E1; its A3C figures stand beside our A2C, "
+               "the synchronous form of A3C).",
                ctx.budget_line(), ctx.hardware_line()]
     return Table("table3", "Table 3 — coverage on maps not trained on", caption, header, md, csv_header, cs)
 
@@ -405,7 +406,7 @@ def figures(rows: list[Row], ctx: Context, fig_dir: Path) -> list[Path]:
         return out
 
     # coverage per map, one bar per planner, 95% CI error bars
-    fig, ax = plt.subplots(figsize=(max(6, 1.2 * len(maps) * max(1, len(labels)) / 2), 4))
+    fig, ax = plt.subplots(figsize=(min(12, max(6, 0.5 * len(maps) * max(1, len(labels)))), 5))
     width = 0.8 / max(1, len(labels))
     for i, lab in enumerate(labels):
         xs, ys, es = [], [], []
@@ -425,7 +426,7 @@ def figures(rows: list[Row], ctx: Context, fig_dir: Path) -> list[Path]:
     ax.set_ylabel("coverage % (mean ± 95% CI over seeds)")
     ax.set_ylim(0, 105)
     ax.set_title(f"Coverage per test map ({ctx.experiment}; dotted: paper Table 3 values)")
-    ax.legend(fontsize=7, ncol=2, loc="lower left")
+    ax.legend(fontsize=7, ncol=min(5, len(labels)), loc="upper center", bbox_to_anchor=(0.5, -0.08))
     fig.tight_layout()
     out.append(_save(fig, fig_dir / "coverage.png"))
 
@@ -461,7 +462,7 @@ def figures(rows: list[Row], ctx: Context, fig_dir: Path) -> list[Path]:
     out.append(_save(fig, fig_dir / "time_vs_coverage.png"))
 
     # makespan ratio and energy per map
-    fig, axes = plt.subplots(1, 2, figsize=(11, 4))
+    fig, axes = plt.subplots(1, 2, figsize=(12, 4.8))
     for ax, metric, title in ((axes[0], "makespan_ratio", "makespan ratio (lower is better)"),
                               (axes[1], "energy", "energy per episode (lower is better)")):
         for i, lab in enumerate(labels):
@@ -476,8 +477,8 @@ def figures(rows: list[Row], ctx: Context, fig_dir: Path) -> list[Path]:
             ax.bar(xs, ys, width, yerr=es, capsize=2, label=lab)
         ax.set_xticks(range(len(maps)), maps)
         ax.set_title(title)
-    axes[0].legend(fontsize=7, ncol=2)
-    fig.tight_layout()
+    fig.legend(*axes[0].get_legend_handles_labels(), fontsize=7, ncol=min(5, len(labels)), loc="lower center")
+    fig.tight_layout(rect=(0, 0.12, 1, 1))
     out.append(_save(fig, fig_dir / "makespan_energy.png"))
     return out
 
