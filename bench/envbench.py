@@ -85,8 +85,20 @@ def run_env_bench(copies: tuple[int, ...] = (1, 16, 64, 256), uavs: tuple[int, .
                   seconds: float = 2.0, map_name: str = "E1", reference: Path | None = None,
                   one_core: bool = True) -> dict[str, Any]:
     """Measure every (copies, uavs) cell; returns a JSON-able dict with the machine described."""
-    if one_core and hasattr(os, "sched_setaffinity"):
-        os.sched_setaffinity(0, {min(os.sched_getaffinity(0))})
+    saved = os.sched_getaffinity(0) if hasattr(os, "sched_getaffinity") else None
+    if one_core and saved:
+        os.sched_setaffinity(0, {min(saved)})
+    try:
+        rows = _measure(copies, uavs, seconds, map_name, reference)
+    finally:
+        if one_core and saved:
+            os.sched_setaffinity(0, saved)
+    return {"map": map_name, "seconds_per_cell": seconds, "one_core": one_core,
+            "machine": machine_description(), "rows": rows}
+
+
+def _measure(copies: tuple[int, ...], uavs: tuple[int, ...], seconds: float, map_name: str,
+             reference: Path | None) -> list[dict[str, Any]]:
     rows = []
     for n in copies:
         for u in uavs:
@@ -99,8 +111,7 @@ def run_env_bench(copies: tuple[int, ...] = (1, 16, 64, 256), uavs: tuple[int, .
                 row["ratio_vecenv"] = row["vecenv"] / row["reference"]
             rows.append(row)
             print(_fmt(row), file=sys.stderr, flush=True)
-    return {"map": map_name, "seconds_per_cell": seconds, "one_core": one_core,
-            "machine": machine_description(), "rows": rows}
+    return rows
 
 
 def _fmt(row: dict[str, Any]) -> str:

@@ -110,7 +110,7 @@ def test_full_coverage_terminates_with_r1(backend):
     gm = parse_map("S...\n####\n####\n####\n", "t")
     sim = CoverageSim(Scenario(EnvConfig(n_uavs=1, i_max=10), gm), 1, backend=backend)
     rc = sim.sc.config.reward
-    for k in range(2):
+    for _k in range(2):
         assert not sim.step(np.array([[E]])).done[0]
     res = sim.step(np.array([[E]]))
     assert res.terminated[0] and not res.truncated[0]
