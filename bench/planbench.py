@@ -183,7 +183,8 @@ def render_main(rows: list[dict[str, Any]]) -> str:
     lines = [head, "|" + "---|" * 10]
     for r in rows:
         hv = (f"{r['hypervolume_mean']:.3f} ± {r['hypervolume_ci95']:.3f}" if "hypervolume_mean" in r else "-")
-        plan = f"{r['plan_s_median']:.3f} ({r['plan_cpu_s_median']:.3f})" if r["planner"] != "greedy" else f"online, {r['decision_ms_median']:.1f} ms/step"
+        plan = (f"{r['plan_s_median']:.3f} ({r['plan_cpu_s_median']:.3f})" if r["planner"] != "greedy"
+                else f"online, {r['decision_ms_median']:.1f} ms/step")
         lines.append(f"| {r['planner']} | {r['map']} | {plan} | {r['coverage_min']:.3f} | "
                      f"{r['makespan_ratio_mean']:.3f} ± {r['makespan_ratio_ci95']:.3f} "
                      f"[{r['makespan_ratio_min']:.3f}, {r['makespan_ratio_max']:.3f}] | "
@@ -255,8 +256,8 @@ def main(argv: list[str] | None = None) -> int:
                   f"median of {repeats} plans, wall (process CPU)\n")
             print(render_main(summary["main"]))
         if summary["scaling"]:
-            print(f"\nScaling: plan time wall, median over {sseeds} seeds (CPU time; mean makespan/LB; min coverage), random "
-                  "maps (random_map(n, n, seed=n)), 4 actions\n")
+            print(f"\nScaling: plan time wall, median over {sseeds} seeds (CPU time; mean makespan/LB; "
+                  "min coverage), random maps (random_map(n, n, seed=n)), 4 actions\n")
             print(render_scaling(summary["scaling"]))
     if a.out:
         Path(a.out).write_text(json.dumps({"records": main_recs + scal_recs, **summary}, indent=1, sort_keys=True))

@@ -19,7 +19,7 @@ of colliding, and a UAV whose piece is done lands where it blocks nobody.
 from __future__ import annotations
 
 import heapq
-from typing import Any
+from typing import Any, ClassVar
 
 import numpy as np
 
@@ -165,7 +165,7 @@ class BoustrophedonPlanner(OfflinePlanner):
 
     name = "boustrophedon"
     label = "Boustrophedon split/partition (classical)"
-    defaults: dict[str, Any] = {}  # no settings: a fixed set of constructions, the shortest is flown
+    defaults: ClassVar[dict[str, Any]] = {}  # no settings: a fixed set of constructions, the shortest is flown
 
     def candidates(self, tm: TourModel) -> list[tuple[str, list[list[int]]]]:
         """Every construction tried: (name, per-UAV target orders)."""

@@ -6,23 +6,28 @@ run, leg by leg along shortest paths), so every genome covers the whole map. Fit
     w_coverage * uncovered + w_time * makespan + w_balance * rms_length + w_energy * energy
         + w_collision * conflicts
 
-(``uncovered``: targets reached after ``i_max``; ``makespan``: the longest tour in steps; ``energy``: moves
-and turns of all tours; ``rms_length``: the root-mean-square tour length, which falls whenever a cell moves
-from a long tour to a shorter one, so it guides the search across the plateaus of the makespan; ``conflicts``: UAV-UAV conflicts of the tours flown without waiting.) A whole
-generation is evaluated in one vectorised call.
+``uncovered``: targets reached after ``i_max``; ``makespan``: the longest tour in steps (mission time);
+``rms_length``: the root-mean-square tour length, which falls whenever a cell moves from a long tour to a
+shorter one, so it guides the search across the plateaus of the makespan; ``energy``: moves and turns of
+all tours; ``conflicts``: UAV-UAV conflicts of the tours flown without waiting. A whole generation is
+evaluated in one vectorised call.
 
-Loop: the population starts from earliest-UAV nearest-neighbour tours (jittered) and their mutants;
-each generation draws parents by tournament, makes children by order crossover (probability ``cx_prob``)
-and 1..``mut_moves`` moves of inversion / relocation / swap, and keeps the best ``population`` distinct
-genomes of parents and children ((mu + lambda) survival). Every ``normalise_every`` generations the 4 best genomes are also re-ordered
-as they are flown (:meth:`TourModel.normalise`: targets crossed on the way are taken when crossed), a
-Lamarckian local step that lets the tour length see what the flight skips. The flown plan: the ``final_check`` best
-genomes are timed collision-free by :func:`planners.tours.schedule` and the one that reaches full coverage
-first (then: fewest UAV conflicts, least energy) is flown.
+Loop: the population starts from earliest-UAV nearest-neighbour tours (jittered) and their mutants, each
+re-ordered as flown. Each generation draws parents by tournament, makes ``offspring`` children by order
+crossover (probability ``cx_prob``), a tail exchange between two UAVs' tours (2-opt*, ``tail_prob``) and
+1..``mut_moves`` moves of inversion / relocation / swap, most of them aimed at grid neighbours
+(``guided``), and keeps the best ``population`` distinct genomes of parents and children ((mu + lambda)
+survival). Every ``normalise_every`` generations the 4 best genomes are also re-ordered as they are flown
+(:meth:`TourModel.normalise`: a target crossed on the way is taken when crossed), a Lamarckian step that
+lets the tour length see what the flight skips.
 
-DEAP supplies the toolbox, the fitness class and the logbook. Its own operators (``tools.cxOrdered``,
-``tools.selTournament``, ``algorithms.eaSimple``) draw from the global ``random`` module (DEAP #624), so the
-ones registered here take the planner's seeded ``numpy.random.Generator`` instead: the same seed gives the
+Flown plan: the ``final_check`` best genomes are timed collision-free by :func:`planners.tours.schedule`;
+the one that reaches full coverage first is flown (ties: fewer forced collisions, then less energy).
+
+DEAP supplies the toolbox (the operator registry) and the statistics/logbook (``self.logbook``). Its own
+operators (``tools.cxOrdered``, ``tools.selTournament``, ``algorithms.eaSimple``) draw from the global
+``random`` module (DEAP #624), so the ones registered here take the planner's seeded
+``numpy.random.Generator`` instead (one per plan, from the seed and the starts): the same seed gives the
 same plan, and no global random state is touched. ``fit(budget)`` sets the number of generations.
 """
 
@@ -34,18 +39,15 @@ import numpy as np
 from deap import base, tools
 
 from planners.base import OfflinePlanner
-from planners.tours import TourModel, cx_ordered, mutate_batch, schedule
-
-
-class _Fitness(base.Fitness):
-    weights = (-1.0,)
+from planners.tours import TourModel, cx_ordered, mut_tail_exchange, mutate_batch, schedule
 
 
 def _check_params(name: str, p: dict[str, Any]) -> None:
     def bad(msg: str) -> None:
         raise ValueError(f"planner {name!r}: {msg}")
 
-    for key in ("population", "offspring", "generations", "normalise_every", "mut_moves", "tournament", "final_check", "n_seeds"):
+    for key in ("population", "offspring", "generations", "normalise_every", "n_insertion", "mut_moves",
+                "tournament", "final_check", "n_seeds"):
         if not isinstance(p[key], (int, np.integer)) or isinstance(p[key], bool):
             bad(f"{key} must be an integer, got {p[key]!r}")
     if p["population"] < 4:
@@ -58,6 +60,8 @@ def _check_params(name: str, p: dict[str, Any]) -> None:
         bad(f"generations must be >= 0, got {p['generations']}")
     if not 0.0 <= float(p["cx_prob"]) <= 1.0:
         bad(f"cx_prob must lie in [0, 1], got {p['cx_prob']}")
+    if not 0.0 <= float(p["tail_prob"]) <= 1.0:
+        bad(f"tail_prob must lie in [0, 1], got {p['tail_prob']}")
     if not 0.0 <= float(p["guided"]) <= 1.0:
         bad(f"guided must lie in [0, 1], got {p['guided']}")
     if p["mut_moves"] < 1:
@@ -66,6 +70,8 @@ def _check_params(name: str, p: dict[str, Any]) -> None:
         bad(f"tournament must lie in 1..population, got {p['tournament']}")
     if not 1 <= p["final_check"] <= p["population"]:
         bad(f"final_check must lie in 1..population, got {p['final_check']}")
+    if not 0 <= p["n_insertion"] <= p["population"]:
+        bad(f"n_insertion must lie in 0..population, got {p['n_insertion']}")
     if not 1 <= p["n_seeds"] <= p["population"]:
         bad(f"n_seeds must lie in 1..population, got {p['n_seeds']}")
     for key in ("w_coverage", "w_time", "w_balance", "w_energy", "w_collision"):
@@ -83,11 +89,13 @@ class GAPlanner(OfflinePlanner):
         "generations": 90,  # generations (fit(budget) overrides)
         "offspring": 64,  # children per generation
         "cx_prob": 0.2,  # probability that a child comes from order crossover
+        "tail_prob": 0.1,  # probability of a tail exchange between two UAVs' tours (2-opt*) per child
         "mut_moves": 2,  # at most this many inversion/relocation/swap moves per child
         "guided": 0.8,  # share of mutation moves aimed at grid neighbours (see tours.mutate_batch)
         "tournament": 3,  # tournament size of parent selection
         "n_seeds": 6,  # nearest-neighbour constructions in the first population (the rest: their mutants)
         "normalise_every": 5,  # every so many generations the 4 best genomes are re-ordered as flown
+        "n_insertion": 0,  # farthest-first insertion constructions added to the first population
         "final_check": 8,  # best genomes timed collision-free at the end; the best of them is flown
         "w_coverage": 100.0,  # per target reached after i_max
         "w_time": 1.0,  # per step of makespan
@@ -134,6 +142,7 @@ class GAPlanner(OfflinePlanner):
         tb = base.Toolbox()
         tb.register("evaluate", self.fitness, tm)
         tb.register("mate", cx_ordered, rng=rng)
+        tb.register("exchange", mut_tail_exchange, rng=rng, n_targets=tm.N)
         tb.register("mutate", mutate_batch, rng=rng, n_moves=int(p["mut_moves"]), nbr=tm.nbr,
                     guided=float(p["guided"]))
 
@@ -150,6 +159,8 @@ class GAPlanner(OfflinePlanner):
 
         # ---- initial population: constructions and their mutants ----
         seeds = tm.seed_genomes(rng, min(int(p["n_seeds"]), P))
+        if int(p["n_insertion"]):
+            seeds = np.concatenate([seeds, tm.insertion_genomes(rng, int(p["n_insertion"]), jitter=2.0)])[:P]
         G = np.concatenate([seeds, tb.mutate(seeds[np.arange(P - len(seeds)) % len(seeds)])])
         G = np.stack([tm.normalise(g) for g in G])
         fit, _ = tb.evaluate(G)
@@ -164,6 +175,8 @@ class GAPlanner(OfflinePlanner):
             kids = G[par[:n_off]].copy()
             for i in np.flatnonzero(rng.random(n_off) < float(p["cx_prob"])):
                 kids[i] = tb.mate(kids[i], G[par[n_off + i]])
+            for i in np.flatnonzero(rng.random(n_off) < float(p["tail_prob"])):
+                kids[i] = tb.exchange(kids[i])
             kids = tb.mutate(kids)
             kfit, _ = tb.evaluate(kids)
             n_evals += n_off

@@ -12,9 +12,11 @@ f3     collisions                            UAV-UAV conflicts of the tours flow
 
 Algorithm: ``ParallelMOEAD`` (pymoo 0.6.2) with Das-Dennis reference directions (``n_partitions``),
 Tchebicheff decomposition, neighbourhood mating; operators are the tour operators of :mod:`planners.tours`
-(order crossover, inversion / relocation / swap moves aimed at grid neighbours) wrapped as pymoo
+(order crossover, tail exchange between two tours, inversion / relocation / swap moves aimed at grid
+neighbours) wrapped as pymoo
 operators that draw from pymoo's seeded generator; the first population comes from nearest-neighbour
-tours and their mutants, each re-ordered as flown (:meth:`TourModel.normalise`). **Behaviour change from the classic MOEA/D** (pymoo's ``MOEAD``): instead of
+tours and their mutants, each re-ordered as flown (:meth:`TourModel.normalise`).
+**Behaviour change from the classic MOEA/D** (pymoo's ``MOEAD``): instead of
 breeding and evaluating one offspring at a time and replacing at once, ``ParallelMOEAD`` breeds one
 offspring per subproblem from the population as it is at the start of a generation, evaluates the whole
 batch in one vectorised ``Problem._evaluate`` call, then does the neighbourhood replacements in order; so
@@ -38,7 +40,7 @@ from typing import Any
 import numpy as np
 
 from planners.base import OfflinePlanner
-from planners.tours import TourModel, cx_ordered, mutate_batch, schedule
+from planners.tours import TourModel, cx_ordered, mut_tail_exchange, mutate_batch, schedule
 
 
 def non_dominated(F: np.ndarray) -> np.ndarray:
@@ -60,10 +62,11 @@ class MOEADPlanner(OfflinePlanner):
     label = "MOEA/D (pymoo, tours)"
     defaults = {
         "n_partitions": 8,  # Das-Dennis partitions of the 3 objectives: 45 subproblems (= population)
-        "generations": 120,  # generations (fit(budget) overrides)
+        "generations": 250,  # generations (fit(budget) overrides)
         "n_neighbors": 10,  # neighbourhood size of each subproblem
         "prob_neighbor_mating": 0.9,  # probability to mate inside the neighbourhood
         "cx_prob": 0.2,  # probability of order crossover (else the first parent is mutated alone)
+        "tail_prob": 0.1,  # probability of a tail exchange between two UAVs' tours (2-opt*) per child
         "mut_moves": 2,  # at most this many mutation moves per child
         "guided": 0.8,  # share of mutation moves aimed at grid neighbours
         "n_seeds": 6,  # nearest-neighbour constructions in the first population
@@ -92,7 +95,7 @@ class MOEADPlanner(OfflinePlanner):
             bad(f"generations must be >= 0, got {p['generations']}")
         if not 2 <= p["n_neighbors"] <= n_dirs:
             bad(f"n_neighbors must lie in 2..{n_dirs} (the number of subproblems), got {p['n_neighbors']}")
-        for key in ("prob_neighbor_mating", "cx_prob", "guided"):
+        for key in ("prob_neighbor_mating", "cx_prob", "guided", "tail_prob"):
             if not 0.0 <= float(p[key]) <= 1.0:
                 bad(f"{key} must lie in [0, 1], got {p[key]}")
         if p["mut_moves"] < 1:
@@ -179,8 +182,10 @@ class MOEADPlanner(OfflinePlanner):
 
             def _do(self, problem: Problem, X: np.ndarray, *args: Any, random_state: Any = None,
                     **kwargs: Any) -> np.ndarray:
-                return mutate_batch(X.astype(np.int64), random_state, int(p["mut_moves"]), nbr=tm.nbr,
-                                    guided=float(p["guided"]))
+                X = X.astype(np.int64)
+                for i in np.flatnonzero(random_state.random(len(X)) < float(p["tail_prob"])):
+                    X[i] = mut_tail_exchange(X[i], random_state, tm.N)
+                return mutate_batch(X, random_state, int(p["mut_moves"]), nbr=tm.nbr, guided=float(p["guided"]))
 
         ref_dirs = get_reference_directions("das-dennis", 3, n_partitions=int(p["n_partitions"]))
         algo = ParallelMOEAD(ref_dirs, n_neighbors=int(p["n_neighbors"]), decomposition=Tchebicheff(),

@@ -190,7 +190,7 @@ class TourModel:
         """Objectives of a population ``G`` (P, L) of genomes: ``uncovered``, ``makespan``, ``energy``,
         ``conflicts`` (P,) and ``lengths`` (P, U)."""
         G = np.asarray(G, np.int64)
-        P, U, N = len(G), self.U, self.N
+        P, U = len(G), self.U
         seq, legs, uav, into_start = self._legs(G)
         rows = np.arange(P)[:, None]
         lengths = np.zeros((P, U), np.int64)
@@ -267,11 +267,48 @@ class TourModel:
         takes its nearest unassigned target (distances jittered by up to ``noise`` steps, 0 for the first
         genome, so ties are broken at random and the genomes differ)."""
         out = np.empty((k, self.L), np.int64)
-        N, U = self.N, self.U
         for i in range(k):
             jitter = 0.0 if i == 0 else noise * (1 + i / max(k - 1, 1))
             out[i] = self._nearest_neighbour(rng, jitter)
         return out
+
+    def insertion_genomes(self, rng: np.random.Generator, k: int, jitter: float = 0.0) -> np.ndarray:
+        """``k`` genomes by farthest-first insertion: targets taken farthest from the starts first (the
+        order jittered by up to ``jitter`` steps after the first genome), each inserted where the makespan
+        grows least (ties: the tour length grows least)."""
+        return np.stack([self._insertion(rng, jitter if i else 0.0) for i in range(k)])
+
+    def _insertion(self, rng: np.random.Generator, jitter: float) -> np.ndarray:
+        N, U = self.N, self.U
+        DN = self.DN
+        far = DN[N:, :N].min(0).astype(np.float64)
+        if jitter > 0:
+            far = far + jitter * rng.random(N)
+        tours: list[list[int]] = [[N + u] for u in range(U)]  # node lists, starting at the start node
+        length = np.zeros(U)
+        for x in np.argsort(-far, kind="stable"):
+            best = None
+            span = length.max()
+            for u in range(U):
+                t = np.asarray(tours[u])
+                d_in = DN[t, x]  # from each node to x
+                delta = d_in.astype(np.float64).copy()  # appending after node i (last: just d_in)
+                if len(t) > 1:
+                    delta[:-1] += DN[x, t[1:]] - DN[t[:-1], t[1:]]
+                i = int(np.argmin(delta))
+                key = (max(span, length[u] + delta[i]), delta[i], u)
+                if best is None or key < best[0]:
+                    best = (key, u, i)
+            assert best is not None
+            (_, dl, _), u, i = best
+            tours[u].insert(i + 1, int(x))
+            length[u] += dl
+        g: list[int] = []
+        for u in range(U):
+            if u:
+                g.append(N + u - 1)
+            g += tours[u][1:]
+        return self.normalise(np.asarray(g, np.int64))
 
     def _nearest_neighbour(self, rng: np.random.Generator, jitter: float) -> np.ndarray:
         N, U = self.N, self.U
@@ -372,25 +409,29 @@ def mutate_batch(G: np.ndarray, rng: np.random.Generator, n_moves: int = 3, max_
     max_inv = max(2, min(L, max_inv or max(4, L // 4)))
     K = np.arange(L)[None, :]
     rows = np.arange(P)[:, None]
-    todo = rng.integers(1, n_moves + 1, P)
+    todo = rng.integers(1, n_moves + 1, size=P)
     guide = nbr is not None and guided > 0
+    table: np.ndarray = nbr if nbr is not None else np.full((1, 1), -1, np.int64)
+    g_at = np.zeros(P, np.int64)
+    use = np.zeros(P, bool)
+    q = np.zeros(P, np.int64)
     for m in range(n_moves):
-        act = todo > m
-        kind = rng.random(P)
+        act = np.asarray(todo > m)
+        kind = rng.random(size=P)
         idx = np.broadcast_to(K, (P, L)).copy()
         if guide:  # where each gene sits, and a random grid neighbour's position for a random gene
             where = np.empty_like(G)
             where[rows, G] = K
-            g_at = rng.integers(0, L, P)
+            g_at = np.asarray(rng.integers(0, L, size=P), np.int64)
             gene = G[np.arange(P), g_at]
-            is_t = gene < nbr.shape[0]
-            nb = nbr[np.where(is_t, gene, 0), rng.integers(0, nbr.shape[1], P)]
-            use = is_t & (nb >= 0) & (rng.random(P) < guided)
+            is_t = gene < table.shape[0]
+            nb = table[np.where(is_t, gene, 0), rng.integers(0, table.shape[1], size=P)]
+            use = np.asarray(is_t & (nb >= 0) & (rng.random(size=P) < guided), bool)
             q = where[np.arange(P), np.where(use, nb, 0)]
         # inversion of [i, j); guided: [min+1, max+1) of a gene and its neighbour's positions (2-opt)
         inv = act & (kind < 0.45)
-        ln = rng.integers(2, max_inv + 1, P)
-        i = rng.integers(0, L - 1, P)
+        ln = rng.integers(2, max_inv + 1, size=P)
+        i = rng.integers(0, L - 1, size=P)
         j = np.minimum(L, i + ln)
         if guide:
             gi, gj = np.minimum(g_at, q) + 1, np.maximum(g_at, q) + 1
@@ -399,14 +440,14 @@ def mutate_batch(G: np.ndarray, rng: np.random.Generator, n_moves: int = 3, max_
         idx = np.where(inv[:, None] & inside, (i + j - 1)[:, None] - K, idx)
         # relocation: segment [a, a+k) moved to start at b (in the sequence without it); a rotation
         rel = act & (kind >= 0.45) & (kind < 0.9)
-        k = rng.integers(1, max_seg + 1, P)
+        k = rng.integers(1, max_seg + 1, size=P)
         k = np.minimum(k, L - 1)
-        a = (rng.random(P) * (L - k + 1)).astype(np.int64)
-        b = (rng.random(P) * (L - k + 1)).astype(np.int64)
+        a = (rng.random(size=P) * (L - k + 1)).astype(np.int64)
+        b = (rng.random(size=P) * (L - k + 1)).astype(np.int64)
         if guide:  # move the segment starting at the gene next to its grid neighbour
             a_g = np.minimum(g_at, L - k)
             ok = use & ((q < a_g) | (q >= a_g + k))
-            q2 = np.where(q < a_g, q, q - k) + rng.integers(0, 2, P)  # before or after the neighbour
+            q2 = np.where(q < a_g, q, q - k) + rng.integers(0, 2, size=P)  # before or after the neighbour
             a, b = np.where(ok, a_g, a), np.where(ok, np.clip(q2, 0, L - k), b)
         lo, hi = np.minimum(a, b), np.maximum(a, b) + k  # the rotated range
         shift = np.where(b >= a, k, hi - lo - k)  # rotate left by k (move right) or by the rest (left)
@@ -416,12 +457,33 @@ def mutate_batch(G: np.ndarray, rng: np.random.Generator, n_moves: int = 3, max_
         idx = np.where(rel[:, None] & in_rng, rot, idx)
         # swap of two genes
         sw = act & (kind >= 0.9)
-        x = rng.integers(0, L, P)
-        y = (x + rng.integers(1, L, P)) % L
+        x = np.asarray(rng.integers(0, L, size=P), np.int64)
+        y = np.asarray((x + rng.integers(1, L, size=P)) % L, np.int64)
         idx = np.where(sw[:, None] & (K == x[:, None]), y[:, None], idx)
         idx = np.where(sw[:, None] & (K == y[:, None]), x[:, None], idx)
         G = G[rows, idx]
     return G
+
+
+def mut_tail_exchange(g: np.ndarray, rng: np.random.Generator, n_targets: int) -> np.ndarray:
+    """Exchange the tails of two UAVs' tours at random cut points (the 2-opt* move of vehicle routing):
+    a whole region changes hands in one move, which inversions and relocations cannot do."""
+    sep = np.flatnonzero(g >= n_targets)
+    bounds = np.concatenate([[-1], sep, [len(g)]])  # tour u occupies (bounds[u], bounds[u+1])
+    U = len(bounds) - 1
+    if U < 2:
+        return g.copy()
+    u, v = sorted(int(x) for x in rng.choice(U, 2, replace=False))
+    tours = [g[bounds[k] + 1:bounds[k + 1]] for k in range(U)]
+    a, b = tours[u], tours[v]
+    i, j = int(rng.integers(0, len(a) + 1)), int(rng.integers(0, len(b) + 1))
+    tours[u], tours[v] = np.concatenate([a[:i], b[j:]]), np.concatenate([b[:j], a[i:]])
+    out: list[np.ndarray] = []
+    for k in range(U):
+        if k:
+            out.append(g[sep[k - 1]:sep[k - 1] + 1])
+        out.append(tours[k])
+    return np.concatenate(out).astype(np.int64)
 
 
 def cx_ordered(a: np.ndarray, b: np.ndarray, rng: np.random.Generator) -> np.ndarray:
@@ -456,6 +518,20 @@ class Schedule:
     @property
     def makespan(self) -> float:
         return float(self.full_step) if self.full_step is not None else float("inf")
+
+
+def _safe(u: int, n: int, pos: list[int], nxt: list[int], undecided: list[int]) -> bool:
+    """May UAV ``u`` step into cell ``n``? Not into a cell a committed UAV will occupy, not as a swap with a
+    committed UAV, not onto an undecided UAV (it might stay)."""
+    for v in range(len(pos)):
+        if v == u:
+            continue
+        if nxt[v] >= 0:
+            if nxt[v] == n or (nxt[v] == pos[u] and pos[v] == n):
+                return False
+        elif v in undecided and pos[v] == n:
+            return False
+    return True
 
 
 def schedule(model: TourModel, orders: list[list[int]]) -> Schedule:
@@ -618,24 +694,13 @@ def schedule(model: TourModel, orders: list[list[int]]) -> Schedule:
             if parked[u]:
                 nxt[u] = pos[u]
 
-        def safe(u: int, n: int, undecided: list[int]) -> bool:
-            for v in range(U):
-                if v == u:
-                    continue
-                if nxt[v] >= 0:
-                    if nxt[v] == n or (nxt[v] == pos[u] and pos[v] == n):
-                        return False
-                elif v in undecided and pos[v] == n:
-                    return False
-            return True
-
         while undecided:
             progress = True
             while progress:  # first choices that are safe now
                 progress = False
                 for u in list(undecided):
                     for a, n in prefs[u]:
-                        if safe(u, n, undecided):
+                        if _safe(u, n, pos, nxt, undecided):
                             choice[u], nxt[u] = a, n
                             undecided.remove(u)
                             progress = True
@@ -652,7 +717,7 @@ def schedule(model: TourModel, orders: list[list[int]]) -> Schedule:
             options = side + back + stay if pushed else (stay[:len(hover)] + side + stay + back)
             undecided.remove(u)
             for a, n in options:
-                if n == p or safe(u, n, undecided):
+                if n == p or _safe(u, n, pos, nxt, undecided):
                     choice[u], nxt[u] = a, n
                     break
             else:  # boxed in: push against a UAV that stays (the simulator counts a UAV collision)

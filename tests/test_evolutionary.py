@@ -75,10 +75,10 @@ def test_no_global_random_state_used():
 
     cfg = EnvConfig(map="E1", n_uavs=3)
     random.seed(1)
-    np.random.seed(1)
+    np.random.seed(1)  # noqa: NPY002 - the legacy global state must not matter
     a = plan_of(tiny("ga", cfg, seed=2))
     random.seed(99)
-    np.random.seed(99)
+    np.random.seed(99)  # noqa: NPY002
     b = plan_of(tiny("ga", cfg, seed=2))
     assert np.array_equal(a, b)
 
@@ -172,7 +172,7 @@ def test_batched_objectives_match_a_slow_reference(model):
         lengths = []
         for u, order in enumerate(orders):
             cells = [int(model.starts[u])] + order
-            lengths.append(sum(int(model.D[a, b]) for a, b in zip(cells[:-1], cells[1:])))
+            lengths.append(sum(int(model.D[a, b]) for a, b in zip(cells[:-1], cells[1:], strict=True)))
         assert list(ev["lengths"][i]) == lengths and ev["makespan"][i] == max(lengths)
         assert ev["conflicts"][i] == _slow_conflicts(model, g)
 
