@@ -160,6 +160,10 @@ def cmd_bench(args: argparse.Namespace) -> int:
                             reference=ref)
         if args.json:
             print(json.dumps(res, indent=1))
+        if args.markdown:
+            from bench.envbench import to_markdown
+
+            print(to_markdown(res))
         return 0
     raise UsageError(f"unknown benchmark {args.what!r}")
 
@@ -191,7 +195,8 @@ def build_parser() -> argparse.ArgumentParser:
 
     b = sub.add_parser("bench", help="speed benchmarks")
     b.add_argument("what", choices=("env",))
-    b.add_argument("--json", action="store_true")
+    b.add_argument("--json", action="store_true", help="print the result as JSON")
+    b.add_argument("--markdown", action="store_true", help="print the result as a markdown table")
     b.add_argument("--seconds", type=float, default=2.0, help="seconds per measured cell")
     b.add_argument("--copies", type=int, nargs="+", default=[1, 16, 64, 256])
     b.add_argument("--uavs", type=int, nargs="+", default=[3, 8])

@@ -29,6 +29,8 @@ DEFAULT_REFERENCE = Path(__file__).resolve().parents[1].parent / "shared" / "ref
 
 
 def _rate(step: Any, n_agents: int, seconds: float) -> float:
+    for _ in range(10):  # warm up: numba's cache load, allocator, branch predictors
+        step()
     steps, t0 = 0, time.perf_counter()
     while True:
         step()
@@ -134,3 +136,19 @@ def machine_description() -> dict[str, Any]:
         pass
     return {"cpu": cpu, "cores": os.cpu_count(), "python": platform.python_version(), "numpy": np.__version__,
             "platform": platform.platform()}
+
+
+def to_markdown(res: dict[str, Any]) -> str:
+    """The result as a markdown table (what the README shows)."""
+    lines = ["| copies | UAVs | simulator | VecEnv bridge | reference sketch | simulator / sketch | VecEnv / sketch |",
+             "| ---: | ---: | ---: | ---: | ---: | ---: | ---: |"]
+    for r in res["rows"]:
+        ref = f"{r['reference']:,.0f}" if "reference" in r else "-"
+        rs = f"{r['ratio_sim']:.2f}x" if "reference" in r else "-"
+        rv = f"{r['ratio_vecenv']:.2f}x" if "reference" in r else "-"
+        lines.append(f"| {r['copies']} | {r['uavs']} | {r['sim']:,.0f} | {r['vecenv']:,.0f} | {ref} | {rs} | {rv} |")
+    m = res["machine"]
+    lines.append("")
+    lines.append(f"agent-steps/s, {res['seconds_per_cell']:g} s per cell, one core pinned; {m['cpu']}, "
+                 f"{m['cores']} cores, Python {m['python']}, numpy {m['numpy']}.")
+    return "\n".join(lines)
