@@ -74,7 +74,8 @@ def draw(sim: CoverageSim, tr: Trace, k: int, cell: int = 32) -> Image.Image:
 
     for u in range(sc.U):
         colour = UAV_COLOURS[u % len(UAV_COLOURS)]
-        pts = [centre(p[u]) for p in tr.positions[: k + 1]]
+        off = (u - (sc.U - 1) / 2) * max(1.0, cell / (3 * sc.U))  # side by side where paths overlap
+        pts = [(x + off, y + off) for x, y in (centre(p[u]) for p in tr.positions[: k + 1])]
         if len(pts) > 1:
             d.line(pts, fill=colour, width=max(2, cell // 10))
     for u in range(sc.U):

@@ -46,10 +46,10 @@ def test_vecenv_bridge_autoreset_and_infos():
     assert isinstance(env, VecEnv) and env.num_envs == 6
     obs = env.reset()
     assert obs.shape == (6, 4, 12, 12) and obs.dtype == np.uint8
-    for t in range(4):
+    for _t in range(4):
         obs, rew, dones, infos = env.step(np.full(6, 2))  # south
     assert dones.all() and rew.shape == (6,)
-    for i, info in enumerate(infos):
+    for _i, info in enumerate(infos):
         assert info["TimeLimit.truncated"] is True
         assert info["terminal_observation"].shape == (4, 12, 12)
         assert info["metrics"]["steps"] == 4 and "l" in info["episode"]

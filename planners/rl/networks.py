@@ -4,7 +4,10 @@
 36x36 inputs (8x8 stride-4 kernels); this one is three 3x3 convolutions, the last two with stride 2, then
 one linear layer::
 
-    (4, h, w) -> conv3x3 16 -> conv3x3/2 32 -> conv3x3/2 32 -> flatten -> linear features_dim
+    (4, h, w) -> conv3x3/s1 16 -> conv3x3/s2 32 -> conv3x3/s3 32 -> flatten -> linear features_dim
+
+(strides ``s1, s2, s3`` are settings: ``(1, 2, 2)`` for the 12x12 full view, ``(2, 2, 1)`` for the 23x23
+ego window, where a stride-2 first layer is 2.2x cheaper to train and still sees every cell).
 
 Channel 0 of the observation holds 0/1/2 (free/no-fly/obstacle) and is fed as is (no /255 scaling).
 
@@ -36,18 +39,18 @@ class CoverageCNN(BaseFeaturesExtractor):
     :param observation_space: the image space
     :param features_dim: size of the output feature vector
     :param channels: output channels of the three convolutions
+    :param strides: their strides (``(2, 2, 1)`` for the 23x23 ego window: 23 -> 12 -> 6 -> 6)
     """
 
     def __init__(self, observation_space: gymnasium.spaces.Box, features_dim: int = 128,
-                 channels: tuple[int, int, int] = (16, 32, 32)):
+                 channels: tuple[int, int, int] = (16, 32, 32), strides: tuple[int, int, int] = (1, 2, 2)):
         super().__init__(observation_space, features_dim)
         c_in = observation_space.shape[0]
-        c1, c2, c3 = channels
-        self.conv = nn.Sequential(
-            nn.Conv2d(c_in, c1, 3, padding=1), nn.ReLU(),
-            nn.Conv2d(c1, c2, 3, stride=2, padding=1), nn.ReLU(),
-            nn.Conv2d(c2, c3, 3, stride=2, padding=1), nn.ReLU(),
-            nn.Flatten())
+        layers: list[nn.Module] = []
+        for c_out, s in zip(channels, strides, strict=True):
+            layers += [nn.Conv2d(c_in, c_out, 3, stride=s, padding=1), nn.ReLU()]
+            c_in = c_out
+        self.conv = nn.Sequential(*layers, nn.Flatten())
         with torch.no_grad():
             n = self.conv(torch.zeros(1, *observation_space.shape)).shape[1]
         self.head = nn.Sequential(nn.Linear(n, features_dim), nn.ReLU())

@@ -13,7 +13,8 @@ Settings common to all (``--set key=value`` on the CLI):
                   or ``full`` (the paper's H x W image; runs only on maps of the trained size)
 ``ego_radius``    half side of the ego window (11: a 12x12 map is fully visible from every cell)
 ``train_starts``  start rule while training: ``random`` (augmentation) or ``map``
-``train_maps``    extra training maps (names/paths) mixed with the task map, one per group of copies
+``train_maps``    extra training maps mixed with the task map, one per group of copies: names, paths or
+                  ``random:H:W:SEED`` (:func:`envs.maps.random_map`); augmentation, off by default
 ``n_copies``      simulator copies while training (sub-envs = copies x UAVs)
 ``threads``       torch threads (set explicitly; results depend on it)
 ``deterministic`` act by argmax (True) or by sampling from the planner's own generator (False)
@@ -103,9 +104,23 @@ def _seed_states(seed: int) -> tuple[torch.Tensor, Any, Any]:
     return g.get_state(), rs.get_state(), r.getstate()
 
 
+def task_for_map(cfg: EnvConfig, ref: str) -> Scenario | EnvConfig:
+    """``cfg`` on another map: a name or path, or ``random:H:W:SEED`` (:func:`envs.maps.random_map`)."""
+    if ref.startswith("random:"):
+        from envs.maps import random_map
+
+        try:
+            h, w, s = (int(v) for v in ref.split(":")[1:])
+        except ValueError:
+            raise ValueError(f"train map {ref!r}: expected random:H:W:SEED") from None
+        return Scenario(cfg, grid=random_map(h, w, s, n_starts=max(8, cfg.n_uavs)))
+    return cfg.replace(map=ref)
+
+
 COMMON: dict[str, Any] = {
     "mode": "centralized", "view": "ego", "ego_radius": 11, "train_starts": "random", "train_maps": [],
     "n_copies": 32, "threads": 2, "deterministic": False, "features_dim": 128, "channels": [16, 32, 32],
+    "strides": None,
     "net_arch": [64], "learning_rate": 5e-4, "gamma": 0.99, "ent_coef": 0.01, "vf_coef": 0.5,
     "max_grad_norm": 0.5,
 }
@@ -146,11 +161,17 @@ class SB3Planner(Planner):
         p = self.params
         kw: dict[str, Any] = {"features_extractor_class": CoverageCNN, "normalize_images": False,
                               "features_extractor_kwargs": {"features_dim": int(p["features_dim"]),
-                                                            "channels": tuple(p["channels"])},
+                                                            "channels": tuple(p["channels"]),
+                                                            "strides": self.strides()},
                               "net_arch": dict(pi=list(p["net_arch"]), vf=list(p["net_arch"]))}
         if self.decentralized:
             kw["n_agents"] = self.config.n_uavs
         return kw
+
+    def strides(self) -> tuple[int, int, int]:
+        if self.params["strides"]:
+            return tuple(int(s) for s in self.params["strides"])  # type: ignore[return-value]
+        return (2, 2, 1) if self.params["view"] == "ego" else (1, 2, 2)
 
     def policy_class(self) -> Any:
         from stable_baselines3.common.policies import ActorCriticPolicy
@@ -174,7 +195,7 @@ class SB3Planner(Planner):
         maps = list(self.params["train_maps"])
         if not maps:
             return CoverageVecEnv(cfg, int(self.params["n_copies"]), seed=seed, **kw)
-        return MultiMapVecEnv([cfg.replace(map=m) for m in [cfg.map, *maps]], int(self.params["n_copies"]),
+        return MultiMapVecEnv([cfg] + [task_for_map(cfg, m) for m in maps], int(self.params["n_copies"]),
                               seed=seed, **kw)
 
     def build(self, env: Any = None, tensorboard_log: str | None = None) -> Any:
@@ -201,7 +222,23 @@ class SB3Planner(Planner):
                              reset_num_timesteps=False, tb_log_name=tb_log_name or self.name)
 
     def _fit(self, budget: int | None) -> None:
-        self.learn(budget if budget is not None else 100_000)
+        budget = budget if budget is not None else 100_000
+        if self.model is None:
+            self._shrink_for_budget(budget)
+        self.learn(budget)
+
+    def _shrink_for_budget(self, budget: int) -> None:
+        """A budget smaller than one rollout (``n_copies x UAVs x n_steps``) would still train a whole
+        rollout: shrink the rollout to the budget instead (smoke tests, tiny fits); noted in ``info``."""
+        p, U = self.params, self.config.n_uavs
+        if budget >= int(p["n_copies"]) * U * int(p["n_steps"]):
+            return
+        copies = max(1, min(int(p["n_copies"]), budget // (U * 8)))
+        steps = max(8, -(-budget // (copies * U)))
+        p.update(n_copies=copies, n_steps=steps)
+        if "batch_size" in p:
+            p["batch_size"] = min(int(p["batch_size"]), copies * U * steps)
+        self.info["shrunk_rollout"] = {"n_copies": copies, "n_steps": steps}
 
     @property
     def num_timesteps(self) -> int:
