@@ -1,0 +1,161 @@
+"""RL planners: tiny-budget runs through the registry, both training modes, save/load, transfer, the
+determinism contract, REINFORCE's Monte-Carlo returns, the decentralized routing, and the model check."""
+
+import numpy as np
+import pytest
+import torch
+
+from bench.evaluate import evaluate
+from envs import EnvConfig
+from planners import PLANNERS, make_planner
+
+RL = [n for n in PLANNERS if PLANNERS[n].learns]
+TINY = {"n_copies": 2, "n_steps": 16, "threads": 1}
+BUDGET = 96
+
+
+def tiny(name, cfg=None, seed=0, **kw):
+    params = {**TINY, **kw}
+    if "batch_size" in PLANNERS[name].defaults:
+        params.setdefault("batch_size", 48)
+    return make_planner(name, cfg or EnvConfig(map="E1"), seed=seed, **params).fit(BUDGET)
+
+
+def test_the_four_rl_planners_are_registered():
+    assert {"ppo", "a2c", "recurrent_ppo", "pg"} <= set(RL)
+    assert PLANNERS["a2c"].label == "A2C (sync. A3C)"
+    assert PLANNERS["recurrent_ppo"].recurrent and not PLANNERS["ppo"].recurrent
+
+
+@pytest.mark.parametrize("mode", ["centralized", "decentralized"])
+@pytest.mark.parametrize("name", RL)
+def test_tiny_fit_evaluate_save_load(name, mode, tmp_path):
+    if mode == "decentralized" and PLANNERS[name].recurrent:
+        with pytest.raises(ValueError, match="decentralized"):
+            make_planner(name, EnvConfig(), mode=mode)
+        return
+    p = tiny(name, mode=mode)
+    assert p.num_timesteps >= BUDGET
+    res = evaluate(p, episodes=1, seed=0)
+    assert 0 < res.episodes[0].coverage <= 1 and res.decision_ms > 0
+    path = p.save(tmp_path / "m.zip")
+    q = make_planner(name, EnvConfig(map="E1"), seed=0).load(path)
+    assert q.params["mode"] == mode and q.num_timesteps == p.num_timesteps
+    for a, b in zip(p.model.policy.state_dict().values(), q.model.policy.state_dict().values(), strict=True):
+        assert torch.equal(a, b)
+    p.params["deterministic"] = q.params["deterministic"] = True  # p's sampling generator has moved on
+    ra, rb = evaluate(p, episodes=1, seed=5).summary(), evaluate(q, episodes=1, seed=5).summary()
+    assert ra["coverage"] == rb["coverage"] and ra["episode_return"] == rb["episode_return"]
+
+
+@pytest.mark.parametrize("actions", [5, 8])
+@pytest.mark.parametrize("reward", ["T1", "T2", "T3"])
+def test_action_sets_and_rewards_are_options(actions, reward):
+    cfg = EnvConfig(map="E1", actions=actions).replace(reward=reward)
+    p = tiny("ppo", cfg)
+    assert p.model.action_space.n == actions
+    assert p.model.env.scenario.config.reward.kind == reward
+    assert evaluate(p, episodes=1).episodes[0].steps > 0
+
+
+@pytest.mark.parametrize("name", ["ppo", "pg", "recurrent_ppo"])
+def test_same_seed_identical_parameters_and_metrics(name):
+    before = torch.get_rng_state().clone(), np.random.get_state()[1].copy()  # noqa: NPY002
+    cfg = EnvConfig(map="E2", starts="random")
+    a, b = tiny(name, cfg, seed=7), tiny(name, cfg, seed=7)
+    for x, y in zip(a.model.policy.state_dict().values(), b.model.policy.state_dict().values(), strict=True):
+        assert torch.equal(x, y)
+    ra, rb = evaluate(a, episodes=2, seed=3).summary(), evaluate(b, episodes=2, seed=3).summary()
+    for k in ("coverage", "steps", "episode_return", "collisions_obstacle", "energy"):
+        assert ra[k] == rb[k], k
+    c = tiny(name, cfg, seed=8)
+    assert any(not torch.equal(x, y) for x, y in zip(a.model.policy.state_dict().values(),
+                                                      c.model.policy.state_dict().values(), strict=True))
+    # the process' global generators are left as they were
+    assert torch.equal(torch.get_rng_state(), before[0])
+    assert np.array_equal(np.random.get_state()[1], before[1])  # noqa: NPY002
+
+
+def test_transfer_ego_policy_to_other_maps_and_uav_counts():
+    from envs.maps import random_map
+    from planners.rl.sb3_planners import task_for_map
+
+    p = tiny("ppo")
+    for cfg in (EnvConfig(map="E3", n_uavs=6), EnvConfig(map="E2", n_uavs=8)):
+        q = p.transfer(cfg)
+        assert q.model is p.model and q.config.n_uavs == cfg.n_uavs
+        assert evaluate(q, episodes=1).episodes[0].coverage > 0
+    sc = task_for_map(EnvConfig(n_uavs=4, view="ego", ego_radius=11), "random:20:20:3")
+    assert sc.H == 20 and random_map(20, 20, 3).shape == (20, 20)
+
+
+def test_transfer_refuses_what_the_architecture_cannot_run():
+    full = tiny("ppo", view="full")
+    assert full.transfer(EnvConfig(map="E2")).model is full.model  # same 12x12 size: fine
+    from envs.maps import random_map
+
+    path = "/tmp/_uavbench_test_16.txt"
+    with open(path, "w") as fh:
+        fh.write(random_map(16, 16, 1).to_text())
+    with pytest.raises(ValueError, match="full-map view of a 12x12 map"):
+        full.transfer(EnvConfig(map=path))
+    dec = tiny("a2c", mode="decentralized")
+    with pytest.raises(ValueError, match="one network per UAV"):
+        dec.transfer(EnvConfig(map="E1", n_uavs=4))
+
+
+def test_reinforce_monte_carlo_returns():
+    alg = make_planner("pg", EnvConfig(map="E1"), **{**TINY, "n_steps": 40}).fit(240).model
+    buf = alg.rollout_buffer
+    n, e = buf.rewards.shape
+    buf.rewards[:] = 1.0
+    buf.episode_starts[:] = 0.0
+    buf.episode_starts[10] = 1.0  # an episode ends at step 9, the next one at step 29
+    buf.episode_starts[30] = 1.0
+    alg._last_episode_starts = np.zeros(e, bool)
+    g, valid = alg.mc_returns()
+    gamma = alg.gamma
+    assert g[9, 0] == pytest.approx(1.0) and g[0, 0] == pytest.approx((1 - gamma**10) / (1 - gamma))
+    assert g[29, 0] == pytest.approx(1.0) and g[10, 0] == pytest.approx((1 - gamma**20) / (1 - gamma))
+    assert valid[:30].all() and not valid[30:].any()  # the unfinished episode waits for its end
+
+
+def test_decentralized_networks_learn_only_from_their_own_uav():
+    from planners.rl.networks import split_agent_tag
+
+    p = tiny("ppo", mode="decentralized")
+    pol = p.model.policy
+    obs = torch.as_tensor(p.model.env.reset(), dtype=torch.float32)
+    ids, clean = split_agent_tag(obs)
+    assert ids.tolist() == [i % 3 for i in range(obs.shape[0])] and clean[:, 1].max() == 1
+    pol.zero_grad()
+    mine = obs[ids == 1]
+    _, logp, _ = pol.evaluate_actions(mine, torch.zeros(len(mine), dtype=torch.long))
+    logp.sum().backward()
+    grads = [[q.grad is not None and q.grad.abs().sum() > 0 for q in a.parameters()] for a in pol.agents]
+    assert any(grads[1]) and not any(grads[0]) and not any(grads[2])
+
+
+def test_evaluate_cli_refuses_a_mismatching_model(tmp_path, capsys):
+    from bench.cli import main
+
+    path = tiny("ppo").save(tmp_path / "m.zip")
+    assert main(["evaluate", "--planner", "ppo", "--map", "E2", "--model", str(path), "--episodes", "1",
+                 "--json"]) == 0
+    capsys.readouterr()
+    assert main(["evaluate", "--planner", "ppo", "--map", "E2", "--actions", "8", "--model", str(path)]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "trained with 4 actions" in err[0]
+    assert main(["evaluate", "--planner", "a2c", "--model", str(path)]) == 2
+    assert "trained by planner 'ppo'" in capsys.readouterr().err
+
+
+def test_model_records_its_config(tmp_path):
+    from planners.rl.sb3_planners import read_meta
+
+    meta = read_meta(tiny("pg", seed=4).save(tmp_path / "m"))
+    assert meta["planner"] == "pg" and meta["seed"] == 4 and meta["num_timesteps"] >= BUDGET
+    cfg = meta["config"]
+    assert (cfg["map"], cfg["n_uavs"], cfg["actions"], cfg["reward"]["kind"], cfg["view"]) == ("E1", 3, 4, "shaped",
+                                                                                                 "ego")
+    assert {"torch", "stable_baselines3", "sb3_contrib", "numpy"} <= set(meta["versions"])
