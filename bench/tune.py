@@ -1,0 +1,177 @@
+"""``uavbench tune``: hyper-parameter search with Optuna, resumable from its storage.
+
+Each trial builds the planner with sampled settings, trains it for ``--timesteps`` on ``--map`` and scores
+it by the mean coverage of a few evaluation episodes (on ``--eval-maps``, default the training map).
+The study lives in ``--storage``: a journal file (``*.log``/``*.jsonl``, default) or SQLite (``*.db``).
+A killed study resumes where it stopped: trials still marked running from the killed process are marked
+failed, and only the missing number of trials is run. ``--write-defaults FILE`` writes the best trial's
+settings as a JSON object that ``--set``-style overrides (and experiment files) can use, e.g.
+``results/tuned/ppo.json``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import sys
+import tempfile
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from envs.config import EnvConfig
+
+#: search spaces per planner: name -> (kind, low, high[, log]) or ("cat", choices)
+SPACES: dict[str, dict[str, tuple[Any, ...]]] = {
+    "ppo": {
+        "learning_rate": ("float", 1e-4, 3e-3, True),
+        "ent_coef": ("float", 1e-4, 5e-2, True),
+        "clip_range": ("float", 0.1, 0.4),
+        "gamma": ("float", 0.9, 0.999),
+        "n_steps": ("cat", [32, 64, 128]),
+        "batch_size": ("cat", [256, 512, 1024, 2048]),
+        "n_epochs": ("int", 1, 6),
+    },
+}
+SPACES["a2c"] = {k: SPACES["ppo"][k] for k in ("learning_rate", "ent_coef", "gamma")} | {
+    "n_steps": ("cat", [8, 16, 32])}
+
+
+def sample(trial: Any, space: dict[str, tuple[Any, ...]]) -> dict[str, Any]:
+    out: dict[str, Any] = {}
+    for name, spec in space.items():
+        kind = spec[0]
+        if kind == "float":
+            out[name] = trial.suggest_float(name, spec[1], spec[2], log=len(spec) > 3 and spec[3])
+        elif kind == "int":
+            out[name] = trial.suggest_int(name, spec[1], spec[2])
+        else:
+            out[name] = trial.suggest_categorical(name, spec[1])
+    return out
+
+
+def open_storage(path: str | Path) -> Any:
+    import optuna
+
+    p = Path(path)
+    p.parent.mkdir(parents=True, exist_ok=True)
+    if p.suffix in (".db", ".sqlite", ".sqlite3"):
+        return optuna.storages.RDBStorage(f"sqlite:///{p.resolve()}")
+    from optuna.storages import JournalStorage
+    from optuna.storages.journal import JournalFileBackend
+
+    return JournalStorage(JournalFileBackend(str(p)))
+
+
+def objective_factory(planner: str, config: EnvConfig, timesteps: int, eval_maps: list[str], episodes: int,
+                      seed: int, fixed: dict[str, Any]) -> Any:
+    from bench.evaluate import evaluate
+    from planners import PLANNERS
+
+    cls = PLANNERS[planner]
+    space = SPACES[planner]
+
+    def objective(trial: Any) -> float:
+        params = {**fixed, **sample(trial, space)}
+        p = cls(config, seed=seed, **params).fit(timesteps)
+        scores = []
+        for m in eval_maps:
+            q = p if m == config.map else p.transfer(config.replace(map=m))
+            scores.append(np.mean([e.coverage for e in evaluate(q, episodes=episodes, seed=seed).episodes]))
+        trial.set_user_attr("fit_s", p.timings.fit_s)
+        return float(np.mean(scores))
+
+    return objective
+
+
+def run_tune(planner: str, trials: int, storage: str | Path, study_name: str | None = None,
+             map_name: str = "E1", uavs: int = 3, timesteps: int = 50_000, eval_maps: list[str] | None = None,
+             episodes: int = 3, seed: int = 0, fixed: dict[str, Any] | None = None) -> Any:
+    """Run (or resume) the study until it has ``trials`` finished trials; returns the study."""
+    import optuna
+    from optuna.trial import TrialState
+
+    from planners import PLANNERS
+
+    if planner not in PLANNERS:
+        raise ValueError(f"unknown planner {planner!r} (known: {', '.join(PLANNERS)})")
+    if planner not in SPACES:
+        raise ValueError(f"no search space for planner {planner!r} (tunable: {', '.join(SPACES)})")
+    if trials < 1 or timesteps < 1 or episodes < 1:
+        raise ValueError("--trials, --timesteps and --episodes must be >= 1")
+    optuna.logging.set_verbosity(optuna.logging.WARNING)
+    name = study_name or f"{planner}_{map_name}_{uavs}uav"
+    st = open_storage(storage)
+    study = optuna.create_study(study_name=name, storage=st, direction="maximize", load_if_exists=True,
+                                sampler=optuna.samplers.TPESampler(seed=seed))
+    for t in study.get_trials(deepcopy=False, states=(TrialState.RUNNING,)):
+        st.set_trial_state_values(t._trial_id, TrialState.FAIL)  # left running by a killed process
+    done = len(study.get_trials(deepcopy=False, states=(TrialState.COMPLETE,)))
+    todo = max(0, trials - done)
+    print(f"study {name}: {done} trials finished, running {todo} more", file=sys.stderr, flush=True)
+    if todo:
+        obj = objective_factory(planner, EnvConfig(map=map_name, n_uavs=uavs), timesteps,
+                                eval_maps or [map_name], episodes, seed, fixed or {})
+
+        def report(study: Any, trial: Any) -> None:
+            n = len(study.get_trials(deepcopy=False, states=(TrialState.COMPLETE,)))
+            print(f"trial {trial.number}: {trial.value} ({n}/{trials}) {trial.params}", file=sys.stderr, flush=True)
+
+        study.optimize(obj, n_trials=todo, callbacks=[report])
+    return study
+
+
+def write_defaults(study: Any, path: str | Path, planner: str) -> Path:
+    """Write the best trial's settings atomically as JSON."""
+    p = Path(path)
+    p.parent.mkdir(parents=True, exist_ok=True)
+    best = study.best_trial
+    data = {"planner": planner, "study": study.study_name, "trial": best.number, "score": best.value,
+            "settings": best.params}
+    fd, tmp = tempfile.mkstemp(dir=p.parent, prefix=f".{p.name}.")
+    with os.fdopen(fd, "w") as f:
+        json.dump(data, f, indent=1, sort_keys=True)
+    os.replace(tmp, p)
+    return p
+
+
+def register(sub: Any) -> None:
+    t = sub.add_parser("tune", help="search a learner's hyper-parameters with Optuna (resumable)")
+    t.add_argument("--planner", default="ppo", help=f"planner to tune ({', '.join(SPACES)})")
+    t.add_argument("--trials", type=int, default=20, help="finished trials wanted in the study")
+    t.add_argument("--storage", default="results/tuning/ppo.log",
+                   help="journal file (.log/.jsonl) or SQLite (.db); a rerun resumes from it")
+    t.add_argument("--study-name", help="default PLANNER_MAP_NuAV")
+    t.add_argument("--map", default="E1")
+    t.add_argument("--uavs", type=int, default=3)
+    t.add_argument("--timesteps", type=int, default=50_000, help="training agent-steps per trial")
+    t.add_argument("--eval-maps", nargs="+", help="maps scored after training (default: the training map)")
+    t.add_argument("--episodes", type=int, default=3)
+    t.add_argument("--seed", type=int, default=0)
+    t.add_argument("--set", action="append", metavar="KEY=VALUE", help="fixed planner setting (repeatable)")
+    t.add_argument("--write-defaults", metavar="FILE", help="write the best settings as JSON to FILE")
+    t.set_defaults(func=cmd_tune)
+
+
+def cmd_tune(args: argparse.Namespace) -> int:
+    from bench.cli import _parse_settings
+
+    study = run_tune(args.planner, args.trials, args.storage, args.study_name, args.map, args.uavs,
+                     args.timesteps, args.eval_maps, args.episodes, args.seed, _parse_settings(args.set))
+    best = study.best_trial
+    print(json.dumps({"best_trial": best.number, "score": best.value, "settings": best.params}, sort_keys=True))
+    if args.write_defaults:
+        print(f"wrote {write_defaults(study, args.write_defaults, args.planner)}", file=sys.stderr)
+    return 0
+
+
+def _register_command() -> None:
+    from bench import cli
+
+    if register not in cli.EXTRA_COMMANDS:
+        cli.EXTRA_COMMANDS.append(register)
+
+
+_register_command()
