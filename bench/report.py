@@ -343,6 +343,7 @@ class Context:
     rows: list[Row]
     planner_order: list[str]
     declared: list[str]
+    stale: int = 0
 
     @property
     def ok(self) -> list[dict[str, Any]]:
@@ -502,6 +503,21 @@ def _declared_planners(experiment: str) -> list[str]:
         return []
 
 
+def _current_hashes(experiment: str) -> set[str] | None:
+    """Config hashes of the experiment file as it is now (None if it does not load): records of cells the
+    file no longer has (an old budget, say) stay on disk for resuming but are left out of the report."""
+    import contextlib
+    import io
+
+    from bench.experiment import load_experiment
+
+    try:
+        with contextlib.redirect_stderr(io.StringIO()):
+            return {c.config_hash for c in load_experiment(experiment).cells()}
+    except ValueError:
+        return None
+
+
 def report_markdown(ctx: Context, tables: list[Table], figs: list[Path], out: Path) -> str:
     ok = ctx.ok
     commits = _unique((r["manifest"]["git"].get("commit") or "?")[:10] + (" (dirty)" if r["manifest"]["git"].get(
@@ -524,6 +540,8 @@ def report_markdown(ctx: Context, tables: list[Table], figs: list[Path], out: Pa
              f"- {ctx.hardware_line()}",
              f"- {ctx.budget_line()}",
              "- Every number: mean ± half-width of the 95% Student-t confidence interval over seeds.", ""]
+    if ctx.stale:
+        lines += [f"- {ctx.stale} older record(s) of cells no longer in the experiment file were left out.", ""]
     if missing:
         lines += [f"- **Not in these records**: {', '.join(missing)} (declared in the experiment but not registered "
                   "when it ran, so skipped; rerun `make bench` once they are).", ""]
@@ -581,11 +599,14 @@ def write_report(experiment: str = "paper", out: str | Path = "results",
     if not rec_dir.is_dir():
         raise ValueError(f"{rec_dir}: no records (run `uavbench run {experiment} --out {out}` first)")
     recs = load_records(rec_dir)
+    current = _current_hashes(experiment)
+    stale = [r for r in recs if current is not None and r["config_hash"] not in current]
+    recs = [r for r in recs if r not in stale]
     if not any(r.get("status") == "ok" for r in recs):
         raise ValueError(f"{rec_dir}: no finished records")
     declared = _declared_planners(experiment)
     rows = _order(aggregate(recs), declared)
-    ctx = Context(experiment, recs, rows, declared, declared)
+    ctx = Context(experiment, recs, rows, declared, declared, len(stale))
     tables = [table3(rows, ctx), table4(rows, ctx), table5(rows, ctx), table_planners(rows, ctx)]
     written: list[Path] = []
     for t in tables:

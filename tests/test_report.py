@@ -57,7 +57,7 @@ def _record(planner: str, label: str, test_map: str, seed: int, coverage: float,
 
 @pytest.fixture
 def records_dir(tmp_path: Path) -> Path:
-    d = tmp_path / "runs" / "paper" / "records"
+    d = tmp_path / "runs" / "synthetic" / "records"
     d.mkdir(parents=True)
     recs = []
     for s in range(5):
@@ -71,7 +71,7 @@ def records_dir(tmp_path: Path) -> Path:
 
 
 def test_report_writes_every_table_and_figure(records_dir):
-    paths = write_report("paper", out=records_dir)
+    paths = write_report("synthetic", out=records_dir)
     names = {p.relative_to(records_dir).as_posix() for p in paths}
     for t in ("table3", "table4", "table5", "planners"):
         assert f"tables/{t}.csv" in names and f"tables/{t}.md" in names
@@ -98,8 +98,21 @@ def test_report_writes_every_table_and_figure(records_dir):
     assert len(runs) == 45 and {r["git_commit"] for r in runs} == {"abc1234567"}
 
 
+def test_report_leaves_out_cells_no_longer_in_the_experiment(tmp_path):
+    """Records of cells the experiment file no longer has (an old budget) are not reported."""
+    exp = tmp_path / "mini.toml"
+    exp.write_text('name = "mini"\ntest_maps = ["E1"]\nseeds = [0, 1]\nepisodes = 1\n[planners.greedy]\n')
+    main(["run", str(exp), "--out", str(tmp_path), "--jobs", "1"])
+    old = _record("greedy", "Greedy (BFS)", "E1", 0, 0.5, budget=7)
+    (tmp_path / "runs" / "mini" / "records" / "old.json").write_text(json.dumps(old))
+    write_report(str(exp), out=tmp_path, records=tmp_path / "runs" / "mini" / "records")
+    assert "| Greedy (BFS) | — | E1 | default | 100.0 ± 0.0 |" in (tmp_path / "tables" / "planners.md").read_text()
+    assert old["id"] not in (tmp_path / "tables" / "runs.csv").read_text()
+    assert "1 older record(s)" in (tmp_path / "REPORT.md").read_text()
+
+
 def test_aggregate_ignores_skipped(records_dir):
-    recs = [json.loads(p.read_text()) for p in (records_dir / "runs" / "paper" / "records").glob("*.json")]
+    recs = [json.loads(p.read_text()) for p in (records_dir / "runs" / "synthetic" / "records").glob("*.json")]
     recs.append({**recs[0], "status": "skipped", "reason": "x"})
     rows = aggregate(recs)
     assert len(rows) == 9 and all(r.n == 5 for r in rows)
