@@ -12,9 +12,11 @@ shorter one, so it guides the search across the plateaus of the makespan; ``ener
 all tours; ``conflicts``: UAV-UAV conflicts of the tours flown without waiting. A whole generation is
 evaluated in one vectorised call.
 
-Loop: the population starts from earliest-UAV nearest-neighbour tours (jittered) and their mutants, each
-re-ordered as flown. Each generation draws parents by tournament, makes ``offspring`` children by order
-crossover (probability ``cx_prob``), a tail exchange between two UAVs' tours (2-opt*, ``tail_prob``) and
+Loop: the population starts from the tours of a step-by-step greedy flight (``TourModel.greedy_genome``,
+the ``greedy`` reference planner's rule without its collision handling; ``greedy_seed``), earliest-UAV
+nearest-neighbour tours (jittered) and their mutants, each re-ordered as flown. Each generation draws
+parents by tournament, makes ``offspring`` children by order crossover (probability ``cx_prob``), a tail
+exchange between two UAVs' tours (2-opt*, ``tail_prob``) and
 1..``mut_moves`` moves of inversion / relocation / swap, most of them aimed at grid neighbours
 (``guided``), and keeps the best ``population`` distinct genomes of parents and children ((mu + lambda)
 survival). Every ``normalise_every`` generations the 4 best genomes are also re-ordered as they are flown
@@ -50,6 +52,8 @@ def _check_params(name: str, p: dict[str, Any]) -> None:
                 "tournament", "final_check", "n_seeds"):
         if not isinstance(p[key], (int, np.integer)) or isinstance(p[key], bool):
             bad(f"{key} must be an integer, got {p[key]!r}")
+    if not isinstance(p["greedy_seed"], bool):
+        bad(f"greedy_seed must be true or false, got {p['greedy_seed']!r}")
     if p["population"] < 4:
         bad(f"population must be >= 4, got {p['population']}")
     if p["normalise_every"] < 1:
@@ -95,6 +99,7 @@ class GAPlanner(OfflinePlanner):
         "tournament": 3,  # tournament size of parent selection
         "n_seeds": 6,  # nearest-neighbour constructions in the first population (the rest: their mutants)
         "normalise_every": 5,  # every so many generations the 4 best genomes are re-ordered as flown
+        "greedy_seed": True,  # add the tours of a step-by-step greedy flight to the first population
         "n_insertion": 0,  # farthest-first insertion constructions added to the first population
         "final_check": 8,  # best genomes timed collision-free at the end; the best of them is flown
         "w_coverage": 100.0,  # per target reached after i_max
@@ -159,6 +164,8 @@ class GAPlanner(OfflinePlanner):
 
         # ---- initial population: constructions and their mutants ----
         seeds = tm.seed_genomes(rng, min(int(p["n_seeds"]), P))
+        if p["greedy_seed"]:
+            seeds = np.concatenate([tm.greedy_genome()[None], seeds])[:P]
         if int(p["n_insertion"]):
             seeds = np.concatenate([seeds, tm.insertion_genomes(rng, int(p["n_insertion"]), jitter=2.0)])[:P]
         G = np.concatenate([seeds, tb.mutate(seeds[np.arange(P - len(seeds)) % len(seeds)])])

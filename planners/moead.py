@@ -13,9 +13,9 @@ f3     collisions                            UAV-UAV conflicts of the tours flow
 Algorithm: ``ParallelMOEAD`` (pymoo 0.6.2) with Das-Dennis reference directions (``n_partitions``),
 Tchebicheff decomposition, neighbourhood mating; operators are the tour operators of :mod:`planners.tours`
 (order crossover, tail exchange between two tours, inversion / relocation / swap moves aimed at grid
-neighbours) wrapped as pymoo
-operators that draw from pymoo's seeded generator; the first population comes from nearest-neighbour
-tours and their mutants, each re-ordered as flown (:meth:`TourModel.normalise`).
+neighbours) wrapped as pymoo operators that draw from pymoo's seeded generator; the first population comes
+from the greedy-flight tours (``greedy_seed``), nearest-neighbour tours and their mutants, each re-ordered
+as flown (:meth:`TourModel.normalise`).
 **Behaviour change from the classic MOEA/D** (pymoo's ``MOEAD``): instead of
 breeding and evaluating one offspring at a time and replacing at once, ``ParallelMOEAD`` breeds one
 offspring per subproblem from the population as it is at the start of a generation, evaluates the whole
@@ -69,6 +69,7 @@ class MOEADPlanner(OfflinePlanner):
         "tail_prob": 0.1,  # probability of a tail exchange between two UAVs' tours (2-opt*) per child
         "mut_moves": 2,  # at most this many mutation moves per child
         "guided": 0.8,  # share of mutation moves aimed at grid neighbours
+        "greedy_seed": True,  # add the tours of a step-by-step greedy flight to the first population
         "n_seeds": 6,  # nearest-neighbour constructions in the first population
         "final_check": 8,  # front members timed collision-free; the best of them is flown
         "hv_ref": (2.0, 2.0, 2.0),  # hypervolume reference point in the normalised objectives
@@ -88,6 +89,8 @@ class MOEADPlanner(OfflinePlanner):
         for key in ("n_partitions", "generations", "n_neighbors", "mut_moves", "n_seeds", "final_check"):
             if not isinstance(p[key], (int, np.integer)) or isinstance(p[key], bool):
                 bad(f"{key} must be an integer, got {p[key]!r}")
+        if not isinstance(p["greedy_seed"], bool):
+            bad(f"greedy_seed must be true or false, got {p['greedy_seed']!r}")
         if p["n_partitions"] < 1:
             bad(f"n_partitions must be >= 1, got {p['n_partitions']}")
         n_dirs = (p["n_partitions"] + 1) * (p["n_partitions"] + 2) // 2
@@ -159,6 +162,8 @@ class MOEADPlanner(OfflinePlanner):
             def _do(self, problem: Problem, n_samples: int, *args: Any, random_state: Any = None,
                     **kwargs: Any) -> np.ndarray:
                 seeds = tm.seed_genomes(random_state, min(int(p["n_seeds"]), n_samples))
+                if p["greedy_seed"]:
+                    seeds = np.concatenate([tm.greedy_genome()[None], seeds])[:n_samples]
                 rest = seeds[np.arange(n_samples - len(seeds)) % len(seeds)]
                 G = np.concatenate([seeds, mutate_batch(rest, random_state, 3, nbr=tm.nbr, guided=0.8)])
                 return np.stack([tm.normalise(g) for g in G])  # each in the order it is flown

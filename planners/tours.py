@@ -52,21 +52,25 @@ BIG = 10**6  #: distance of an unreachable pair
 # =========================================================================================================
 # The model: distances, next hops, targets
 # =========================================================================================================
-def _all_pairs(sc: Scenario, allowed: np.ndarray) -> np.ndarray:
-    """(HW, HW) int64 step distances over cells where ``allowed``, BIG where unreachable."""
-    moves = [a for a in range(sc.n_actions) if sc.action_moves[a]]
+def _graph(sc: Scenario, allowed: np.ndarray) -> csr_matrix:
+    """The move graph over cells where ``allowed`` (flat bool), as a sparse adjacency matrix."""
     src, dst = [], []
     cells = np.arange(sc.HW)
-    for a in moves:
+    for a in range(sc.n_actions):
+        if not sc.action_moves[a]:
+            continue
         n = sc.next_cell[:, a]
         ok = (n != cells) & allowed & allowed[n]
         src.append(cells[ok])
         dst.append(n[ok])
     s, d = np.concatenate(src), np.concatenate(dst)
-    g = csr_matrix((np.ones(len(s)), (s, d)), shape=(sc.HW, sc.HW))
-    dist = shortest_path(g, method="D", directed=True, unweighted=True)
-    out = np.where(np.isfinite(dist), dist, BIG).astype(np.int64)
-    return out
+    return csr_matrix((np.ones(len(s)), (s, d)), shape=(sc.HW, sc.HW))
+
+
+def _all_pairs(sc: Scenario, allowed: np.ndarray) -> np.ndarray:
+    """(HW, HW) int64 step distances over cells where ``allowed``, BIG where unreachable."""
+    dist = shortest_path(_graph(sc, allowed), method="D", directed=True, unweighted=True)
+    return np.where(np.isfinite(dist), dist, BIG).astype(np.int64)
 
 
 class TourModel:
@@ -271,6 +275,48 @@ class TourModel:
             jitter = 0.0 if i == 0 else noise * (1 + i / max(k - 1, 1))
             out[i] = self._nearest_neighbour(rng, jitter)
         return out
+
+    def greedy_genome(self) -> np.ndarray:
+        """The tours of a step-by-step greedy flight (as the ``greedy`` reference planner, without its
+        collision handling): every step the (UAV, uncovered target) pairs are matched nearest first,
+        each UAV takes one step towards its target, and each UAV's tour lists the targets in the order it
+        covers them."""
+        N, U = self.N, self.U
+        HW = self.sc.HW
+        covered = np.zeros(N, bool)
+        pos = self.starts.copy()
+        orders: list[list[int]] = [[] for _ in range(U)]
+        Dt = self.D[:, self.targets]  # (HW, N)
+        big = BIG * 10
+        for _ in range(self.i_max * 2):
+            todo = np.flatnonzero(~covered)
+            if len(todo) == 0:
+                break
+            M = Dt[pos][:, todo].astype(np.int64)  # (U, n)
+            goal = np.full(U, -1, np.int64)
+            for _ in range(min(U, len(todo))):
+                w, j = (int(v) for v in np.unravel_index(int(np.argmin(M)), M.shape))
+                if M[w, j] >= big:
+                    break
+                goal[w] = todo[j]
+                M[w, :] = big
+                M[:, j] = big
+            for u in range(U):
+                if goal[u] < 0:  # no target of its own: head for the nearest one anyway
+                    goal[u] = todo[int(np.argmin(Dt[pos[u], todo]))]
+                c = int(self.hop[pos[u], self.targets[goal[u]]])
+                pos[u] = c
+                k = int(self.target_of[c]) if c < HW else -1
+                if k >= 0 and not covered[k]:
+                    covered[k] = True
+                    orders[u].append(k)
+        orders[0] += [int(x) for x in np.flatnonzero(~covered)]  # not reached: cannot happen on a valid map
+        g: list[int] = []
+        for u in range(U):
+            if u:
+                g.append(N + u - 1)
+            g += orders[u]
+        return np.asarray(g, np.int64)
 
     def insertion_genomes(self, rng: np.random.Generator, k: int, jitter: float = 0.0) -> np.ndarray:
         """``k`` genomes by farthest-first insertion: targets taken farthest from the starts first (the
@@ -561,44 +607,51 @@ def schedule(model: TourModel, orders: list[list[int]]) -> Schedule:
             tour_len[u] += int(D[c, t])
             c = t
     prio = sorted(range(U), key=lambda u: (-tour_len[u], u))  # longest tour first
+    stuck = [0] * U  # consecutive steps without moving
     acts: list[list[int]] = [[] for _ in range(U)]
-    avoid_cache: dict[tuple[int, frozenset[int]], np.ndarray] = {}
+    avoid_cache: dict[tuple[int, frozenset[int]], tuple[np.ndarray, np.ndarray]] = {}
     waits = bumps = forced = 0
     full_step = 0 if n_cov == total else None
 
-    def dist_avoiding(b: int, static: frozenset[int]) -> np.ndarray:
+    graphs: dict[frozenset[int], tuple[csr_matrix, csr_matrix]] = {}
+
+    def dist_avoiding(b: int, static: frozenset[int], p: int) -> np.ndarray:
+        """Distances to ``b`` around the landed UAVs ``static``: outside no-fly zones when ``p`` can get
+        there that way, else through them (as :attr:`TourModel.D` does without landed UAVs)."""
         key = (b, static)
         if key not in avoid_cache:
-            dist = np.full(HW, BIG, np.int64)
-            dist[b] = 0
-            q = deque([b])
-            while q:
-                c = q.popleft()
-                for a in moves:
-                    n = int(nc[c, a])
-                    if dist[n] == BIG and n not in static:
-                        dist[n] = dist[c] + 1
-                        q.append(n)
-            avoid_cache[key] = dist
-        return avoid_cache[key]
+            if static not in graphs:
+                keep = np.ones(HW, bool)
+                keep[list(static)] = False
+                free = ~sc.obstacle & ~sc.nfz & keep
+                free[model.starts] &= keep[model.starts]
+                graphs[static] = (_graph(sc, free), _graph(sc, ~sc.obstacle & keep))
+            g_free, g_all = graphs[static]
+            d = shortest_path(g_free, method="D", unweighted=True, indices=b)
+            e = shortest_path(g_all, method="D", unweighted=True, indices=b)
+            avoid_cache[key] = (np.where(np.isfinite(d), d, BIG).astype(np.int64),
+                                np.where(np.isfinite(e), e, BIG).astype(np.int64))
+        d_free, d_all = avoid_cache[key]
+        return d_free if d_free[p] < BIG else d_all
 
     park_at = [-1] * U
 
-    def reach(src: int, avoid: set[int]) -> np.ndarray:
-        seen = np.zeros(HW, bool)
-        seen[src] = True
-        stack = [src]
-        while stack:
-            c = stack.pop()
+    def dist_from(src: int, avoid: set[int]) -> np.ndarray:
+        dist = np.full(HW, BIG, np.int64)
+        dist[src] = 0
+        q = deque([src])
+        while q:
+            c = q.popleft()
             for a in moves:
                 n = int(nc[c, a])
-                if not seen[n] and n not in avoid:
-                    seen[n] = True
-                    stack.append(n)
-        return seen
+                if dist[n] == BIG and n not in avoid:
+                    dist[n] = dist[c] + 1
+                    q.append(n)
+        return dist
 
     def blocks(cell: int, u: int, tgt: list[int]) -> bool:
-        """Would a UAV landed on ``cell`` cut another flying UAV off a target it still has to reach?"""
+        """Would a UAV landed on ``cell`` cut another flying UAV off a target it still has to reach, or
+        lengthen its way there by more than 2 steps?"""
         avoid = {pos[v] for v in range(U) if parked[v]} | {cell}
         for v in range(U):
             if v == u or parked[v] or tgt[v] < 0:
@@ -606,8 +659,10 @@ def schedule(model: TourModel, orders: list[list[int]]) -> Schedule:
             if pos[v] == cell:
                 return True
             left = [c for c in orders[v][ptr[v]:] if not covered[c]]
-            seen = reach(pos[v], avoid)
-            if not all(seen[c] for c in left):
+            if not left:
+                continue
+            dist = dist_from(pos[v], avoid)
+            if (dist[left] > D[pos[v], left] + 2).any():
                 return True
         return False
 
@@ -662,15 +717,8 @@ def schedule(model: TourModel, orders: list[list[int]]) -> Schedule:
                 continue
             p, b = pos[u], tgt[u]
             dist_b = D[:, b]
-            if static:
-                blocked_by_static = True
-                for a in moves:
-                    n = int(nc[p, a])
-                    if n != p and dist_b[n] == dist_b[p] - 1 and n not in static:
-                        blocked_by_static = False
-                        break
-                if blocked_by_static:
-                    dist_b = dist_avoiding(b, static)
+            if static:  # landed UAVs: use distances around them
+                dist_b = dist_avoiding(b, static, p)
             dp = int(dist_b[p])
             best, rest = [], []
             for a in moves:
@@ -689,7 +737,10 @@ def schedule(model: TourModel, orders: list[list[int]]) -> Schedule:
         # commit in rounds by priority
         choice = [IDLE] * U
         nxt = [-1] * U
-        undecided = [u for u in prio if not parked[u]]
+        # fixed priority, except that a UAV kept waiting 3 steps or more goes first (breaks corridor deadlocks)
+        rank = {u: i for i, u in enumerate(prio)}
+        undecided = sorted((u for u in prio if not parked[u]),
+                           key=lambda u: (0, -stuck[u], rank[u]) if stuck[u] >= 3 else (1, 0, rank[u]))
         for u in range(U):
             if parked[u]:
                 nxt[u] = pos[u]
@@ -714,7 +765,10 @@ def schedule(model: TourModel, orders: list[list[int]]) -> Schedule:
             side = [(a, n) for d, a, n in others[u] if d <= 0]
             back = [(a, n) for d, a, n in others[u] if d > 0]
             stay = [(a, p) for a in hover] + [(a, p) for a in moves if nc[p, a] == p]
-            options = side + back + stay if pushed else (stay[:len(hover)] + side + stay + back)
+            if pushed or stuck[u] >= 2:  # make room: any move before waiting in place
+                options = side + back + stay
+            else:
+                options = stay[:len(hover)] + side + stay + back
             undecided.remove(u)
             for a, n in options:
                 if n == p or _safe(u, n, pos, nxt, undecided):
@@ -736,6 +790,7 @@ def schedule(model: TourModel, orders: list[list[int]]) -> Schedule:
             a = choice[u]
             acts[u].append(a)
             n = nxt[u]
+            stuck[u] = 0 if n != pos[u] else stuck[u] + 1
             if n != pos[u]:
                 heading[u] = int(head[a])
             pos[u] = n
