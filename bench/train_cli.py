@@ -9,9 +9,11 @@ Output folder (``--out``, default ``runs/<planner>__<map>__<U>uav__<mode>__s<see
     tb/              TensorBoard logs (``tensorboard --logdir OUT/tb``); ``time/agent_steps_per_s``
     train.json       the command, settings, timestep counter, wall time and agent-steps/s
 
-``--resume`` loads ``checkpoint.zip`` and trains on until the counter reaches ``--timesteps`` (the total,
-not a further amount). Every zip records the planner, its settings, the task (map, UAVs, actions, reward,
-view), the seed, the counter and the package versions; ``uavbench evaluate --model`` checks them.
+``--max-minutes M`` stops after M minutes of training wall time (the model is saved as if finished);
+SIGTERM or Ctrl-C saves a checkpoint and exits 130. ``--resume`` loads ``checkpoint.zip`` and trains on
+until the counter reaches ``--timesteps`` (the total, not a further amount). Every zip records the
+planner, its settings, the task (map, UAVs, actions, reward, view), the seed, the counter and the package
+versions; ``uavbench evaluate --model`` checks them.
 """
 
 from __future__ import annotations
@@ -19,6 +21,7 @@ from __future__ import annotations
 import argparse
 import json
 import shlex
+import signal
 import sys
 import time
 from pathlib import Path
@@ -41,7 +44,8 @@ class _TrainCallback:
     """Built lazily (SB3 imported only when training): progress bar, steps/s, periodic checkpoints."""
 
     @staticmethod
-    def make(planner: Any, total: int, every: int, checkpoint: Path, progress: bool) -> Any:
+    def make(planner: Any, total: int, every: int, checkpoint: Path, progress: bool,
+             max_seconds: float | None = None) -> Any:
         from stable_baselines3.common.callbacks import BaseCallback
 
         class CB(BaseCallback):  # type: ignore[misc]
@@ -57,12 +61,16 @@ class _TrainCallback:
                                     file=sys.stderr, desc=planner.name)
                 self._shown = self.num_timesteps
                 self.coverage: list[float] = []
+                self.stopped = False
 
             def _on_step(self) -> bool:
                 for info in self.locals["infos"][:: planner.config.n_uavs]:
                     m = info.get("metrics")
                     if m is not None:
                         self.coverage.append(m["coverage"])
+                if max_seconds is not None and time.perf_counter() - self.t0 >= max_seconds:
+                    self.stopped = True
+                    return False
                 if self.bar is not None and self.num_timesteps - self._shown >= 1000:
                     self.bar.update(self.num_timesteps - self._shown)
                     self._shown = self.num_timesteps
@@ -87,6 +95,10 @@ class _TrainCallback:
                     self.bar.close()
 
         return CB()
+
+
+def _sigterm(signum: int, frame: Any) -> None:
+    raise KeyboardInterrupt  # SIGTERM: save a checkpoint and stop, as Ctrl-C does
 
 
 def cmd_train(args: argparse.Namespace) -> int:
@@ -136,13 +148,18 @@ def cmd_train(args: argparse.Namespace) -> int:
     start = planner.num_timesteps
     todo = args.timesteps - start
     t0 = time.perf_counter()
-    interrupted = False
+    interrupted = stopped = False
     if todo > 0:
-        cb = _TrainCallback.make(planner, args.timesteps, args.checkpoint_every, ckpt, not args.no_progress)
+        max_s = args.max_minutes * 60 if args.max_minutes else None
+        cb = _TrainCallback.make(planner, args.timesteps, args.checkpoint_every, ckpt, not args.no_progress, max_s)
+        old = signal.signal(signal.SIGTERM, _sigterm)
         try:
             planner.learn(todo, callback=cb, tb_log_name=args.planner)
         except KeyboardInterrupt:
             interrupted = True
+        finally:
+            signal.signal(signal.SIGTERM, old)
+        stopped = cb.stopped
     wall = time.perf_counter() - t0
     planner.save(ckpt)
     sps = (planner.num_timesteps - start) / wall if wall > 0 else 0.0
@@ -150,7 +167,7 @@ def cmd_train(args: argparse.Namespace) -> int:
               "planner": args.planner, "config": planner.train_config().to_dict(), "params": planner.params,
               "seed": planner.seed, "num_timesteps": planner.num_timesteps, "start_timesteps": start,
               "wall_s": round(wall, 2), "agent_steps_per_s": round(sps, 1), "torch_threads": planner.params["threads"],
-              "interrupted": interrupted}
+              "interrupted": interrupted, "stopped_by_max_minutes": stopped}
     (out / "train.json").write_text(json.dumps(record, indent=1, sort_keys=True) + "\n")
     if interrupted:
         print(f"interrupted at {planner.num_timesteps} agent-steps; checkpoint {ckpt} (--resume continues)",
@@ -172,7 +189,8 @@ def register(sub: Any) -> None:
     t.add_argument("--out", help="output folder (default runs/<planner>__<map>__<U>uav__<mode>__s<seed>)")
     t.add_argument("--resume", action="store_true", help="continue from OUT/checkpoint.zip")
     t.add_argument("--checkpoint-every", type=int, default=50_000, help="agent-steps between checkpoints")
-    t.add_argument("--threads", type=int, help="torch threads (default: the planner's, 2)")
+    t.add_argument("--max-minutes", type=float, help="stop after this much wall time (saves the model)")
+    t.add_argument("--threads", type=int, help="torch threads (default: the planner's, 1)")
     t.add_argument("--no-progress", action="store_true", help="no progress bar")
     t.add_argument("--set", action="append", metavar="KEY=VALUE", help="planner setting (repeatable)")
     t.set_defaults(func=cmd_train)
@@ -180,3 +198,6 @@ def register(sub: Any) -> None:
 
 if register not in cli.EXTRA_COMMANDS:
     cli.EXTRA_COMMANDS.append(register)
+    from bench import rlbench  # noqa: E402  (``uavbench bench-rl``)
+
+    cli.EXTRA_COMMANDS.append(rlbench.register)

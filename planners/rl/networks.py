@@ -6,8 +6,8 @@ one linear layer::
 
     (4, h, w) -> conv3x3/s1 16 -> conv3x3/s2 32 -> conv3x3/s3 32 -> flatten -> linear features_dim
 
-(strides ``s1, s2, s3`` are settings: ``(1, 2, 2)`` for the 12x12 full view, ``(2, 2, 1)`` for the 23x23
-ego window, where a stride-2 first layer is 2.2x cheaper to train and still sees every cell).
+(strides ``s1, s2, s3`` are settings: ``(1, 2, 2)`` for the 12x12 full view, ``(2, 2, 2)`` for the 23x23
+ego window: 23 -> 12 -> 6 -> 3, about 4x cheaper than stride 1 first, and every cell is still seen).
 
 Channel 0 of the observation holds 0/1/2 (free/no-fly/obstacle) and is fed as is (no /255 scaling).
 
@@ -27,6 +27,7 @@ from __future__ import annotations
 from typing import Any
 
 import gymnasium
+import numpy as np
 import torch
 import torch.nn as nn
 from stable_baselines3.common.policies import ActorCriticPolicy, BasePolicy
@@ -157,3 +158,73 @@ def policy_logits(policy: ActorCriticPolicy, obs: torch.Tensor) -> torch.Tensor:
     """Action logits of a feed-forward actor-critic policy: the raw network, no SB3 ``predict`` overhead."""
     feats = policy.pi_features_extractor(obs) if not policy.share_features_extractor else policy.features_extractor(obs)
     return policy.action_net(policy.mlp_extractor.forward_actor(feats))
+
+
+# ---- inference without torch: the actor exported to numpy ------------------------------------------------
+class NumpyActor:
+    """The actor of a feed-forward :class:`ActorCriticPolicy` with a :class:`CoverageCNN`, as numpy
+    float32 arithmetic, for low-latency decisions on small batches (torch's per-op overhead dominates a
+    3-sample forward). Convolutions are gathers (im2col over a zero-padded, channel-last activation) plus
+    one matmul each; the result equals the torch logits to float32 rounding (tested).
+
+    :param policy: a trained policy; its weights are copied (re-export after further training)
+    :param obs_shape: (C, H, W) of the observations it will see
+    """
+
+    def __init__(self, policy: ActorCriticPolicy, obs_shape: tuple[int, int, int]):
+        fe = policy.pi_features_extractor if not policy.share_features_extractor else policy.features_extractor
+        if not isinstance(fe, CoverageCNN):
+            raise ValueError("NumpyActor needs a CoverageCNN feature extractor")
+        c, h, w = obs_shape
+        self.convs: list[tuple[np.ndarray, np.ndarray, np.ndarray, tuple[int, int, int]]] = []
+        for m in fe.conv:
+            if isinstance(m, nn.Conv2d):
+                s = m.stride[0]
+                ho, wo = (h + 2 - 3) // s + 1, (w + 2 - 3) // s + 1
+                # flat index into a padded (h+2, w+2, c) activation for each (out cell, kh, kw, c_in)
+                oy, ox = np.meshgrid(np.arange(ho) * s, np.arange(wo) * s, indexing="ij")
+                ky, kx, kc = np.meshgrid(np.arange(3), np.arange(3), np.arange(c), indexing="ij")
+                idx = ((oy.reshape(-1, 1) + ky.reshape(1, -1)) * (w + 2) + (ox.reshape(-1, 1) + kx.reshape(1, -1))) \
+                    * c + kc.reshape(1, -1)
+                wmat = m.weight.detach().permute(2, 3, 1, 0).reshape(9 * c, -1).numpy().astype(np.float32)
+                self.convs.append((idx.astype(np.intp), wmat, m.bias.detach().numpy().astype(np.float32), (h, w, c)))
+                c, h, w = m.out_channels, ho, wo
+            elif not isinstance(m, nn.ReLU | nn.Flatten):
+                raise ValueError(f"NumpyActor cannot export layer {m}")
+        # torch flattens (C, H, W); our activations are (H, W, C): permute the first linear layer's columns
+        lin = fe.head[0]
+        perm = np.arange(c * h * w).reshape(c, h, w).transpose(1, 2, 0).reshape(-1)
+        self.layers: list[tuple[np.ndarray, np.ndarray, str]] = [
+            (lin.weight.detach().numpy()[:, perm].T.copy(), lin.bias.detach().numpy().copy(), "relu")]
+        act_name = {nn.Tanh: "tanh", nn.ReLU: "relu"}
+        mods = list(policy.mlp_extractor.policy_net)
+        for i, m in enumerate(mods):
+            if isinstance(m, nn.Linear):
+                nxt = mods[i + 1] if i + 1 < len(mods) else None
+                kind = act_name.get(type(nxt), "none") if nxt is not None else "none"
+                self.layers.append((m.weight.detach().numpy().T.copy(), m.bias.detach().numpy().copy(), kind))
+        an = policy.action_net
+        self.layers.append((an.weight.detach().numpy().T.copy(), an.bias.detach().numpy().copy(), "none"))
+        self.obs_shape = obs_shape
+        self._pads: dict[int, list[np.ndarray]] = {}
+
+    def __call__(self, obs: np.ndarray) -> np.ndarray:
+        """Logits (N, n_actions) of a (N, C, H, W) observation batch (any numeric dtype)."""
+        n = obs.shape[0]
+        pads = self._pads.get(n)
+        if pads is None:  # zero-bordered buffers, reused: only their interiors are ever written
+            pads = self._pads[n] = [np.zeros((n, h + 2, w + 2, c), np.float32) for _, _, _, (h, w, c) in self.convs]
+        x = obs.transpose(0, 2, 3, 1)  # channel-last
+        for (idx, wmat, b, (h, w, c)), pad in zip(self.convs, pads, strict=True):
+            pad[:, 1:-1, 1:-1] = x.reshape(n, h, w, c)
+            y = np.take(pad.reshape(n, -1), idx, axis=1) @ wmat
+            y += b
+            x = np.maximum(y, 0, out=y)  # (n, ho*wo, c_out) == channel-last (n, ho, wo, c_out)
+        x = x.reshape(n, -1)
+        for wt, b, kind in self.layers:
+            x = x @ wt + b
+            if kind == "relu":
+                np.maximum(x, 0, out=x)
+            elif kind == "tanh":
+                np.tanh(x, out=x)
+        return x

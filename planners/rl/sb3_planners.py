@@ -16,8 +16,12 @@ Settings common to all (``--set key=value`` on the CLI):
 ``train_maps``    extra training maps mixed with the task map, one per group of copies: names, paths or
                   ``random:H:W:SEED`` (:func:`envs.maps.random_map`); augmentation, off by default
 ``n_copies``      simulator copies while training (sub-envs = copies x UAVs)
+``reward_scale``  the learner sees rewards x this (0.1: returns of ~-100 would otherwise make the value loss
+                  swamp the policy gradient through the shared CNN and the gradient-norm clip)
 ``threads``       torch threads (set explicitly; results depend on it)
 ``deterministic`` act by argmax (True) or by sampling from the planner's own generator (False)
+``inference``     ``numpy``: feed-forward centralized actors run as numpy arithmetic (exported weights,
+                  same logits; torch's per-op overhead dominates a 3-UAV decision); ``torch``: SB3's net
 ================= ====================================================================================
 
 plus each algorithm's hyper-parameters (``learning_rate``, ``n_steps``, ...). Randomness: SB3 is given no
@@ -44,7 +48,7 @@ import torch
 from envs.config import EnvConfig
 from envs.sim import CoverageSim, Scenario
 from planners.base import Planner
-from planners.rl.networks import CoverageCNN, DecentralizedPolicy, policy_logits
+from planners.rl.networks import CoverageCNN, DecentralizedPolicy, NumpyActor, policy_logits
 
 MODEL_DIR = Path(__file__).resolve().parents[2] / "results" / "models"
 META_NAME = "uavbench.json"
@@ -119,8 +123,8 @@ def task_for_map(cfg: EnvConfig, ref: str) -> Scenario | EnvConfig:
 
 COMMON: dict[str, Any] = {
     "mode": "centralized", "view": "ego", "ego_radius": 11, "train_starts": "random", "train_maps": [],
-    "n_copies": 32, "threads": 2, "deterministic": False, "features_dim": 128, "channels": [16, 32, 32],
-    "strides": None,
+    "n_copies": 32, "threads": 1, "deterministic": False, "features_dim": 128, "channels": [16, 32, 32],
+    "strides": None, "reward_scale": 0.1, "inference": "numpy",
     "net_arch": [64], "learning_rate": 5e-4, "gamma": 0.99, "ent_coef": 0.01, "vf_coef": 0.5,
     "max_grad_norm": 0.5,
 }
@@ -171,7 +175,7 @@ class SB3Planner(Planner):
     def strides(self) -> tuple[int, int, int]:
         if self.params["strides"]:
             return tuple(int(s) for s in self.params["strides"])  # type: ignore[return-value]
-        return (2, 2, 1) if self.params["view"] == "ego" else (1, 2, 2)
+        return (2, 2, 2) if self.params["view"] == "ego" else (1, 2, 2)
 
     def policy_class(self) -> Any:
         from stable_baselines3.common.policies import ActorCriticPolicy
@@ -191,7 +195,8 @@ class SB3Planner(Planner):
 
         seed = self.seed if seed is None else seed
         cfg = self.train_config()
-        kw = {"tag_agents": self.decentralized, "bootstrap_truncation": self.name != "pg"}
+        kw = {"tag_agents": self.decentralized, "bootstrap_truncation": self.name != "pg",
+              "reward_scale": float(self.params["reward_scale"])}
         maps = list(self.params["train_maps"])
         if not maps:
             return CoverageVecEnv(cfg, int(self.params["n_copies"]), seed=seed, **kw)
@@ -249,6 +254,22 @@ class SB3Planner(Planner):
         if self.model is None:
             raise ValueError(f"planner {self.name!r} has no trained model: fit() or load() it first")
 
+    def _numpy_actor(self) -> NumpyActor | None:
+        """The exported actor, rebuilt whenever the model's parameters may have changed."""
+        if self.params["inference"] != "numpy" or self.decentralized or self.recurrent:
+            return None
+        key = (id(self.model), self.num_timesteps)
+        if getattr(self, "_np_key", None) != key:
+            self._np_actor = NumpyActor(self.model.policy, self.scenario_obs_shape())
+            self._np_key = key
+        return self._np_actor
+
+    def scenario_obs_shape(self) -> tuple[int, int, int]:
+        if self.config.view == "ego":
+            s = 2 * self.config.ego_radius + 1
+            return (4, s, s)
+        return (4, self.scenario.H, self.scenario.W)
+
     def logits(self, obs: np.ndarray, state: Any = None) -> tuple[torch.Tensor, Any]:
         """Raw network: action logits of a (N, 4, h, w) uint8 batch (UAV-major within each copy)."""
         x = torch.from_numpy(obs).float()
@@ -262,11 +283,16 @@ class SB3Planner(Planner):
         self._require_model()
         obs = sim.observe()
         B, U = obs.shape[:2]
-        with torch.inference_mode():
-            logits, state = self.logits(obs.reshape(B * U, *obs.shape[2:]), state)
-            lg = logits.numpy()
+        flat = obs.reshape(B * U, *obs.shape[2:])
+        na = self._numpy_actor()
+        if na is not None:
+            lg = na(flat)
+        else:
+            with torch.inference_mode():
+                logits, state = self.logits(flat, state)
+                lg = logits.numpy()
         if not self.params["deterministic"]:  # Gumbel-max sampling from the planner's own generator
-            lg = lg - np.log(-np.log(self.rng.random(lg.shape)))
+            lg = lg + self.rng.gumbel(size=lg.shape)
         return lg.argmax(1).reshape(B, U), state
 
     # ---- persistence --------------------------------------------------------------------------------------

@@ -30,17 +30,20 @@ class CoverageVecEnv(VecEnv):
     :param seed: seeds the simulator's start generator
     :param tag_agents: write ``u + 1`` instead of 1 at the UAV's own cell in the self channel, so a
         decentralized policy can route each sample to UAV ``u``'s network
+    :param reward_scale: rewards handed to the learner are multiplied by this (training only: the
+        simulator's returns and metrics are unscaled); keeps value losses from swamping the policy gradient
     :param bootstrap_truncation: report ``TimeLimit.truncated`` at ``i_max`` so SB3 bootstraps the value
         there; off for Monte-Carlo methods (REINFORCE), which treat ``i_max`` as the end of the episode
     """
 
     def __init__(self, task: Scenario | EnvConfig, n_copies: int = 16, seed: int | None = 0,
-                 tag_agents: bool = False, bootstrap_truncation: bool = True):
+                 tag_agents: bool = False, bootstrap_truncation: bool = True, reward_scale: float = 1.0):
         self.sim = CoverageSim(task, n_copies, seed=seed)
         self.scenario = self.sim.sc
         self.n_copies, self.n_uavs = n_copies, self.sim.U
         self.tag_agents = tag_agents
         self.bootstrap_truncation = bootstrap_truncation
+        self.reward_scale = float(reward_scale)
         shape = self.sim.observation_shape()
         obs_space = gymnasium.spaces.Box(0, max(2, self.n_uavs) if tag_agents else 2, shape, np.uint8)
         act_space = gymnasium.spaces.Discrete(self.scenario.n_actions)
@@ -66,6 +69,8 @@ class CoverageVecEnv(VecEnv):
         obs = self._flat_obs()
         done = res.done
         rewards = res.reward.reshape(-1)
+        if self.reward_scale != 1.0:
+            rewards = rewards * np.float32(self.reward_scale)
         dones = np.repeat(done, self.n_uavs)
         infos: list[dict[str, Any]] = [{} for _ in range(self.num_envs)]
         if done.any():

@@ -1,0 +1,239 @@
+"""``uavbench bench-rl`` (also ``python -m bench.rlbench``): RL training throughput and decision latency.
+
+Throughput, side by side in one run: ``../shared/reference/sketch_ppo.py`` (plain SB3 PPO with a small CNN
+on the sketch step) and uavbench's ``ppo`` planner with its default settings, each in a fresh subprocess
+with the same torch threads, alternating ``--repeats`` times; agent-steps/s = timesteps / wall time of
+``learn`` (construction excluded in both). For uavbench the time is split into rollout collection
+(simulator + VecEnv + policy forward) and the PPO update.
+
+Latency of one joint decision (1 copy, ``--uavs`` UAVs, map ``--map``), median over ``--calls``:
+
+- ``raw_torch_us``: the policy network alone (torch, inference mode) on a prepared observation;
+- ``raw_numpy_us``: the same actor exported to numpy (:class:`planners.rl.networks.NumpyActor`);
+- ``observe_us``: the simulator's observation;
+- ``act_us``: the full :meth:`Planner.act` (observation, network, action choice, timing bookkeeping).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import platform
+import re
+import statistics
+import subprocess
+import sys
+import time
+from pathlib import Path
+from typing import Any
+
+DEFAULT_SKETCH = Path(__file__).resolve().parents[1].parent / "shared" / "reference" / "sketch_ppo.py"
+
+
+# ---- throughput ---------------------------------------------------------------------------------------------
+def _worker(planner: str, timesteps: int, threads: int, settings: dict[str, Any]) -> dict[str, Any]:
+    """Runs in the subprocess: train ``timesteps`` and time rollout vs update."""
+    import torch
+    from stable_baselines3.common.callbacks import BaseCallback
+
+    from envs.config import EnvConfig
+    from planners import make_planner
+
+    torch.set_num_threads(threads)
+    p = make_planner(planner, EnvConfig(map="E1", n_uavs=3), seed=0, threads=threads, **settings)
+    p.build()
+
+    class Split(BaseCallback):  # type: ignore[misc]
+        rollout_s = 0.0
+
+        def _on_rollout_start(self) -> None:
+            self._t = time.perf_counter()
+
+        def _on_rollout_end(self) -> None:
+            self.rollout_s += time.perf_counter() - self._t
+
+        def _on_step(self) -> bool:
+            return True
+
+    cb = Split()
+    t0 = time.perf_counter()
+    p.learn(timesteps, callback=cb)
+    wall = time.perf_counter() - t0
+    n = p.num_timesteps
+    return {"agent_steps_per_s": n / wall, "timesteps": n, "wall_s": wall, "rollout_s": cb.rollout_s,
+            "update_s": wall - cb.rollout_s, "settings": {k: p.params[k] for k in sorted(p.params)}}
+
+
+def _run_ours(timesteps: int, threads: int, settings: dict[str, Any]) -> dict[str, Any]:
+    cmd = [sys.executable, "-m", "bench.rlbench", "--worker", "ppo", "--timesteps", str(timesteps),
+           "--threads", str(threads), "--settings", json.dumps(settings)]
+    env = {**os.environ, "OMP_NUM_THREADS": str(threads), "MKL_NUM_THREADS": str(threads)}
+    out = subprocess.run(cmd, capture_output=True, text=True, env=env, cwd=Path(__file__).resolve().parents[1])
+    if out.returncode != 0:
+        raise RuntimeError(f"uavbench worker failed: {out.stderr.strip().splitlines()[-1:]}")
+    return json.loads(out.stdout.strip().splitlines()[-1])
+
+
+def _run_sketch(path: Path, timesteps: int, threads: int) -> dict[str, Any]:
+    cmd = [sys.executable, path.name, "--timesteps", str(timesteps), "--threads", str(threads)]
+    env = {**os.environ, "OMP_NUM_THREADS": str(threads), "MKL_NUM_THREADS": str(threads)}
+    out = subprocess.run(cmd, capture_output=True, text=True, env=env, cwd=path.parent)
+    m = re.search(r"train_agent_steps_per_s=(\d+)", out.stdout)
+    if out.returncode != 0 or not m:
+        raise RuntimeError(f"sketch failed: {out.stderr.strip().splitlines()[-1:]}")
+    return {"agent_steps_per_s": float(m.group(1)), "timesteps": timesteps, "output": out.stdout.strip()}
+
+
+def run_throughput(timesteps: int, threads: int, repeats: int, sketch: Path | None,
+                   settings: dict[str, Any]) -> dict[str, Any]:
+    rows: dict[str, list[dict[str, Any]]] = {"sketch": [], "uavbench": []}
+    for r in range(repeats):
+        if sketch is not None:
+            rows["sketch"].append(_run_sketch(sketch, timesteps, threads))
+            print(f"[{r + 1}/{repeats}] sketch_ppo     {rows['sketch'][-1]['agent_steps_per_s']:9.0f} agent-steps/s",
+                  file=sys.stderr)
+        rows["uavbench"].append(_run_ours(timesteps, threads, settings))
+        o = rows["uavbench"][-1]
+        print(f"[{r + 1}/{repeats}] uavbench ppo   {o['agent_steps_per_s']:9.0f} agent-steps/s "
+              f"(rollout {o['rollout_s']:.1f} s, update {o['update_s']:.1f} s)", file=sys.stderr)
+    res: dict[str, Any] = {"timesteps": timesteps, "threads": threads, "repeats": repeats, "runs": rows}
+    ours = statistics.median(o["agent_steps_per_s"] for o in rows["uavbench"])
+    res["uavbench_median"] = ours
+    if rows["sketch"]:
+        ref = statistics.median(o["agent_steps_per_s"] for o in rows["sketch"])
+        res["sketch_median"] = ref
+        res["ratio"] = ours / ref
+    return res
+
+
+# ---- latency ------------------------------------------------------------------------------------------------
+def _median_us(fn: Any, calls: int) -> tuple[float, float]:
+    for _ in range(min(200, calls)):
+        fn()
+    ts = []
+    for _ in range(calls):
+        t = time.perf_counter_ns()
+        fn()
+        ts.append(time.perf_counter_ns() - t)
+    ts.sort()
+    return ts[len(ts) // 2] / 1e3, ts[int(len(ts) * 0.9)] / 1e3
+
+
+def run_latency(planner_name: str, map_name: str, uavs: int, calls: int, threads: int,
+                model: str | None) -> dict[str, Any]:
+    import torch
+
+    from envs.config import EnvConfig
+    from envs.sim import CoverageSim
+    from planners import make_planner
+    from planners.rl.networks import NumpyActor
+
+    torch.set_num_threads(threads)
+    p = make_planner(planner_name, EnvConfig(map=map_name, n_uavs=uavs), seed=0, threads=threads)
+    source = "untrained (latency does not depend on the weights)"
+    if model:
+        p.load(model)
+        source = model
+    elif p.default_model_path().exists():
+        p.load_default()
+        source = str(p.default_model_path())
+    else:
+        p.build()
+    p.params["threads"] = threads
+    torch.set_num_threads(threads)
+    sim = CoverageSim(p.scenario, 1, seed=0)
+    obs = sim.observe()
+    flat = obs.reshape(uavs, *obs.shape[2:])
+    state = p.reset(sim)
+    out: dict[str, Any] = {"planner": planner_name, "map": map_name, "uavs": uavs, "calls": calls,
+                           "threads": threads, "model": source, "inference": p.params.get("inference")}
+    with torch.inference_mode():
+        out["raw_torch_us"], out["raw_torch_p90_us"] = _median_us(lambda: p.logits(flat, state), calls)
+    if not p.recurrent and not p.decentralized:
+        na = NumpyActor(p.model.policy, tuple(flat.shape[1:]))
+        out["raw_numpy_us"], out["raw_numpy_p90_us"] = _median_us(lambda: na(flat), calls)
+    out["observe_us"], _ = _median_us(sim.observe, calls)
+
+    def act() -> None:
+        p.act(sim, state)
+
+    out["act_us"], out["act_p90_us"] = _median_us(act, calls)
+    return out
+
+
+# ---- command --------------------------------------------------------------------------------------------------
+def machine() -> dict[str, Any]:
+    load = os.getloadavg() if hasattr(os, "getloadavg") else None
+    return {"cpu_count": os.cpu_count(), "platform": platform.platform(), "python": platform.python_version(),
+            "load_avg": [round(v, 2) for v in load] if load else None}
+
+
+def cmd_bench_rl(args: argparse.Namespace) -> int:
+    from bench.cli import UsageError
+
+    settings = json.loads(args.settings) if args.settings else {}
+    res: dict[str, Any] = {"machine_before": machine()}
+    if args.what in ("all", "latency"):
+        res["latency"] = run_latency(args.planner, args.map, args.uavs, args.calls, args.threads, args.model)
+        lat = res["latency"]
+        print(f"latency ({args.planner}, {args.uavs} UAVs, {args.map}, {args.threads} thread): raw torch "
+              f"{lat['raw_torch_us']:.1f} us, raw numpy {lat.get('raw_numpy_us', float('nan')):.1f} us, "
+              f"observe {lat['observe_us']:.1f} us, full act {lat['act_us']:.1f} us (medians)")
+    if args.what in ("all", "throughput"):
+        sketch = None if args.no_reference else Path(args.reference) if args.reference else DEFAULT_SKETCH
+        if sketch is not None and not sketch.exists():
+            if args.reference:
+                raise UsageError(f"{sketch}: no such reference sketch")
+            sketch = None
+        res["throughput"] = thr = run_throughput(args.timesteps, args.threads, args.repeats, sketch, settings)
+        line = f"throughput ({args.threads} torch thread(s), {args.timesteps} agent-steps): uavbench ppo " \
+               f"{thr['uavbench_median']:.0f} agent-steps/s"
+        if "ratio" in thr:
+            line += f", sketch_ppo {thr['sketch_median']:.0f}: ratio {thr['ratio']:.2f}x"
+        print(line)
+    res["machine_after"] = machine()
+    if args.json:
+        print(json.dumps(res, indent=1, default=str))
+    if args.out:
+        Path(args.out).write_text(json.dumps(res, indent=1, default=str) + "\n")
+    return 0
+
+
+def add_arguments(b: argparse.ArgumentParser) -> None:
+    b.add_argument("what", nargs="?", choices=("all", "throughput", "latency"), default="all")
+    b.add_argument("--timesteps", type=int, default=100_000, help="agent-steps per training run (default 1e5)")
+    b.add_argument("--threads", type=int, default=1, help="torch threads for both (default 1)")
+    b.add_argument("--repeats", type=int, default=2, help="alternating sketch/uavbench pairs (default 2)")
+    b.add_argument("--reference", help="path to sketch_ppo.py (default ../shared/reference/sketch_ppo.py)")
+    b.add_argument("--no-reference", action="store_true", help="skip the sketch")
+    b.add_argument("--settings", help="JSON dict of ppo settings for the uavbench run")
+    b.add_argument("--planner", default="ppo", help="planner for the latency test (default ppo)")
+    b.add_argument("--model", help="model zip for the latency test (default: the shipped one)")
+    b.add_argument("--map", default="E1")
+    b.add_argument("--uavs", type=int, default=3)
+    b.add_argument("--calls", type=int, default=3000, help="decisions timed for the latency (default 3000)")
+    b.add_argument("--json", action="store_true")
+    b.add_argument("--out", help="also write the JSON record here")
+
+
+def register(sub: Any) -> None:
+    b = sub.add_parser("bench-rl", help="RL training throughput (vs the reference sketch) and decision latency")
+    add_arguments(b)
+    b.set_defaults(func=cmd_bench_rl)
+
+
+def main(argv: list[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(prog="python -m bench.rlbench")
+    ap.add_argument("--worker", help=argparse.SUPPRESS)
+    add_arguments(ap)
+    args = ap.parse_args(argv)
+    if args.worker:
+        settings = json.loads(args.settings) if args.settings else {}
+        print(json.dumps(_worker(args.worker, args.timesteps, args.threads, settings), default=str))
+        return 0
+    return cmd_bench_rl(args)
+
+
+if __name__ == "__main__":
+    sys.exit(main())
