@@ -90,7 +90,7 @@ class GAPlanner(OfflinePlanner):
     label = "GA (DEAP, tours)"
     defaults = {
         "population": 32,  # genomes kept per generation
-        "generations": 90,  # generations (fit(budget) overrides)
+        "generations": 60,  # generations (fit(budget) overrides)
         "offspring": 64,  # children per generation
         "cx_prob": 0.2,  # probability that a child comes from order crossover
         "tail_prob": 0.1,  # probability of a tail exchange between two UAVs' tours (2-opt*) per child
