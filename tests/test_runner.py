@@ -319,3 +319,20 @@ def test_ray_backend_on_a_local_instance(tmp_path):
     assert ray_recs.keys() == local.keys()
     assert all(ray_recs[k]["metrics"]["coverage"] == local[k]["metrics"]["coverage"] for k in local)
     assert {r["manifest"]["backend"] for r in ray_recs.values()} == {"ray"}
+
+
+def test_ray_backend_joins_a_running_cluster_by_address(tmp_path):
+    """`uavbench run --backend ray --address ADDR` (a subprocess) joins a Ray instance started here."""
+    ray = pytest.importorskip("ray")
+    exp = write(tmp_path, 'name = "addr"\ntest_maps = ["E1"]\nseeds = [0, 1]\nepisodes = 1\n[planners.greedy]\n')
+    ctx = ray.init(num_cpus=2, include_dashboard=False, object_store_memory=80 * 1024 * 1024,
+                   configure_logging=False, log_to_driver=False)
+    try:
+        res = subprocess.run([sys.executable, "-m", "bench", "run", str(exp), "--out", str(tmp_path), "--backend",
+                              "ray", "--address", ctx.address_info["address"], "--jobs", "2"], cwd=REPO,
+                             capture_output=True, text=True, timeout=120)
+    finally:
+        ray.shutdown()
+    assert res.returncode == 0, res.stderr[-2000:]
+    recs = load_records(tmp_path / "runs" / "addr" / "records")
+    assert len(recs) == 2 and {r["manifest"]["backend"] for r in recs} == {"ray"}
