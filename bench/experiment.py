@@ -197,10 +197,10 @@ def _stem(map_ref: str | None) -> str:
 
 
 # ---- reading and checking -----------------------------------------------------------------------------
-_TOP = {"name": str, "description": str, "episodes": int, "train_maps": list, "test_maps": list, "uavs": list,
-        "actions": list, "rewards": list, "seeds": list, "skip_unregistered": bool, "env": dict,
-        "planners": dict}
-_PLANNER = {"budgets": list, "settings": dict, "env": dict, "budget_unit": str}
+_TOP: dict[str, type] = {
+    "name": str, "description": str, "episodes": int, "train_maps": list, "test_maps": list, "uavs": list,
+    "actions": list, "rewards": list, "seeds": list, "skip_unregistered": bool, "env": dict, "planners": dict}
+_PLANNER: dict[str, type] = {"budgets": list, "settings": dict, "env": dict, "budget_unit": str}
 _ENV_FIELDS = {"footprint", "i_max", "view", "ego_radius", "starts", "reward", "energy"}
 
 

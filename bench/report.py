@@ -30,7 +30,7 @@ from bench.runner import load_records, records_path
 #: Table 4 (PPO, 3 UAVs, E1): execution time per decision and training time, Table 5 planning time
 PAPER_TABLE3: dict[str, dict[str, float]] = {"a2c": {"E2": 97.9, "E3": 91.6}, "ppo": {"E2": 98.6, "E3": 95.1},
                                              "pg": {"E2": 91.0, "E3": 89.6}}
-PAPER_TABLE4 = {"planner": "ppo", "decision_s": 0.001262, "training_min": 1020.0}
+PAPER_TABLE4: dict[str, Any] = {"planner": "ppo", "decision_s": 0.001262, "training_min": 1020.0}
 PAPER_TABLE5_S: dict[str, float] = {"moead": 367.4, "ga": 4.42}
 
 #: metrics aggregated over seeds, in the order of the table of everything
@@ -436,7 +436,7 @@ def figures(rows: list[Row], ctx: Context, fig_dir: Path) -> list[Path]:
                                                                                         and r.test_map == "E1")]
     train_rows = train_rows or rows
     fig, axes = plt.subplots(1, 2, figsize=(11, 4))
-    xs: dict[int, list[float]] = {0: [], 1: []}
+    pts: dict[int, list[float]] = {0: [], 1: []}
     for r in train_rows:
         cov, cov_ci = r.stat("coverage")
         dec, dec_ci = r.stat("decision_ms")
@@ -449,10 +449,10 @@ def figures(rows: list[Row], ctx: Context, fig_dir: Path) -> list[Path]:
             hi = 0 if math.isnan(x_ci) else x_ci
             axes[k].errorbar([x], [100 * cov], yerr=0 if math.isnan(cov_ci) else 100 * cov_ci,
                              xerr=[[lo], [hi]], fmt="o", capsize=2, label=tag)
-            xs[k].append(x)
+            pts[k].append(x)
     for k, label in enumerate(("time per joint decision (ms, log)", "training or planning time (s, log; 0 at 1e-4)")):
         axes[k].set_xscale("log")
-        axes[k].set_xlim(min(xs[k]) / 5, max(xs[k]) * 5)
+        axes[k].set_xlim(min(pts[k]) / 5, max(pts[k]) * 5)
         axes[k].set_xlabel(label)
     for ax in axes:
         ax.set_ylabel("coverage %")

@@ -162,6 +162,7 @@ def run_group(group: Group, models_dir: str | None = None, threads: int = 1) -> 
     # it is recorded in the manifest, not in the config hash, so changing --jobs does not rerun finished cells
     extra = {"threads": threads} if "threads" in cls.defaults and "threads" not in head.settings else {}
     if group.learns:
+        assert head.train_map is not None
         try:
             planner = cls(head.env_config(head.train_map), seed=head.seed, **head.settings, **extra)
         except ValueError as exc:
