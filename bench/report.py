@@ -518,6 +518,18 @@ def _current_hashes(experiment: str) -> set[str] | None:
         return None
 
 
+def _span(starts: list[str], ends: list[str]) -> str:
+    """``, 11.9 min``: from the first record's start to the last one's end (a resumed run counts its pauses)."""
+    from datetime import datetime
+
+    try:
+        fmt_ = "%Y-%m-%dT%H:%M:%SZ"
+        minutes = (datetime.strptime(ends[-1], fmt_) - datetime.strptime(starts[0], fmt_)).total_seconds() / 60
+    except (IndexError, ValueError):
+        return ""
+    return f", {minutes:.1f} min"
+
+
 def report_markdown(ctx: Context, tables: list[Table], figs: list[Path], out: Path) -> str:
     ok = ctx.ok
     commits = _unique((r["manifest"]["git"].get("commit") or "?")[:10] + (" (dirty)" if r["manifest"]["git"].get(
@@ -535,8 +547,8 @@ def report_markdown(ctx: Context, tables: list[Table], figs: list[Path], out: Pa
              "Nothing here is typed in: rerun `make bench` to regenerate it.", "",
              f"- Records: {len(ok)} finished runs ({len(skipped)} skipped), seeds {seeds}, "
              f"{ctx.episodes} evaluation episodes per seed.",
-             f"- Measured between {starts[0] if starts else '?'} and {ends[-1] if ends else '?'} (UTC), "
-             f"git commit {', '.join(commits) or '?'}.",
+             f"- Measured between {starts[0] if starts else '?'} and {ends[-1] if ends else '?'} (UTC"
+             f"{_span(starts, ends)}), git commit {', '.join(commits) or '?'}.",
              f"- {ctx.hardware_line()}",
              f"- {ctx.budget_line()}",
              "- Every number: mean ± half-width of the 95% Student-t confidence interval over seeds.", ""]
