@@ -195,6 +195,13 @@ def test_encode_decode_normalise(model):
     assert model.evaluate(n[None])["lengths"].sum() <= model.evaluate(g[None])["lengths"].sum()
 
 
+def test_greedy_genome_is_a_full_plan(model):
+    g = model.greedy_genome()
+    assert (np.sort(g) == np.arange(model.L)).all()
+    sch = schedule(model, model.decode(g))
+    assert sch.full_step is not None and first_idle_ok(sch.actions)
+
+
 def test_schedule_agrees_with_rollout_on_every_action_set():
     for actions in (4, 5, 8):
         sc = Scenario(EnvConfig(map="E1", n_uavs=6, actions=actions))
