@@ -12,6 +12,9 @@ Latency of one joint decision (1 copy, ``--uavs`` UAVs, map ``--map``), median o
 - ``raw_numpy_us``: the same actor exported to numpy (:class:`planners.rl.networks.NumpyActor`);
 - ``observe_us``: the simulator's observation;
 - ``act_us``: the full :meth:`Planner.act` (observation, network, action choice, timing bookkeeping).
+
+``eval``: the shipped models (``results/models/``) on E1, E2, E3 with 3 UAVs, and one planner's policy with
+3-8 UAVs and on random maps of other sizes without retraining (``--out results/models/eval.json``).
 """
 
 from __future__ import annotations
@@ -162,6 +165,57 @@ def run_latency(planner_name: str, map_name: str, uavs: int, calls: int, threads
     return out
 
 
+# ---- evaluation of trained models -----------------------------------------------------------------------
+def _eval(planner: Any, episodes: int, seed: int) -> dict[str, Any]:
+    from bench.evaluate import evaluate
+
+    r = evaluate(planner, episodes=episodes, seed=seed).summary()
+    return {k: r[k] for k in ("coverage", "full_coverage_rate", "steps", "makespan_ratio", "collisions_obstacle",
+                              "collisions_uav", "decision_ms")}
+
+
+def run_eval(planners: list[str], episodes: int, seed: int, sizes: list[int], uav_counts: list[int],
+             general: str | None, maps_dir: Path) -> dict[str, Any]:
+    """The shipped models on E1-E3 (3 UAVs), and ``general`` (one planner) with other UAV counts on
+    E1-E3 and on random maps of the given sides, without retraining."""
+    from envs.config import EnvConfig
+    from envs.maps import random_map
+    from planners import make_planner
+
+    out: dict[str, Any] = {"episodes": episodes, "seed": seed, "models": {}}
+    for name in planners:
+        p = make_planner(name, EnvConfig(map="E1", n_uavs=3), seed=seed).load_default()
+        rows: dict[str, Any] = {"model": str(p.default_model_path()), "timesteps": p.num_timesteps,
+                                "deterministic": p.params["deterministic"]}
+        for m in ("E1", "E2", "E3"):
+            rows[m] = _eval(p.transfer(EnvConfig(map=m, n_uavs=3)), episodes, seed)
+            print(f"{name:14s} {m}  coverage {rows[m]['coverage']:.3f}", file=sys.stderr)
+        out["models"][name] = rows
+    if general:
+        p = make_planner(general, EnvConfig(map="E1", n_uavs=3), seed=seed).load_default()
+        g: dict[str, Any] = {"planner": general, "uavs": {}, "maps": {}}
+        for u in uav_counts:
+            g["uavs"][str(u)] = {m: _eval(p.transfer(EnvConfig(map=m, n_uavs=u)), episodes, seed)["coverage"]
+                                 for m in ("E1", "E2", "E3")}
+            print(f"{general} {u} UAVs: {g['uavs'][str(u)]}", file=sys.stderr)
+        maps_dir.mkdir(parents=True, exist_ok=True)
+        for side in sizes:
+            covs = []
+            for k in range(3):
+                path = maps_dir / f"random{side}_{k}.txt"
+                path.write_text(random_map(side, side, 1000 + k).to_text())
+                try:
+                    covs.append(_eval(p.transfer(EnvConfig(map=str(path), n_uavs=3)), episodes, seed)["coverage"])
+                except ValueError as exc:
+                    g["maps"][str(side)] = f"cannot run: {exc}"
+                    break
+            else:
+                g["maps"][str(side)] = {"coverage": sum(covs) / len(covs), "maps": 3, "per_map": covs}
+            print(f"{general} {side}x{side}: {g['maps'][str(side)]}", file=sys.stderr)
+        out["generalization"] = g
+    return out
+
+
 # ---- command --------------------------------------------------------------------------------------------------
 def machine() -> dict[str, Any]:
     load = os.getloadavg() if hasattr(os, "getloadavg") else None
@@ -174,6 +228,12 @@ def cmd_bench_rl(args: argparse.Namespace) -> int:
 
     settings = json.loads(args.settings) if args.settings else {}
     res: dict[str, Any] = {"machine_before": machine()}
+    if args.what == "eval":
+        import tempfile
+
+        with tempfile.TemporaryDirectory() as tmp:
+            res["eval"] = run_eval(args.planners, args.episodes, args.seed, args.sizes, args.uav_counts,
+                                   args.general, Path(tmp))
     if args.what in ("all", "latency"):
         res["latency"] = run_latency(args.planner, args.map, args.uavs, args.calls, args.threads, args.model)
         lat = res["latency"]
@@ -201,7 +261,14 @@ def cmd_bench_rl(args: argparse.Namespace) -> int:
 
 
 def add_arguments(b: argparse.ArgumentParser) -> None:
-    b.add_argument("what", nargs="?", choices=("all", "throughput", "latency"), default="all")
+    b.add_argument("what", nargs="?", choices=("all", "throughput", "latency", "eval"), default="all",
+                   help="all = throughput + latency; eval = the shipped models on E1-E3 and beyond")
+    b.add_argument("--planners", nargs="+", default=["ppo", "a2c", "recurrent_ppo", "pg"], help="for eval")
+    b.add_argument("--general", default="ppo", help="planner whose generalisation eval measures")
+    b.add_argument("--episodes", type=int, default=20, help="episodes per eval cell (default 20)")
+    b.add_argument("--seed", type=int, default=0)
+    b.add_argument("--sizes", type=int, nargs="+", default=[8, 12, 16, 20, 24], help="random map sides")
+    b.add_argument("--uav-counts", type=int, nargs="+", default=[3, 4, 5, 6, 7, 8])
     b.add_argument("--timesteps", type=int, default=100_000, help="agent-steps per training run (default 1e5)")
     b.add_argument("--threads", type=int, default=1, help="torch threads for both (default 1)")
     b.add_argument("--repeats", type=int, default=2, help="alternating sketch/uavbench pairs (default 2)")

@@ -159,3 +159,20 @@ def test_model_records_its_config(tmp_path):
     assert (cfg["map"], cfg["n_uavs"], cfg["actions"], cfg["reward"]["kind"], cfg["view"]) == ("E1", 3, 4, "shaped",
                                                                                                  "ego")
     assert {"torch", "stable_baselines3", "sb3_contrib", "numpy"} <= set(meta["versions"])
+
+
+@pytest.mark.parametrize("view", ["ego", "full"])
+def test_numpy_actor_gives_the_torch_logits(view):
+    from envs import CoverageSim
+    from planners.rl.networks import NumpyActor, policy_logits
+
+    p = tiny("ppo", view=view)
+    sim = CoverageSim(p.scenario, 2, seed=1)
+    obs = sim.observe()
+    flat = obs.reshape(-1, *obs.shape[2:])
+    with torch.inference_mode():
+        ref = policy_logits(p.model.policy, torch.from_numpy(flat).float()).numpy()
+    got = NumpyActor(p.model.policy, flat.shape[1:])(flat)
+    assert np.allclose(got, ref, atol=1e-5)
+    p.params["deterministic"] = True
+    assert np.array_equal(p.act(sim)[0], ref.argmax(1).reshape(2, 3))
