@@ -5,7 +5,7 @@ BIN     := $(VENV)/bin
 STAMP   := $(VENV)/.installed-stamp
 EXTRAS  ?= dev,ray
 
-.PHONY: venv bench bench-full test test-slow lint typecheck figures clean
+.PHONY: venv bench bench-full bench-env bench-plan test test-slow lint typecheck figures clean
 
 venv: $(STAMP)
 
@@ -27,6 +27,13 @@ bench: venv
 bench-full: venv
 	$(BIN)/uavbench run paper_full --out results/full --jobs $(JOBS) $(BENCH_ARGS)
 	$(BIN)/uavbench report paper_full --out results/full
+
+# speed benchmarks (figures recorded in the README and docs/)
+bench-env: venv
+	$(BIN)/uavbench bench env --markdown
+
+bench-plan: venv
+	OMP_NUM_THREADS=1 $(BIN)/python -m bench.planbench
 
 test: venv
 	$(BIN)/python -m pytest -q
