@@ -235,7 +235,7 @@ def _load_extra_commands() -> None:
     """Import the modules that register more subcommands (kept apart so each owns its command)."""
     import importlib
 
-    for mod in ("bench.train_cli", "bench.runner_cli", "bench.tune"):
+    for mod in ("bench.train_cli", "bench.runner_cli", "bench.tune", "bench.studies"):
         try:
             importlib.import_module(mod)
         except ModuleNotFoundError as exc:

@@ -1,0 +1,174 @@
+"""The studies (bench/studies.py): every study file and its variants load, the budgets fit the 2-hour
+target, the generated maps are what the generator writes, and a tiny study (greedy, random and GA at tiny
+budgets, a GA variant sweep) runs end to end into PNG + CSV + STUDIES.md, written atomically."""
+
+from __future__ import annotations
+
+import csv
+import os
+from pathlib import Path
+
+import pytest
+
+from bench import studies
+from bench.cli import main
+from bench.report import mean_ci
+from bench.runner import load_records, records_path, run_experiment
+from bench.studies import STUDIES, Fig, Study, Variant
+from envs.maps import load_map, random_map
+
+TINY = """
+name = "study_tiny"
+episodes = 1
+train_maps = ["E1"]
+test_maps = ["E1", "E2"]
+uavs = [3, 4]
+actions = [4]
+rewards = ["shaped"]
+seeds = [0, 1]
+
+[planners.ga]
+budgets = [2]
+settings = { population = 8, offspring = 8 }
+budget_unit = "generations"
+
+[planners.greedy]
+
+[planners.random]
+"""
+
+TINY_STUDY = Study("study_tiny", (
+    Fig("tiny_coverage", "Fig T", "coverage vs uavs", "coverage", "uavs", panels="test_map",
+        claim="coverage rises", expect="rises"),
+    Fig("tiny_steps", "Fig T", "steps per map", "steps", "test_map", kind="bar", claim="-"),
+    Fig("tiny_sweep", "Fig T", "GA population", "steps", "setting:population", series="base_label",
+        groups=("population",), claim="-",
+        where=lambda p: p["planner"] == "ga" and p["uavs"] == 3 and p["test_map"] == "E1"),
+), variants=(Variant("population", "ga", {"population": 12}, "population=12"),
+             Variant("population", "ga", {"population": 8}, "population=8")))  # = the base: no new cells
+
+
+@pytest.fixture(scope="module")
+def tiny(tmp_path_factory: pytest.TempPathFactory) -> tuple[Path, Path]:
+    tmp = tmp_path_factory.mktemp("study")
+    path = tmp / "study_tiny.toml"
+    path.write_text(TINY)
+    out = tmp / "out"
+    run = studies.combined(TINY_STUDY, path)
+    res = run_experiment(run, out=out, jobs=1, stream=open(os.devnull, "w"))  # noqa: SIM115
+    assert res.ok
+    return path, out
+
+
+def test_every_study_file_loads_with_its_variants_and_fits_the_budget():
+    files = sorted(p.stem for p in studies.EXPERIMENTS_DIR.glob("study_*.toml"))
+    assert files == sorted(STUDIES)
+    total = 0.0
+    for s in STUDIES.values():
+        exps = studies.experiments(s)
+        assert {e.name for _, e in exps} == {s.name}  # one records folder per study
+        assert exps[0][0] == "base" and len(exps) == 1 + len(s.variants)  # no study variant equals its base
+        total += studies.estimate(s)["worker_s"]
+    assert total / 2 < 100 * 60, "training alone must leave room for evaluation in ~2 h with 2 jobs"
+    papers = {f.paper for s in STUDIES.values() for f in s.figures}
+    assert {f"Fig {n}" for n in range(5, 21)} <= papers
+
+
+def test_sweep_centre_is_one_cell_shared_by_every_sweep():
+    s = STUDIES["study_ppo_sweeps"]
+    run = studies.combined(s)
+    cells = run.cells()
+    per_seed = len(cells) // 3
+    assert per_seed == 1 + sum(len(v) for v in studies.SWEEPS.values())
+    assert len({c.config_hash for c in cells}) == len(cells)
+
+
+def test_generated_maps_are_the_generators_output(tmp_path: Path):
+    for name, h, w, seed in studies.MAPS:
+        committed = (studies.MAPS_DIR / name).read_text()
+        assert committed == random_map(h, w, seed).to_text(), name
+        assert load_map(str(studies.MAPS_DIR / name)).shape == (h, w)
+    out = tmp_path / "m.txt"
+    assert main(["genmap", "--size", "10", "--width", "14", "--seed", "3", "--out", str(out)]) == 0
+    first = out.read_bytes()
+    assert main(["genmap", "--size", "10", "--width", "14", "--seed", "3", "--out", str(out)]) == 0
+    assert out.read_bytes() == first and load_map(str(out)).shape == (10, 14)
+
+
+@pytest.mark.parametrize("argv", [["genmap", "--size", "2", "--seed", "1", "--out", "x.txt"],
+                                  ["genmap", "--size", "8", "--seed", "1", "--obstacles", "1.5", "--out", "x.txt"],
+                                  ["studies", "figures", "no_such_study"]])
+def test_bad_input_is_one_line_exit_2(argv: list[str], capsys: pytest.CaptureFixture[str], tmp_path: Path,
+                                      monkeypatch: pytest.MonkeyPatch):
+    monkeypatch.chdir(tmp_path)
+    assert main(argv) == 2
+    err = capsys.readouterr().err.strip()
+    assert err.startswith("uavbench: error:") and "\n" not in err
+    assert not (tmp_path / "x.txt").exists()
+
+
+def test_figures_without_records_is_an_error(tmp_path: Path, capsys: pytest.CaptureFixture[str]):
+    assert main(["studies", "figures", "study_actions", "--out", str(tmp_path)]) == 2
+    assert "no finished records" in capsys.readouterr().err
+
+
+def test_tiny_study_figures_csv_and_markdown(tiny: tuple[Path, Path]):
+    path, out = tiny
+    recs = load_records(records_path(out, "study_tiny"))
+    # base: ga, greedy, random x 2 maps x 2 UAV counts x 2 seeds; the population=12 variant adds 8 GA cells
+    assert len(recs) == 3 * 8 + 8
+    written = studies.write_study(TINY_STUDY, out, path)
+    figs = out / "figures"
+    for stem in ("tiny_coverage", "tiny_steps", "tiny_sweep"):
+        assert (figs / f"{stem}.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+        assert figs / f"{stem}.csv" in written
+    assert not [p for p in figs.iterdir() if p.name.startswith(".")]  # no temporary files left
+
+    # the CSV holds the mean and CI over seeds of the records (nothing typed in)
+    rows = list(csv.DictReader(open(figs / "tiny_coverage.csv")))
+    want = [100 * r["metrics"]["coverage"] for r in recs if r["cell"]["planner"] == "random"
+            and r["cell"]["uavs"] == 4 and r["cell"]["test_map"] == "E2" and r["cell"]["settings"] == {}]
+    got = next(r for r in rows if r["series"] == "Random" and r["x"] == "4" and r["panel"] == "E2")
+    assert float(got["mean"]) == pytest.approx(mean_ci(want)[0], rel=1e-5)
+    assert float(got["ci95"]) == pytest.approx(mean_ci(want)[1], rel=1e-5)
+    assert got["n_seeds"] == "2" and got["seeds"] == "0 1"
+    sweep = list(csv.DictReader(open(figs / "tiny_sweep.csv")))
+    assert sorted(r["x"] for r in sweep) == ["12", "8"] and {r["series"] for r in sweep} == {"GA (DEAP, tours)"}
+
+    md = (out / "STUDIES.md").read_text()
+    assert "<!-- study:study_tiny -->" in md
+    for stem in ("tiny_coverage", "tiny_steps", "tiny_sweep"):
+        line = next(x for x in md.splitlines() if f"`{stem}`" in x)
+        assert "Paper:" in line and f"figures/{stem}.png" in line
+    assert "Paper's direction (rises)" not in md  # only learners are judged against the paper's direction
+
+
+def test_studies_md_keeps_other_sections_and_writes_atomically(tiny: tuple[Path, Path],
+                                                               monkeypatch: pytest.MonkeyPatch):
+    _, out = tiny
+    md = out / "STUDIES.md"
+    studies.update_section(md, "study_other", "## study_other\n\nkept\n")
+    studies.write_study(TINY_STUDY, out, tiny[0])
+    text = md.read_text()
+    assert "kept" in text and text.count("<!-- study:study_tiny -->") == 1
+
+    def boom(fh: object) -> None:
+        raise OSError("disk full")
+
+    before = md.read_bytes()
+    with pytest.raises(OSError):
+        studies.atomic_write(md, boom)
+    assert md.read_bytes() == before
+    assert not [p for p in out.iterdir() if p.name.startswith(".")]
+
+
+def test_cli_list_and_figures(tiny: tuple[Path, Path], capsys: pytest.CaptureFixture[str],
+                              monkeypatch: pytest.MonkeyPatch):
+    assert main(["studies", "list", "uavs"]) == 0
+    assert "study_uavs" in capsys.readouterr().out
+    path, out = tiny
+    monkeypatch.setitem(STUDIES, "study_tiny", TINY_STUDY)
+    monkeypatch.setattr(Study, "path", property(lambda self: path if self.name == "study_tiny"
+                                                else studies.EXPERIMENTS_DIR / f"{self.name}.toml"))
+    assert main(["studies", "figures", "tiny", "--out", str(out)]) == 0
+    assert "tiny_coverage.png" in capsys.readouterr().out
