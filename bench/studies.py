@@ -51,7 +51,7 @@ from typing import Any
 from bench import cli
 from bench.experiment import EXPERIMENTS_DIR, Experiment, ExperimentError, parse_experiment
 from bench.report import mean_ci
-from bench.runner import load_records, records_path
+from bench.runner import REPO, load_records, records_path
 
 MAPS_DIR = EXPERIMENTS_DIR / "maps"
 #: generated maps the studies use: (file name, height, width, seed); `uavbench studies maps` rewrites them
@@ -72,7 +72,7 @@ METRIC_LABELS = {
     "coverage": "coverage %", "steps": "steps (to full coverage; censored at the step limit)",
     "episode_return": "evaluation reward (episode return, summed over UAVs)",
     "collisions": "collisions per episode (obstacle + UAV, all UAVs)", "fit_s": "training time (s)",
-    "decision_ms": "time per joint decision (ms)", "once_s": "planning or training time (s)",
+    "decision_ms": "time per joint decision (ms)", "once_s": "planning + preparation time per plan (s)",
     "full_coverage_rate": "full-coverage episodes %",
 }
 PERCENT = {"coverage", "full_coverage_rate"}
@@ -187,7 +187,8 @@ STUDIES: dict[str, Study] = {s.name: s for s in (
             "episode_return", "budget", groups=("mode",),
             claim="centralized training learns slower at first but ends with a good reward", expect="rises"),
         Fig("fig10_modes_time", "Fig 10", "Centralized vs decentralized training: training time",
-            "fit_s", "budget", groups=("mode",), claim="training time of the two modes", expect="rises"),
+            "fit_s", "budget", groups=("mode",),
+            claim="centralized training is slower in the short term (more data per update)"),
     ), variants=(Variant("mode", "ppo", {"mode": "decentralized"}, "decentralized"),)),
     Study("study_ppo_sweeps", tuple(
         Fig(f"{num}_ppo_{setting}", paper, f"PPO: evaluation reward on E1 against the {what}", "episode_return",
@@ -212,8 +213,9 @@ STUDIES: dict[str, Study] = {s.name: s for s in (
         Fig("scaling_decision_time", "beyond the paper", "Time per joint decision against map size",
             "decision_ms", "map_cells", panels="uavs", logx=True, logy=True,
             claim="(not in the paper: it times 3 UAVs on the 12x12 E1 only)", expect="rises"),
-        Fig("scaling_plan_time", "beyond the paper", "Planning (offline) or training (learners) time against map "
-            "size", "once_s", "map_cells", panels="uavs", logx=True, logy=True,
+        Fig("scaling_plan_time", "beyond the paper", "Planning time of the non-learners against map size",
+            "once_s", "map_cells", panels="uavs", logx=True, logy=True,
+            where=lambda p: not p["learns"] and p["once_s"] > 0,
             claim="(not in the paper: Tables 4 and 5 time 3 UAVs on E1 only)", expect="rises"),
     )),
 )}
@@ -287,12 +289,12 @@ def combined(study: Study, path: Path | None = None) -> StudyRun:
     return StudyRun(**{f.name: getattr(base, f.name) for f in dataclasses.fields(base)}, parts=tuple(parts))
 
 
-def estimate(study: Study, path: Path | None = None) -> dict[str, Any]:
+def estimate(study: Study, path: Path | None = None, run: StudyRun | None = None) -> dict[str, Any]:
     """Cells, trainings and training agent-steps of a study (per planner), and its estimated worker-seconds
     of training at :data:`RATES` (evaluation and non-learners not counted)."""
     from planners import PLANNERS
 
-    cells = {c.config_hash: c for c in combined(study, path).cells()}
+    cells = {c.config_hash: c for c in (run or combined(study, path)).cells()}
     trainings: dict[str, int] = {}
     steps: dict[str, int] = {}
     seen: set[str] = set()
@@ -314,10 +316,12 @@ def _map_shape(ref: str) -> tuple[int, int]:
     if ref not in _SHAPES:
         from envs.maps import load_map
 
-        try:
-            _SHAPES[ref] = load_map(ref).shape
-        except (ValueError, OSError):
-            _SHAPES[ref] = (0, 0)
+        for cand in (ref, str(REPO / ref)):  # a relative path in a record is relative to the repository
+            try:
+                _SHAPES[ref] = load_map(cand).shape
+                break
+            except (ValueError, OSError):
+                _SHAPES[ref] = (0, 0)
     return _SHAPES[ref]
 
 
@@ -559,13 +563,21 @@ def summary(fig: Fig, rows: list[Series]) -> str:
     parts: list[str] = []
     agree: list[str] = []
     differ: list[str] = []
-    for s in rows:
+    if fig.kind == "bar":  # per category, the series side by side (what the bars compare)
+        for panel in dict.fromkeys(s.panel for s in rows):
+            here = [s for s in rows if s.panel == panel]
+            cats = sorted({x for s in here for x in s.xs}, key=_sortable)
+            for x in cats:
+                vals = [(s.name, s.stats[s.xs.index(x)]) for s in here if x in s.xs]
+                where = f"{panel}, " if fig.panels else ""
+                parts.append(f"{where}{x}: " + ", ".join(f"{name} {_fmt(m)}±{_fmt(c)}" for name, (m, c, _) in vals))
+            if len(here) == 1 and len(here[0].xs) > 1:
+                s0 = here[0]
+                parts.append(f"{s0.name} highest at {s0.xs[max(range(len(s0.xs)), key=lambda i: s0.stats[i][0])]}")
+    for s in rows if fig.kind != "bar" else []:
         where = f"{s.panel}: " if fig.panels else ""
-        if fig.kind == "bar" or len(s.xs) < 2:
-            vals = ", ".join(f"{x} {_fmt(m)}±{_fmt(c)}" for x, (m, c, _) in zip(s.xs, s.stats, strict=True))
-            best = s.xs[max(range(len(s.xs)), key=lambda i: s.stats[i][0])]
-            parts.append(f"{where}{s.name} {vals} (highest at {best})" if len(s.xs) > 1 else
-                         f"{where}{s.name} {vals}")
+        if len(s.xs) < 2:
+            parts.append(f"{where}{s.name} {s.xs[0]} {_fmt(s.stats[0][0])}±{_fmt(s.stats[0][1])}")
             continue
         t = _trend(s)
         (m0, c0, _), (m1, c1, _) = s.stats[0], s.stats[-1]
@@ -574,12 +586,24 @@ def summary(fig: Fig, rows: list[Series]) -> str:
         if fig.expect and s.learns:
             (agree if t == fig.expect else differ).append(f"{where}{s.name}")
     n = max((len(st[2]) for s in rows for st in s.stats), default=0)
-    budgets = sorted({b for s in rows if s.learns for b in s.budgets})
+    budgets = sorted({b for s in rows if s.learns for b in s.budgets},
+                     key=lambda b: (len(b.split()[0]), b))  # 96 before 192 before 1,024
     verdict = ""
     if fig.expect and (agree or differ):
-        verdict = (f" Paper's direction ({fig.expect}) " +
-                   (f"holds for {', '.join(agree)}" if agree else "holds for no learner") +
-                   (f"; not for {', '.join(differ)}" if differ else "") + ".")
+        verdict = (f" Paper's direction ({fig.expect}): " +
+                   "; ".join(([f"holds for {', '.join(agree)}"] if agree else []) +
+                             ([f"does not hold for {', '.join(differ)}"] if differ else [])) + ".")
+    if fig.kind == "line":  # learners side by side at the largest x they share
+        for panel in dict.fromkeys(s.panel for s in rows):
+            here = [s for s in rows if s.learns and s.panel == panel and len(s.xs) > 0]
+            if len(here) < 2:
+                continue
+            last = max((s.xs[-1] for s in here), key=_sortable)
+            at = sorted(((s.stats[-1], s.name) for s in here if s.xs[-1] == last), key=lambda t: -t[0][0])
+            if len(at) >= 2:
+                where = f" ({panel})" if fig.panels else ""
+                verdict += (f" At {_x_label(fig)} {last}{where}, highest first: " +
+                            ", ".join(f"{name} {_fmt(m)}±{_fmt(c)}" for (m, c, _), name in at) + ".")
     budget = f" Learner budget: {'; '.join(budgets)}." if budgets else ""
     return (f"**{fig.paper}** `{fig.stem}` ({METRIC_LABELS.get(fig.metric, fig.metric)}, up to {n} seeds): "
             f"{'; '.join(parts)}. Paper: {fig.claim}.{verdict}{budget}")

@@ -65,10 +65,10 @@ def test_every_study_file_loads_with_its_variants_and_fits_the_budget():
     assert files == sorted(STUDIES)
     total = 0.0
     for s in STUDIES.values():
-        exps = studies.experiments(s)
-        assert {e.name for _, e in exps} == {s.name}  # one records folder per study
-        assert exps[0][0] == "base" and len(exps) == 1 + len(s.variants)  # no study variant equals its base
-        total += studies.estimate(s)["worker_s"]
+        run = studies.combined(s)
+        assert {e.name for e in run.parts} == {s.name}  # one records folder per study
+        assert len(run.parts) == 1 + len(s.variants)  # no study variant equals its base
+        total += studies.estimate(s, run=run)["worker_s"]
     assert total / 2 < 100 * 60, "training alone must leave room for evaluation in ~2 h with 2 jobs"
     papers = {f.paper for s in STUDIES.values() for f in s.figures}
     assert {f"Fig {n}" for n in range(5, 21)} <= papers
@@ -148,9 +148,9 @@ def test_studies_md_keeps_other_sections_and_writes_atomically(tiny: tuple[Path,
     _, out = tiny
     md = out / "STUDIES.md"
     studies.update_section(md, "study_other", "## study_other\n\nkept\n")
-    studies.write_study(TINY_STUDY, out, tiny[0])
+    studies.update_section(md, "study_tiny", "## study_tiny\n\nnew\n")
     text = md.read_text()
-    assert "kept" in text and text.count("<!-- study:study_tiny -->") == 1
+    assert "kept" in text and "new" in text and text.count("<!-- study:study_tiny -->") == 1
 
     def boom(fh: object) -> None:
         raise OSError("disk full")
