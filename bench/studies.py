@@ -42,6 +42,7 @@ import io
 import math
 import os
 import sys
+import textwrap
 import tomllib
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
@@ -69,9 +70,9 @@ MAPS: tuple[tuple[str, int, int, int], ...] = (
 RATES = {"ppo": 800.0, "a2c": 1600.0, "pg": 1100.0, "recurrent_ppo": 350.0}
 
 METRIC_LABELS = {
-    "coverage": "coverage %", "steps": "steps (to full coverage; censored at the step limit)",
-    "episode_return": "evaluation reward (episode return, summed over UAVs)",
-    "collisions": "collisions per episode (obstacle + UAV, all UAVs)", "fit_s": "training time (s)",
+    "coverage": "coverage %", "steps": "steps to full coverage\n(censored at the step limit)",
+    "episode_return": "evaluation reward\n(episode return, all UAVs)",
+    "collisions": "collisions per episode\n(obstacle + UAV, all UAVs)", "fit_s": "training time (s)",
     "decision_ms": "time per joint decision (ms)", "once_s": "planning + preparation time per plan (s)",
     "full_coverage_rate": "full-coverage episodes %",
 }
@@ -166,6 +167,7 @@ STUDIES: dict[str, Study] = {s.name: s for s in (
     Study("study_rewards", (
         Fig("fig06_collisions_vs_uavs_rewards", "Fig 6", "Collisions against the number of UAVs per reward (E1)",
             "collisions", "uavs", series="series_reward",
+            where=lambda p: p["learns"] or p["reward"] == "T3",  # the random planner ignores the reward
             claim="T2 and T3 need fewer corrections (collisions) than T1: they carry a collision penalty"),
     )),
     Study("study_learning", (
@@ -383,6 +385,12 @@ class Series:
     xs: list[Any] = field(default_factory=list)
     stats: list[tuple[float, float, list[int]]] = field(default_factory=list)  # mean, ci, seeds
     budgets: set[str] = field(default_factory=set)
+    full: list[float] = field(default_factory=list)  # full-coverage rate of every point's records
+
+    def full_note(self) -> str:
+        """Steps are censored at the step limit when coverage is not full: say how often it was."""
+        vals = [v for v in self.full if not math.isnan(v)]
+        return f" [{100 * sum(vals) / len(vals):.0f}% of episodes full]" if vals else ""
 
 
 def table(fig: Fig, pts: list[dict[str, Any]]) -> list[Series]:
@@ -394,19 +402,23 @@ def table(fig: Fig, pts: list[dict[str, Any]]) -> list[Series]:
     # axes that vary among the points but are not drawn (x, panel, series) go into the series name, so
     # that no point mixes two settings of the same seed
     drawn = {fig.x, fig.panels, fig.series}
-    by_series: dict[Any, list[dict[str, Any]]] = {}
+    by_point: dict[tuple[Any, Any, Any], list[dict[str, Any]]] = {}
     for p in keep:
-        by_series.setdefault(p[fig.series], []).append(p)
-    extra = [a for a in _AXES if a not in drawn and any(len({_axis(p, a) for p in ps}) > 1
-                                                         for ps in by_series.values())]
+        by_point.setdefault((p[fig.series], p[fig.panels] if fig.panels else "", _x_of(fig, p)), []).append(p)
+    extra: dict[Any, list[str]] = {p[fig.series]: [] for p in keep}
+    for (sv, _, _), ps in by_point.items():  # an axis that takes two values at one point of a series
+        for a in _AXES:
+            if a not in drawn and a not in extra[sv] and len({_axis(p, a) for p in ps}) > 1:
+                extra[sv].append(a)
     cells: dict[tuple[Any, str, Any], list[dict[str, Any]]] = {}
     for p in keep:
         panel = p[fig.panels] if fig.panels else ""
-        name = ", ".join([str(p[fig.series]), *(f"{a}={_axis(p, a)}" for a in extra)])
+        name = ", ".join([str(p[fig.series]), *(f"{a}={_axis(p, a)}" for a in extra[p[fig.series]])])
         cells.setdefault((panel, name, _x_of(fig, p)), []).append(p)
     series: dict[tuple[Any, str], Series] = {}
     for (panel, name, x), ps in cells.items():
         s = series.setdefault((panel, name), Series(panel, name, bool(ps[0]["learns"])))
+        s.full.extend(float(q.get("full_coverage_rate", math.nan)) for q in ps)
         vals = [float(q[fig.metric]) * (100 if fig.metric in PERCENT else 1) for q in ps]
         mean, ci = mean_ci(vals)
         s.xs.append(x)
@@ -472,7 +484,7 @@ def draw(fig: Fig, rows: list[Series], path: Path, provenance: str) -> Path:
     import matplotlib.pyplot as plt
 
     panels = list(dict.fromkeys(s.panel for s in rows)) or [""]
-    f, axes = plt.subplots(1, len(panels), figsize=(4.6 * len(panels) + 1.5, 4.2), squeeze=False)
+    f, axes = plt.subplots(1, len(panels), figsize=(max(8.0, 4.8 * len(panels) + 1), 4.2), squeeze=False)
     names = list(dict.fromkeys(s.name for s in rows))
     colours = {n: f"C{i % 10}" for i, n in enumerate(names)}
     for ax, panel in zip(axes[0], panels, strict=True):
@@ -492,7 +504,8 @@ def draw(fig: Fig, rows: list[Series], path: Path, provenance: str) -> Path:
                 ms = [m for m, _, _ in s.stats]
                 cs = [0.0 if math.isnan(c) else c for _, c, _ in s.stats]
                 ax.plot(xs, ms, "o-" if s.learns else "s--", color=colours[s.name], label=s.name, ms=4)
-                ax.fill_between(xs, [m - c for m, c in zip(ms, cs, strict=True)],
+                lo = [max(m - c, m / 10) if fig.logy else m - c for m, c in zip(ms, cs, strict=True)]
+                ax.fill_between(xs, lo,
                                 [m + c for m, c in zip(ms, cs, strict=True)], color=colours[s.name], alpha=0.15)
             if fig.logx:
                 ax.set_xscale("log")
@@ -520,7 +533,7 @@ def draw(fig: Fig, rows: list[Series], path: Path, provenance: str) -> Path:
     bottom = 0.04 + 0.045 * nrow
     f.set_figheight(4.2 + 0.25 * nrow)
     f.legend(handles, labels, fontsize=7, loc="lower center", ncol=ncol, bbox_to_anchor=(0.5, 0.03))
-    f.suptitle(f"{fig.paper}: {fig.title} (mean ± 95% CI over seeds)", fontsize=10)
+    f.suptitle(textwrap.fill(f"{fig.paper}: {fig.title} (mean ± 95% CI over seeds)", 100), fontsize=10)
     f.text(0.01, 0.005, provenance, fontsize=6, va="bottom")
     f.tight_layout(rect=(0, bottom, 1, 0.95))
     buf = io.BytesIO()
@@ -556,6 +569,10 @@ def _trend(s: Series) -> str:
     return "rises" if m1 > m0 else "falls"
 
 
+def _panel(fig: Fig, panel: Any) -> str:
+    return str(panel) if isinstance(panel, str) else f"{fig.panels}={panel}"
+
+
 def summary(fig: Fig, rows: list[Series]) -> str:
     """One line: what the data shows per series, and how it compares with the paper's statement."""
     if not rows:
@@ -569,20 +586,22 @@ def summary(fig: Fig, rows: list[Series]) -> str:
             cats = sorted({x for s in here for x in s.xs}, key=_sortable)
             for x in cats:
                 vals = [(s.name, s.stats[s.xs.index(x)]) for s in here if x in s.xs]
-                where = f"{panel}, " if fig.panels else ""
+                where = f"{_panel(fig, panel)}, " if fig.panels else ""
                 parts.append(f"{where}{x}: " + ", ".join(f"{name} {_fmt(m)}±{_fmt(c)}" for name, (m, c, _) in vals))
+            if fig.metric == "steps":
+                parts.append("full-coverage episodes: " + ", ".join(f"{s.name}{s.full_note()}" for s in here))
             if len(here) == 1 and len(here[0].xs) > 1:
                 s0 = here[0]
                 parts.append(f"{s0.name} highest at {s0.xs[max(range(len(s0.xs)), key=lambda i: s0.stats[i][0])]}")
     for s in rows if fig.kind != "bar" else []:
-        where = f"{s.panel}: " if fig.panels else ""
+        where = f"{_panel(fig, s.panel)}: " if fig.panels else ""
         if len(s.xs) < 2:
             parts.append(f"{where}{s.name} {s.xs[0]} {_fmt(s.stats[0][0])}±{_fmt(s.stats[0][1])}")
             continue
         t = _trend(s)
         (m0, c0, _), (m1, c1, _) = s.stats[0], s.stats[-1]
         parts.append(f"{where}{s.name} {t}, {_fmt(m0)}±{_fmt(c0)} → {_fmt(m1)}±{_fmt(c1)} ({_x_label(fig)} "
-                     f"{s.xs[0]} → {s.xs[-1]})")
+                     f"{s.xs[0]} → {s.xs[-1]}){s.full_note() if fig.metric == 'steps' else ''}")
         if fig.expect and s.learns:
             (agree if t == fig.expect else differ).append(f"{where}{s.name}")
     n = max((len(st[2]) for s in rows for st in s.stats), default=0)
@@ -601,11 +620,12 @@ def summary(fig: Fig, rows: list[Series]) -> str:
             last = max((s.xs[-1] for s in here), key=_sortable)
             at = sorted(((s.stats[-1], s.name) for s in here if s.xs[-1] == last), key=lambda t: -t[0][0])
             if len(at) >= 2:
-                where = f" ({panel})" if fig.panels else ""
+                where = f" ({_panel(fig, panel)})" if fig.panels else ""
                 verdict += (f" At {_x_label(fig)} {last}{where}, highest first: " +
                             ", ".join(f"{name} {_fmt(m)}±{_fmt(c)}" for (m, c, _), name in at) + ".")
     budget = f" Learner budget: {'; '.join(budgets)}." if budgets else ""
-    return (f"**{fig.paper}** `{fig.stem}` ({METRIC_LABELS.get(fig.metric, fig.metric)}, up to {n} seeds): "
+    metric = METRIC_LABELS.get(fig.metric, fig.metric).replace("\n", " ")
+    return (f"**{fig.paper}** `{fig.stem}` ({metric}, up to {n} seeds): "
             f"{'; '.join(parts)}. Paper: {fig.claim}.{verdict}{budget}")
 
 
