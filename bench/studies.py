@@ -119,10 +119,11 @@ class Study:
     name: str
     figures: tuple[Fig, ...]
     variants: tuple[Variant, ...] = ()
+    file: str = ""  # the study file, when it is not bench/experiments/NAME.toml
 
     @property
     def path(self) -> Path:
-        return EXPERIMENTS_DIR / f"{self.name}.toml"
+        return Path(self.file) if self.file else EXPERIMENTS_DIR / f"{self.name}.toml"
 
 
 def _learner(p: dict[str, Any]) -> bool:
@@ -233,7 +234,7 @@ def resolve_study(ref: str) -> Study:
     if name in STUDIES:
         return STUDIES[name]
     if p.suffix == ".toml" and p.exists():
-        return Study(p.stem, ())
+        return Study(p.stem, (), file=str(p))
     if (EXPERIMENTS_DIR / f"{name}.toml").exists():
         return Study(name, ())
     raise StudyError(f"{ref}: no such study (known: {', '.join(STUDIES)})")

@@ -172,3 +172,15 @@ def test_cli_list_and_figures(tiny: tuple[Path, Path], capsys: pytest.CaptureFix
                                                 else studies.EXPERIMENTS_DIR / f"{self.name}.toml"))
     assert main(["studies", "figures", "tiny", "--out", str(out)]) == 0
     assert "tiny_coverage.png" in capsys.readouterr().out
+
+
+def test_a_study_file_without_an_entry_runs_and_says_it_has_no_figures(tmp_path: Path,
+                                                                       capsys: pytest.CaptureFixture[str]):
+    path = tmp_path / "study_adhoc.toml"
+    path.write_text(TINY.replace("study_tiny", "study_adhoc").replace("uavs = [3, 4]", "uavs = [3]")
+                    .replace('test_maps = ["E1", "E2"]', 'test_maps = ["E1"]').replace("seeds = [0, 1]", "seeds = [0]"))
+    out = tmp_path / "out"
+    assert main(["studies", "run", str(path), "--out", str(out), "--jobs", "1"]) == 0
+    assert len(load_records(records_path(out, "study_adhoc"))) == 3
+    assert main(["studies", "figures", str(path), "--out", str(out)]) == 0
+    assert "no figures are defined" in (out / "STUDIES.md").read_text()
