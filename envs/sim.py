@@ -264,6 +264,8 @@ class CoverageSim:
         self.c_turns = np.zeros((B, U), np.int64)
         self.energy = np.zeros((B, U), np.float64)
         self.ret = np.zeros((B, U), np.float64)
+        self._ego_template: np.ndarray | None = None
+        self._ego_r = -1
         self.reset()
 
     def _build_step_tables(self) -> None:
@@ -456,28 +458,25 @@ class CoverageSim:
         return obs.reshape(B, U, 4, sc.H, sc.W)
 
     def _observe_ego(self, r: int) -> np.ndarray:
-        sc, B, U = self.sc, self.B, self.U
+        # One padded 4-channel canvas per copy (self channel left empty), then every UAV's window is one
+        # gather from a sliding-window view of it; the self channel is the centre by construction.
+        sc, B = self.sc, self.B
         H, W = sc.H, sc.W
-        side = 2 * r + 1
-        canvas = np.zeros((B, 3, H + 2 * r, W + 2 * r), np.uint8)
-        canvas[:, 0] = 2
-        canvas[:, 0, r:r + H, r:r + W] = self._base.reshape(H, W)
-        occ = np.zeros((B, sc.HW), np.uint8)
-        occ[self._bidx, self.pos] = 1
-        canvas[:, 1, r:r + H, r:r + W] = occ.reshape(B, H, W)
-        canvas[:, 2, r:r + H, r:r + W] = self.covered[:, : sc.HW].reshape(B, H, W)
+        if self._ego_template is None or self._ego_template.shape[0] != B or self._ego_r != r:
+            tmpl = np.zeros((B, 4, H + 2 * r, W + 2 * r), np.uint8)
+            tmpl[:, 0] = 2
+            tmpl[:, 0, r:r + H, r:r + W] = self._base.reshape(H, W)
+            self._ego_template, self._ego_r = tmpl, r
+        canvas = self._ego_template.copy()
+        inner = canvas[:, :, r:r + H, r:r + W]
+        inner[:, 3] = self.covered[:, : sc.HW].reshape(B, H, W)
         py, px = np.divmod(self.pos, W)  # window top-left in padded coords equals the UAV cell
-        dy = np.arange(side)
-        rows = py[:, :, None, None] + dy[None, None, :, None]
-        cols = px[:, :, None, None] + dy[None, None, None, :]
-        b = np.arange(B)[:, None, None, None]
-        win = canvas[b, :, rows, cols]  # (B, U, side, side, 3)
-        obs = np.zeros((B, U, 4, side, side), np.uint8)
-        obs[:, :, 0] = win[..., 0]
-        obs[:, :, 2] = win[..., 1]
+        inner[:, 2][self._bidx, py, px] = 1
+        side = 2 * r + 1
+        win = np.lib.stride_tricks.sliding_window_view(canvas, (side, side), axis=(2, 3))
+        obs = win[self._bidx, :, py, px]  # (B, U, 4, side, side), a copy
         obs[:, :, 2, r, r] = 0
         obs[:, :, 1, r, r] = 1
-        obs[:, :, 3] = win[..., 2]
         return obs
 
     def observation_shape(self, view: str | None = None) -> tuple[int, int, int]:

@@ -224,3 +224,37 @@ def test_same_seed_same_random_starts():
     a, b = CoverageSim(cfg, 8, seed=5), CoverageSim(cfg, 8, seed=5)
     assert np.array_equal(a.starts, b.starts)
     assert not np.array_equal(a.starts, CoverageSim(cfg, 8, seed=6).starts)
+
+
+def _ego_reference(sim, r):
+    """The ego window written out cell by cell."""
+    sc, B, U = sim.sc, sim.B, sim.U
+    side = 2 * r + 1
+    out = np.zeros((B, U, 4, side, side), np.uint8)
+    base, cov, pos = sim._base.reshape(sc.H, sc.W), sim.covered_grid(), sim.positions_rc()
+    for b in range(B):
+        for u in range(U):
+            y, x = pos[b, u]
+            for i in range(side):
+                for j in range(side):
+                    yy, xx = y - r + i, x - r + j
+                    if 0 <= yy < sc.H and 0 <= xx < sc.W:
+                        out[b, u, 0, i, j] = base[yy, xx]
+                        out[b, u, 3, i, j] = cov[b, yy, xx]
+                        out[b, u, 2, i, j] = any((pos[b, v] == (yy, xx)).all() for v in range(U) if v != u)
+                    else:
+                        out[b, u, 0, i, j] = 2
+            out[b, u, 1, r, r] = 1
+    return out
+
+
+@pytest.mark.parametrize("map_name,uavs,radius", [("E3", 3, 11), ("E1", 8, 3), ("E2", 1, 5)])
+def test_ego_view_equals_cell_by_cell_reference(map_name, uavs, radius):
+    sim = CoverageSim(EnvConfig(map=map_name, n_uavs=uavs, view="ego", ego_radius=radius, starts="random"), 2,
+                      seed=1)
+    rng = np.random.default_rng(0)
+    for _ in range(8):
+        res = sim.step(rng.integers(0, 4, (2, uavs)))
+        assert np.array_equal(sim.observe(), _ego_reference(sim, radius))
+        if res.done.any():
+            sim.reset(mask=res.done)
