@@ -90,11 +90,11 @@ class GreedyPlanner(Planner):
         free_u, free_c = np.ones(U, bool), np.ones(D.shape[1], bool)
         for _ in range(min(U, D.shape[1])):  # assign the closest (UAV, cell) pair first
             M = np.where(free_u[:, None] & free_c[None, :], D, np.inf)
-            u, c = np.unravel_index(int(np.argmin(M)), M.shape)
+            u, c = (int(v) for v in np.unravel_index(int(np.argmin(M)), M.shape))
             if not np.isfinite(M[u, c]):
                 break
             target[u], free_u[u], free_c[c] = todo[c], False, False
-        for u in np.flatnonzero(target < 0):  # no cell of its own left: head for the nearest anyway
+        for u in map(int, np.flatnonzero(target < 0)):  # no cell of its own left: head for the nearest anyway
             if D.shape[1] and np.isfinite(D[u]).any():
                 target[u] = todo[int(np.argmin(D[u]))]
         return self._commit(pos, target, dist, first)
