@@ -85,21 +85,13 @@ def boustrophedon(tm: TourModel, cells: np.ndarray, start: int) -> list[int]:
     """The shortest of the 8 lawnmower orders (rows or columns, 4 corners) of ``cells`` from ``start``."""
     if len(cells) == 0:
         return []
-    W = tm.sc.W
-    r, c = np.divmod(cells, W)
     best: list[int] = []
     best_len = BIG * 10
-    for major, minor in ((r, c), (c, r)):
-        for flip_major in (False, True):
-            for flip_first in (False, True):
-                a = -major if flip_major else major
-                rank = np.unique(a, return_inverse=True)[1]
-                odd = (rank % 2 == 1) ^ flip_first
-                key = np.where(odd, -minor, minor)
-                order = cells[np.lexsort((key, a))]
-                length = int(tm.D[start, order[0]] + tm.D[order[:-1], order[1:]].sum())
-                if length < best_len:
-                    best_len, best = length, [int(v) for v in order]
+    for order in lawnmower_orders(tm, cells):
+        o = np.asarray(order)
+        length = int(tm.D[start, o[0]] + tm.D[o[:-1], o[1:]].sum())
+        if length < best_len:
+            best_len, best = length, order
     return best
 
 

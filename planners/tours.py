@@ -311,12 +311,7 @@ class TourModel:
                     covered[k] = True
                     orders[u].append(k)
         orders[0] += [int(x) for x in np.flatnonzero(~covered)]  # not reached: cannot happen on a valid map
-        g: list[int] = []
-        for u in range(U):
-            if u:
-                g.append(N + u - 1)
-            g += orders[u]
-        return np.asarray(g, np.int64)
+        return join_orders(orders, N)
 
     def insertion_genomes(self, rng: np.random.Generator, k: int, jitter: float = 0.0) -> np.ndarray:
         """``k`` genomes by farthest-first insertion: targets taken farthest from the starts first (the
@@ -349,12 +344,7 @@ class TourModel:
             (_, dl, _), u, i = best
             tours[u].insert(i + 1, int(x))
             length[u] += dl
-        g: list[int] = []
-        for u in range(U):
-            if u:
-                g.append(N + u - 1)
-            g += tours[u][1:]
-        return self.normalise(np.asarray(g, np.int64))
+        return self.normalise(join_orders([t[1:] for t in tours], N))
 
     def _nearest_neighbour(self, rng: np.random.Generator, jitter: float) -> np.ndarray:
         N, U = self.N, self.U
@@ -382,17 +372,22 @@ class TourModel:
                     orders[u].append(k)
                     left -= 1
             cur[u] = j
-        g: list[int] = []
-        for u in range(U):
-            if u:
-                g.append(N + u - 1)
-            g += orders[u]
-        return np.asarray(g, np.int64)
+        return join_orders(orders, N)
 
 
 # =========================================================================================================
 # Variation operators (one genome at a time, explicit generator)
 # =========================================================================================================
+def join_orders(orders: list[list[int]], n_targets: int) -> np.ndarray:
+    """The genome of per-UAV target orders: UAV 0's targets, separator ``N``, UAV 1's, ``N + 1``, ..."""
+    g: list[int] = []
+    for u, order in enumerate(orders):
+        if u:
+            g.append(n_targets + u - 1)
+        g += order
+    return np.asarray(g, np.int64)
+
+
 def mut_inversion(g: np.ndarray, rng: np.random.Generator, max_len: int | None = None) -> np.ndarray:
     """Reverse a random slice (a 2-opt move; across a separator it exchanges tour ends between UAVs)."""
     L = len(g)
