@@ -75,8 +75,13 @@ METRIC_LABELS = {
     "collisions": "collisions per episode\n(obstacle + UAV, all UAVs)", "fit_s": "training time (s)",
     "decision_ms": "time per joint decision (ms)", "once_s": "planning + preparation time per plan (s)",
     "full_coverage_rate": "full-coverage episodes %",
+    "curve:episode_return": "training reward\n(episode return, all UAVs)",
+    "curve:coverage": "training coverage %",
 }
-PERCENT = {"coverage", "full_coverage_rate"}
+PERCENT = {"coverage", "full_coverage_rate", "curve:coverage"}
+#: a ``curve:`` metric is read from the training curve in the record (``info["curve"]``, one entry per rollout
+#: in which episodes ended), binned over the training into this many equal spans of agent-steps
+CURVE_BINS = 12
 
 
 class StudyError(ValueError):
@@ -172,11 +177,14 @@ STUDIES: dict[str, Study] = {s.name: s for s in (
             claim="T2 and T3 need fewer corrections (collisions) than T1: they carry a collision penalty"),
     )),
     Study("study_learning", (
-        Fig("fig07_learning_curves", "Fig 7", "Evaluation reward on E1 against training agent-steps",
-            "episode_return", "budget",
+        Fig("fig07_learning_curves", "Fig 7", "Learning curves on E1: training reward against agent-steps",
+            "curve:episode_return", "train_steps",
             claim="A3C reaches a higher reward than PPO; PPO reaches a large reward very early", expect="rises"),
-        Fig("fig07b_learning_coverage", "Fig 7", "Coverage on E1 against training agent-steps",
-            "coverage", "budget", claim="(companion of Fig 7: coverage instead of reward)", expect="rises"),
+        Fig("fig07b_learning_coverage", "Fig 7", "Learning curves on E1: training coverage against agent-steps",
+            "curve:coverage", "train_steps", claim="(companion of Fig 7: coverage instead of reward)",
+            expect="rises"),
+        Fig("fig07c_final_evaluation", "Fig 7", "After training: evaluation coverage on E1 (deterministic policy)",
+            "coverage", "test_map", kind="bar", claim="(companion of Fig 7: the trained policies, evaluated)"),
     )),
     Study("study_actions", (
         Fig("fig08_actions_reward", "Fig 8", "Evaluation reward per action set (E1, 3 UAVs)", "episode_return",
@@ -368,8 +376,33 @@ def points(study: Study, out: str | Path, path: Path | None = None) -> tuple[lis
         p["collisions"] = p.get("collisions_obstacle", 0.0) + p.get("collisions_uav", 0.0)
         p["once_s"] = p.get("plan_s", 0.0) + p.get("fit_s", 0.0)
         p["trained_steps"] = r.get("info", {}).get("trained_steps")
+        p["curve"] = r.get("info", {}).get("curve") or {}
         pts.append(p)
     return pts, recs
+
+
+def curve_points(metric: str, pts: list[dict[str, Any]], bins: int = CURVE_BINS) -> list[dict[str, Any]]:
+    """One point per (record, span of training) from the records' training curves: the episode-weighted mean
+    of ``metric`` (``curve:NAME``) over the rollouts that ended in the span, at ``train_steps`` = the span's
+    end. The spans divide the longest training of the points into ``bins`` equal parts, so that seeds (whose
+    episodes end in different rollouts) meet at the same x."""
+    key = metric.split(":", 1)[1]
+    longest = max((t for p in pts for t in p["curve"].get("timesteps", [])), default=0)
+    if longest <= 0:
+        return []
+    width = longest / bins
+    out = []
+    for p in pts:
+        c = p["curve"]
+        acc: dict[int, list[float]] = {}
+        for t, n, v in zip(c.get("timesteps", []), c.get("episodes", []), c.get(key, []), strict=False):
+            b = min(bins, max(1, math.ceil(t / width - 1e-9)))
+            a = acc.setdefault(b, [0.0, 0.0])
+            a[0] += n * v
+            a[1] += n
+        for b, (total, n) in acc.items():
+            out.append({**p, "train_steps": int(round(b * width)), metric: total / n})
+    return out
 
 
 def _x_of(fig: Fig, p: dict[str, Any]) -> Any:
@@ -396,6 +429,8 @@ class Series:
 
 def table(fig: Fig, pts: list[dict[str, Any]]) -> list[Series]:
     """Mean and 95% CI over seeds of ``fig.metric`` per (panel, series, x)."""
+    if fig.metric.startswith("curve:"):
+        pts = curve_points(fig.metric, [p for p in pts if p["learns"]])
     keep = [p for p in pts if ("base" in p["groups"] or p["groups"] & set(fig.groups))
             and (fig.where is None or fig.where(p)) and fig.metric in p and _x_of(fig, p) is not None]
     if fig.x == "budget":
@@ -550,7 +585,8 @@ def _tick(v: float) -> str:
 def _x_label(fig: Fig) -> str:
     if fig.x.startswith("setting:"):
         return fig.x.split(":", 1)[1]
-    return {"uavs": "UAVs", "budget": "training agent-steps", "actions": "action set", "test_map": "map",
+    return {"uavs": "UAVs", "budget": "training agent-steps", "train_steps": "training agent-steps",
+            "actions": "action set", "test_map": "map",
             "map_cells": "map cells (H x W)"}.get(fig.x, fig.x)
 
 
@@ -561,13 +597,13 @@ def _fmt(v: float) -> str:
     return f"{v:.3g}" if abs(v) < 1000 else f"{v:,.0f}"
 
 
-def _trend(s: Series) -> str:
-    """rises / falls / flat (first and last point within each other's CI) along x."""
+def _trend(s: Series) -> tuple[str, bool]:
+    """The direction from the first to the last point along x (rises / falls / same), and whether the change
+    is larger than the wider of the two 95% CI half-widths (a 10x rise with wide CIs is still a rise)."""
     (m0, c0, _), (m1, c1, _) = s.stats[0], s.stats[-1]
     tol = max(0.0 if math.isnan(c0) else c0, 0.0 if math.isnan(c1) else c1)
-    if abs(m1 - m0) <= tol:
-        return "flat"
-    return "rises" if m1 > m0 else "falls"
+    word = "rises" if m1 > m0 else "falls" if m1 < m0 else "same"
+    return word, abs(m1 - m0) > tol
 
 
 def _panel(fig: Fig, panel: Any) -> str:
@@ -580,6 +616,7 @@ def summary(fig: Fig, rows: list[Series]) -> str:
         return f"**{fig.paper}** `{fig.stem}`: no records to draw."
     parts: list[str] = []
     agree: list[str] = []
+    weak: list[str] = []  # the paper's direction, but within the CI
     differ: list[str] = []
     if fig.kind == "bar":  # per category, the series side by side (what the bars compare)
         for panel in dict.fromkeys(s.panel for s in rows):
@@ -599,19 +636,24 @@ def summary(fig: Fig, rows: list[Series]) -> str:
         if len(s.xs) < 2:
             parts.append(f"{where}{s.name} {s.xs[0]} {_fmt(s.stats[0][0])}±{_fmt(s.stats[0][1])}")
             continue
-        t = _trend(s)
+        t, clear = _trend(s)
         (m0, c0, _), (m1, c1, _) = s.stats[0], s.stats[-1]
-        parts.append(f"{where}{s.name} {t}, {_fmt(m0)}±{_fmt(c0)} → {_fmt(m1)}±{_fmt(c1)} ({_x_label(fig)} "
+        shown = t if clear else f"{t} (within the 95% CI)"
+        parts.append(f"{where}{s.name} {shown}, {_fmt(m0)}±{_fmt(c0)} → {_fmt(m1)}±{_fmt(c1)} ({_x_label(fig)} "
                      f"{s.xs[0]} → {s.xs[-1]}){s.full_note() if fig.metric == 'steps' else ''}")
         if fig.expect and s.learns:
-            (agree if t == fig.expect else differ).append(f"{where}{s.name}")
+            if t == fig.expect:
+                (agree if clear else weak).append(f"{where}{s.name}")
+            else:
+                differ.append(f"{where}{s.name}")
     n = max((len(st[2]) for s in rows for st in s.stats), default=0)
     budgets = sorted({b for s in rows if s.learns for b in s.budgets},
                      key=lambda b: (len(b.split()[0]), b))  # 96 before 192 before 1,024
     verdict = ""
-    if fig.expect and (agree or differ):
+    if fig.expect and (agree or weak or differ):
         verdict = (f" Paper's direction ({fig.expect}): " +
                    "; ".join(([f"holds for {', '.join(agree)}"] if agree else []) +
+                             ([f"same direction but within the CI for {', '.join(weak)}"] if weak else []) +
                              ([f"does not hold for {', '.join(differ)}"] if differ else [])) + ".")
     if fig.kind == "line":  # learners side by side at the largest x they share
         for panel in dict.fromkeys(s.panel for s in rows):

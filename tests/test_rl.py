@@ -176,3 +176,16 @@ def test_numpy_actor_gives_the_torch_logits(view):
     assert np.allclose(got, ref, atol=1e-5)
     p.params["deterministic"] = True
     assert np.array_equal(p.act(sim)[0], ref.argmax(1).reshape(2, 3))
+
+
+def test_training_records_its_learning_curve(tmp_path):
+    """Every rollout in which episodes ended adds one point: the mean team return and coverage of those
+    episodes, at the agent-step counter; the curve survives save/load (so --resume continues it)."""
+    p = tiny("ppo", seed=0)
+    p.fit(960)  # one episode of E1 is 126 joint steps: 2 copies x 3 UAVs x 126 = 756 agent-steps
+    c = p.info["curve"]
+    assert c["timesteps"] == sorted(c["timesteps"]) and c["timesteps"][-1] <= p.num_timesteps
+    assert sum(c["episodes"]) >= 2 and len(c["episodes"]) == len(c["episode_return"]) == len(c["coverage"])
+    assert all(0 < v <= 1 for v in c["coverage"])
+    q = make_planner("ppo", EnvConfig(map="E1"), seed=0).load(p.save(tmp_path / "m.zip"))
+    assert q.info["curve"] == c

@@ -184,3 +184,24 @@ def test_a_study_file_without_an_entry_runs_and_says_it_has_no_figures(tmp_path:
     assert len(load_records(records_path(out, "study_adhoc"))) == 3
     assert main(["studies", "figures", str(path), "--out", str(out)]) == 0
     assert "no figures are defined" in (out / "STUDIES.md").read_text()
+
+
+def test_curve_points_bin_the_training_curves_by_agent_steps():
+    """Each seed's rollouts are binned into equal spans of the longest training; a bin's value is the
+    episode-weighted mean of the rollouts in it, so seeds whose episodes end in other rollouts still meet."""
+    base = {"learns": True, "label": "PPO", "seed": 0}
+    a = {**base, "curve": {"timesteps": [10, 20, 40], "episodes": [1, 3, 2], "coverage": [0.2, 0.6, 0.9]}}
+    b = {**base, "seed": 1, "curve": {"timesteps": [30], "episodes": [4], "coverage": [0.5]}}
+    pts = studies.curve_points("curve:coverage", [a, b], bins=2)
+    got = sorted((p["seed"], p["train_steps"], round(p["curve:coverage"], 6)) for p in pts)
+    assert got == [(0, 20, round((0.2 + 3 * 0.6) / 4, 6)), (0, 40, 0.9), (1, 40, 0.5)]
+    assert studies.curve_points("curve:coverage", [{**base, "curve": {}}]) == []
+
+
+def test_trend_wording_says_when_a_change_is_within_the_ci():
+    s = studies.Series("", "GA", False, xs=[1, 2], stats=[(1.0, 5.0, [0]), (10.0, 5.0, [0])])
+    assert studies._trend(s) == ("rises", True)
+    s.stats = [(1.0, 20.0, [0]), (10.0, 20.0, [0])]
+    assert studies._trend(s) == ("rises", False)
+    line = studies.summary(Fig("f", "Fig X", "t", "steps", "uavs", claim="-"), [s])
+    assert "rises (within the 95% CI)" in line and "flat" not in line

@@ -44,6 +44,7 @@ from typing import Any, ClassVar
 
 import numpy as np
 import torch
+from stable_baselines3.common.callbacks import BaseCallback, CallbackList
 
 from envs.config import EnvConfig
 from envs.sim import CoverageSim, Scenario
@@ -128,6 +129,38 @@ COMMON: dict[str, Any] = {
     "net_arch": [64], "learning_rate": 5e-4, "gamma": 0.99, "ent_coef": 0.01, "vf_coef": 0.5,
     "max_grad_norm": 0.5,
 }
+
+
+class TrainingCurve(BaseCallback):
+    """The learning curve of a training: after every rollout, the agent-step counter and the mean team return
+    and coverage of the episodes that ended in it (stochastic policy, training maps and starts), appended to
+    ``curve`` (lists ``timesteps``, ``episodes``, ``episode_return``, ``coverage``). Rollouts in which no
+    episode ended add nothing. The runner stores it in the record (``info["curve"]``); Fig 7 draws it."""
+
+    def __init__(self, curve: dict[str, list[float]]):
+        super().__init__(verbose=0)
+        self.curve = curve
+        self._returns: list[float] = []
+        self._coverage: list[float] = []
+
+    def _on_step(self) -> bool:
+        seen: set[int] = set()
+        for info in self.locals.get("infos", ()):
+            m = info.get("metrics")
+            if m is not None and id(m) not in seen:  # one dict per copy, shared by its UAVs' sub-envs
+                seen.add(id(m))
+                self._returns.append(float(m["episode_return"]))
+                self._coverage.append(float(m["coverage"]))
+        return True
+
+    def _on_rollout_end(self) -> None:
+        if self._returns:
+            c = self.curve
+            c.setdefault("timesteps", []).append(int(self.num_timesteps))
+            c.setdefault("episodes", []).append(len(self._returns))
+            c.setdefault("episode_return", []).append(round(float(np.mean(self._returns)), 4))
+            c.setdefault("coverage", []).append(round(float(np.mean(self._coverage)), 5))
+        self._returns, self._coverage = [], []
 
 
 class SB3Planner(Planner):
@@ -222,6 +255,9 @@ class SB3Planner(Planner):
         elif self.model.env is None:
             self.model.set_env(self.make_env(seed=self.seed + int(self.model.num_timesteps)))
         torch.set_num_threads(int(self.params["threads"]))
+        curve = TrainingCurve(self.info.setdefault("curve", {}))
+        extra = callback if isinstance(callback, list) else [callback] if callback is not None else []
+        callback = CallbackList([curve, *extra])
         with private_rng(self):
             self.model.learn(int(timesteps), callback=callback, progress_bar=progress_bar,
                              reset_num_timesteps=False, tb_log_name=tb_log_name or self.name)
@@ -310,7 +346,8 @@ class SB3Planner(Planner):
         path.parent.mkdir(parents=True, exist_ok=True)
         tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp.zip")
         meta = {"planner": self.name, "params": self.params, "config": self.trained_on or self._meta_config(),
-                "seed": self.seed, "num_timesteps": self.num_timesteps, "versions": package_versions()}
+                "seed": self.seed, "num_timesteps": self.num_timesteps, "versions": package_versions(),
+                "curve": self.info.get("curve", {})}
         self.model.save(tmp)
         with zipfile.ZipFile(tmp, "a") as zf:
             zf.writestr(META_NAME, json.dumps(meta, indent=1, sort_keys=True))
@@ -354,6 +391,7 @@ class SB3Planner(Planner):
         self.model = self.algo_class().load(path, env=env, device="cpu", custom_objects=custom)
         self.info["model"] = str(path)
         self.info["model_timesteps"] = self.num_timesteps
+        self.info["curve"] = meta.get("curve", {})  # continued by --resume
         return self
 
     def default_model_path(self) -> Path:
