@@ -17,6 +17,7 @@ Outputs under ``OUT`` (default ``results/``)::
 from __future__ import annotations
 
 import csv
+import io
 import math
 import tomllib
 from collections.abc import Sequence
@@ -24,6 +25,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
+from bench.atomic import atomic_write, write_bytes, write_text
 from bench.runner import load_records, records_path
 
 #: the paper's numbers (../shared/paper/multi-uav-exploration.tex): Table 3 coverage % (trained on E1),
@@ -175,13 +177,15 @@ class Table:
         return "\n".join(lines) + "\n"
 
     def write(self, tables_dir: Path) -> list[Path]:
-        tables_dir.mkdir(parents=True, exist_ok=True)
         md, cs = tables_dir / f"{self.name}.md", tables_dir / f"{self.name}.csv"
-        md.write_text(self.markdown())
-        with open(cs, "w", newline="") as fh:
+        write_text(md, self.markdown())
+
+        def rows(fh: Any) -> None:
             w = csv.writer(fh, lineterminator="\n")
             w.writerow(self.csv_header)
             w.writerows(self.csv_rows)
+
+        atomic_write(cs, rows)
         return [cs, md]
 
 
@@ -487,9 +491,10 @@ def figures(rows: list[Row], ctx: Context, fig_dir: Path) -> list[Path]:
 def _save(fig: Any, path: Path) -> Path:
     import matplotlib.pyplot as plt
 
-    fig.savefig(path, dpi=110)
+    buf = io.BytesIO()
+    fig.savefig(buf, format="png", dpi=110)
     plt.close(fig)
-    return path
+    return write_bytes(path, buf.getvalue())
 
 
 # ---- REPORT.md ----------------------------------------------------------------------------------------
@@ -570,6 +575,7 @@ def report_markdown(ctx: Context, tables: list[Table], figs: list[Path], out: Pa
         for f in figs:
             rel = f.relative_to(out)
             lines += [f"![{f.stem}]({rel.as_posix()})", ""]
+    lines += [STUDIES_BEGIN, studies_markdown(out), STUDIES_END, ""]
     lines += ["## Differences from the paper", "",
               "- The paper trains for 1020 minutes (Table 4); here every learner trains for the budget stated "
               "above so that the whole benchmark runs on a 2-core machine in under 45 minutes, so its coverage "
@@ -580,13 +586,58 @@ def report_markdown(ctx: Context, tables: list[Table], figs: list[Path], out: Pa
     return "\n".join(lines)
 
 
+STUDIES_BEGIN, STUDIES_END = "<!-- studies -->", "<!-- /studies -->"
+
+
+def studies_markdown(out: Path) -> str:
+    """REPORT.md's section on the studies: every figure line of ``OUT/STUDIES.md`` (written by
+    ``uavbench studies figures``) under its picture, study by study."""
+    path = out / "STUDIES.md"
+    lines = ["## Studies (paper Figs 5-20, and beyond)", ""]
+    if not path.exists():
+        return "\n".join(lines + ["_No study has been run yet: `make figures` runs them "
+                                   "(`uavbench studies run`, then `uavbench studies figures`)._", ""])
+    lines += ["Each figure of the studies with its one line, as in [STUDIES.md](STUDIES.md) (written by "
+              "`uavbench studies figures` from the study records; `make figures` reruns them). Mean ± 95% CI "
+              "half-width over seeds; the budgets are in each line.", ""]
+    for line in path.read_text().splitlines():
+        if line.startswith("## "):
+            lines += [f"### {line[3:]}", ""]
+        elif line.startswith("From `"):
+            lines += [line, ""]
+        elif line.startswith("- **") and "[png](" in line:
+            png = line.rsplit("[png](", 1)[1].split(")", 1)[0]
+            lines += [f"![{Path(png).stem}]({png})", "", line[2:], ""]
+        elif line.startswith("- "):
+            lines += [line, ""]
+    return "\n".join(lines)
+
+
+def refresh_studies_section(out: str | Path) -> Path | None:
+    """Rewrite the studies section of ``OUT/REPORT.md`` (if there is a report) from ``OUT/STUDIES.md``."""
+    rep = Path(out) / "REPORT.md"
+    if not rep.exists():
+        return None
+    text = rep.read_text()
+    block = f"{STUDIES_BEGIN}\n{studies_markdown(Path(out))}\n{STUDIES_END}"
+    if STUDIES_BEGIN in text and STUDIES_END in text:
+        head, rest = text.split(STUDIES_BEGIN, 1)
+        text = head + block + rest.split(STUDIES_END, 1)[1]
+    elif "## Differences from the paper" in text:
+        head, rest = text.split("## Differences from the paper", 1)
+        text = f"{head}{block}\n\n## Differences from the paper{rest}"
+    else:
+        text = f"{text.rstrip()}\n\n{block}\n"
+    return write_text(rep, text)
+
+
 def write_runs_csv(records: list[dict[str, Any]], path: Path) -> Path:
     """One row per record (every seed of every cell, skipped ones included): what the tables aggregate."""
     cols = ["id", "status", "planner", "train_map", "test_map", "uavs", "actions", "reward", "budget", "seed",
             "episodes", *METRICS, "trained_steps", "group_wall_s", "group_cpu_s", "threads", "jobs", "backend",
             "git_commit", "git_dirty", "started", "finished", "config_hash", "reason"]
-    path.parent.mkdir(parents=True, exist_ok=True)
-    with open(path, "w", newline="") as fh:
+
+    def write(fh: Any) -> None:
         w = csv.writer(fh, lineterminator="\n")
         w.writerow(cols)
         for r in sorted(records, key=lambda r: r["id"]):
@@ -600,7 +651,8 @@ def write_runs_csv(records: list[dict[str, Any]], path: Path) -> Path:
                     man.get("backend", ""), man["git"].get("commit") or "", man["git"].get("dirty"),
                     man.get("started", ""), man.get("finished", ""), r["config_hash"], r.get("reason", "")]
             w.writerow(row)
-    return path
+
+    return atomic_write(path, write)
 
 
 def write_report(experiment: str = "paper", out: str | Path = "results",
@@ -627,6 +679,6 @@ def write_report(experiment: str = "paper", out: str | Path = "results",
     figs = figures(rows, ctx, out / "figures")
     written += figs
     rep = out / "REPORT.md"
-    rep.write_text(report_markdown(ctx, tables, figs, out))
+    write_text(rep, report_markdown(ctx, tables, figs, out))
     written.append(rep)
     return written

@@ -37,6 +37,7 @@ from importlib import metadata
 from pathlib import Path
 from typing import Any, TextIO
 
+from bench.atomic import write_text
 from bench.experiment import Cell, Experiment
 
 SCHEMA = 1
@@ -291,7 +292,7 @@ def _try_save(planner: Any, path: Path | None, fit_s: float) -> str | None:
     except NotImplementedError:
         return None
     saved = Path(saved) if saved else path
-    _atomic_write(path.with_suffix(".json"), json.dumps({"file": str(saved), "fit_s": fit_s,
+    write_text(path.with_suffix(".json"), json.dumps({"file": str(saved), "fit_s": fit_s,
                                                          "info": _jsonable(dict(planner.info))}))
     return f"saved to {saved}"
 
@@ -305,19 +306,10 @@ def _now() -> str:
 
 
 # ---- records on disk ----------------------------------------------------------------------------------
-def _atomic_write(path: Path, text: str) -> None:
-    tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp")
-    with open(tmp, "w") as fh:
-        fh.write(text)
-        fh.flush()
-        os.fsync(fh.fileno())
-    os.replace(tmp, path)
-
-
 def write_record(records_dir: Path, rec: dict[str, Any]) -> Path:
     records_dir.mkdir(parents=True, exist_ok=True)
     path = records_dir / f"{rec['id']}.json"
-    _atomic_write(path, json.dumps(rec, indent=1, sort_keys=True) + "\n")
+    write_text(path, json.dumps(rec, indent=1, sort_keys=True) + "\n")
     return path
 
 

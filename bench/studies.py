@@ -50,8 +50,9 @@ from pathlib import Path
 from typing import Any
 
 from bench import cli
+from bench.atomic import atomic_write, write_bytes, write_text
 from bench.experiment import EXPERIMENTS_DIR, Experiment, ExperimentError, parse_experiment
-from bench.report import mean_ci
+from bench.report import mean_ci, refresh_studies_section
 from bench.runner import REPO, load_records, records_path
 
 MAPS_DIR = EXPERIMENTS_DIR / "maps"
@@ -478,24 +479,7 @@ def _sortable(v: Any) -> tuple[int, Any]:
     return (0, v) if isinstance(v, int | float) else (1, str(v))
 
 
-# ---- writing: atomic files ----------------------------------------------------------------------------
-def atomic_write(path: Path, write: Callable[[Any], None], binary: bool = False) -> Path:
-    """``write(fh)`` into a temporary file beside ``path``, fsync, rename: readers see the old or the new
-    file, never half of one; on an error the old file stays and the temporary one is removed."""
-    path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp")
-    try:
-        with open(tmp, "wb" if binary else "w", newline=None if binary else "") as fh:
-            write(fh)
-            fh.flush()
-            os.fsync(fh.fileno())
-        os.replace(tmp, path)
-    finally:
-        if tmp.exists():
-            tmp.unlink()
-    return path
-
-
+# ---- writing (atomically, bench.atomic) -------------------------------------------------------------
 def write_csv(fig: Fig, rows: list[Series], path: Path) -> Path:
     def w(fh: Any) -> None:
         out = csv.writer(fh, lineterminator="\n")
@@ -575,7 +559,7 @@ def draw(fig: Fig, rows: list[Series], path: Path, provenance: str) -> Path:
     buf = io.BytesIO()
     f.savefig(buf, format="png", dpi=110)
     plt.close(f)
-    return atomic_write(path, lambda fh: fh.write(buf.getvalue()), binary=True)
+    return write_bytes(path, buf.getvalue())
 
 
 def _tick(v: float) -> str:
@@ -720,6 +704,9 @@ def write_study(study: Study, out: str | Path = "results", path: Path | None = N
         lines.append("- (no figures are defined for this study in bench/studies.py)")
     lines.append("")
     written.append(update_section(out / "STUDIES.md", study.name, "\n".join(lines)))
+    rep = refresh_studies_section(out)
+    if rep is not None:
+        written.append(rep)
     return written
 
 
@@ -741,7 +728,7 @@ def update_section(path: Path, name: str, body: str) -> Path:
     sections[name] = body.rstrip("\n") + "\n"
     order = [n for n in STUDIES if n in sections] + sorted(n for n in sections if n not in STUDIES)
     doc = _HEAD + "".join(f"\n<!-- study:{n} -->\n{sections[n]}<!-- /study:{n} -->\n" for n in order)
-    return atomic_write(path, lambda fh: fh.write(doc))
+    return write_text(path, doc)
 
 
 # ---- maps ---------------------------------------------------------------------------------------------
@@ -763,7 +750,7 @@ def generate_map(size: int, seed: int, out: str | Path, width: int | None = None
     gm = random_map(size, width, seed, obstacle_density=obstacles, nfz_density=nfz, n_starts=starts)
     text = gm.to_text()
     parse_map(text, source=str(out))  # the file must load
-    return atomic_write(Path(out), lambda fh: fh.write(text))
+    return write_text(out, text)
 
 
 def write_maps(directory: Path = MAPS_DIR) -> list[Path]:

@@ -13,14 +13,13 @@ from __future__ import annotations
 
 import argparse
 import json
-import os
 import sys
-import tempfile
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
+from bench.atomic import write_text
 from envs.config import EnvConfig
 
 #: search spaces per planner: name -> (kind, low, high[, log]) or ("cat", choices)
@@ -130,11 +129,7 @@ def write_defaults(study: Any, path: str | Path, planner: str) -> Path:
     best = study.best_trial
     data = {"planner": planner, "study": study.study_name, "trial": best.number, "score": best.value,
             "settings": best.params}
-    fd, tmp = tempfile.mkstemp(dir=p.parent, prefix=f".{p.name}.")
-    with os.fdopen(fd, "w") as f:
-        json.dump(data, f, indent=1, sort_keys=True)
-    os.replace(tmp, p)
-    return p
+    return write_text(p, json.dumps(data, indent=1, sort_keys=True) + "\n")
 
 
 def register(sub: Any) -> None:

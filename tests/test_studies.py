@@ -205,3 +205,17 @@ def test_trend_wording_says_when_a_change_is_within_the_ci():
     assert studies._trend(s) == ("rises", False)
     line = studies.summary(Fig("f", "Fig X", "t", "steps", "uavs", claim="-"), [s])
     assert "rises (within the 95% CI)" in line and "flat" not in line
+
+
+def test_report_md_shows_every_study_figure_with_its_line(tiny: tuple[Path, Path]):
+    path, out = tiny
+    rep = out / "REPORT.md"
+    rep.write_text("# report\n\n## Differences from the paper\n\n- one\n")
+    studies.write_study(TINY_STUDY, out, path)
+    text = rep.read_text()
+    assert text.index("<!-- studies -->") < text.index("## Differences from the paper")
+    for stem in ("tiny_coverage", "tiny_steps", "tiny_sweep"):
+        assert f"![{stem}](figures/{stem}.png)" in text
+        assert next(x for x in text.splitlines() if x.startswith(f"**Fig T** `{stem}`"))
+    studies.write_study(TINY_STUDY, out, path)  # a second run replaces the section, it does not add one
+    assert rep.read_text().count("<!-- studies -->") == 1 and rep.read_text().endswith("- one\n")
