@@ -164,8 +164,12 @@ def policy_logits(policy: ActorCriticPolicy, obs: torch.Tensor) -> torch.Tensor:
 class NumpyActor:
     """The actor of a feed-forward :class:`ActorCriticPolicy` with a :class:`CoverageCNN`, as numpy
     float32 arithmetic, for low-latency decisions on small batches (torch's per-op overhead dominates a
-    3-sample forward). Convolutions are gathers (im2col over a zero-padded, channel-last activation) plus
-    one matmul each; the result equals the torch logits to float32 rounding (tested).
+    3-sample forward). The result equals the torch logits to float32 rounding (tested).
+
+    Each convolution is one gather (im2col) and one matmul on a flat activation buffer of the whole batch:
+    out-of-image taps point at a zero kept at the end of the buffer, and a one beside it carries the bias
+    (an extra weight row), so there is no padding copy and no bias add; the matmul writes straight into the
+    next layer's buffer. The numpy call count, not the arithmetic, is what a 3-UAV decision costs.
 
     :param policy: a trained policy; its weights are copied (re-export after further training)
     :param obs_shape: (C, H, W) of the observations it will see
@@ -176,19 +180,27 @@ class NumpyActor:
         if not isinstance(fe, CoverageCNN):
             raise ValueError("NumpyActor needs a CoverageCNN feature extractor")
         c, h, w = obs_shape
-        self.convs: list[tuple[np.ndarray, np.ndarray, np.ndarray, tuple[int, int, int]]] = []
+        channel_first = True  # the observation is (C, H, W); every activation after it is (H, W, C)
+        #: per convolution: (tap index per (out cell, ky, kx, c_in) + bias column, in size, weights, out size)
+        self.convs: list[tuple[np.ndarray, int, np.ndarray, int]] = []
         for m in fe.conv:
             if isinstance(m, nn.Conv2d):
                 s = m.stride[0]
                 ho, wo = (h + 2 - 3) // s + 1, (w + 2 - 3) // s + 1
-                # flat index into a padded (h+2, w+2, c) activation for each (out cell, kh, kw, c_in)
-                oy, ox = np.meshgrid(np.arange(ho) * s, np.arange(wo) * s, indexing="ij")
+                oy, ox = np.meshgrid(np.arange(ho) * s - 1, np.arange(wo) * s - 1, indexing="ij")
                 ky, kx, kc = np.meshgrid(np.arange(3), np.arange(3), np.arange(c), indexing="ij")
-                idx = ((oy.reshape(-1, 1) + ky.reshape(1, -1)) * (w + 2) + (ox.reshape(-1, 1) + kx.reshape(1, -1))) \
-                    * c + kc.reshape(1, -1)
-                wmat = m.weight.detach().permute(2, 3, 1, 0).reshape(9 * c, -1).numpy().astype(np.float32)
-                self.convs.append((idx.astype(np.intp), wmat, m.bias.detach().numpy().astype(np.float32), (h, w, c)))
+                y = oy.reshape(-1, 1) + ky.reshape(1, -1)
+                x = ox.reshape(-1, 1) + kx.reshape(1, -1)
+                k = kc.reshape(1, -1)
+                idx = (k * h * w + y * w + x) if channel_first else ((y * w + x) * c + k)
+                size = c * h * w
+                idx = np.where((y >= 0) & (y < h) & (x >= 0) & (x < w), idx, -1)  # -1: the zero, fixed below
+                idx = np.concatenate([idx, np.full((idx.shape[0], 1), -2)], axis=1)  # -2: the one (bias)
+                wmat = m.weight.detach().permute(2, 3, 1, 0).reshape(9 * c, -1).numpy()
+                wmat = np.concatenate([wmat, m.bias.detach().numpy()[None]]).astype(np.float32)
+                self.convs.append((idx.astype(np.intp), size, wmat, ho * wo * m.out_channels))
                 c, h, w = m.out_channels, ho, wo
+                channel_first = False
             elif not isinstance(m, nn.ReLU | nn.Flatten):
                 raise ValueError(f"NumpyActor cannot export layer {m}")
         # torch flattens (C, H, W); our activations are (H, W, C): permute the first linear layer's columns
@@ -206,23 +218,40 @@ class NumpyActor:
         an = policy.action_net
         self.layers.append((an.weight.detach().numpy().T.copy(), an.bias.detach().numpy().copy(), "none"))
         self.obs_shape = obs_shape
-        self._pads: dict[int, list[np.ndarray]] = {}
+        self._plans: dict[int, list[tuple[np.ndarray, np.ndarray]]] = {}
+
+    def _plan(self, n: int) -> list[tuple[np.ndarray, np.ndarray]]:
+        """Per convolution, for a batch of ``n``: its input buffer (n x in size, then the zero and the one)
+        and the batch's tap indices into it; built once per batch size and reused."""
+        plan = []
+        for idx, size, _, _ in self.convs:
+            buf = np.zeros(n * size + 2, np.float32)
+            buf[-1] = 1.0
+            zero, one = n * size, n * size + 1
+            offs = (np.arange(n, dtype=np.intp) * size)[:, None, None]
+            full = np.where(idx == -1, zero, np.where(idx == -2, one, idx + offs))
+            plan.append((buf, full.reshape(-1, idx.shape[1])))
+        return plan
 
     def __call__(self, obs: np.ndarray) -> np.ndarray:
         """Logits (N, n_actions) of a (N, C, H, W) observation batch (any numeric dtype)."""
         n = obs.shape[0]
-        pads = self._pads.get(n)
-        if pads is None:  # zero-bordered buffers, reused: only their interiors are ever written
-            pads = self._pads[n] = [np.zeros((n, h + 2, w + 2, c), np.float32) for _, _, _, (h, w, c) in self.convs]
-        x = obs.transpose(0, 2, 3, 1)  # channel-last
-        for (idx, wmat, b, (h, w, c)), pad in zip(self.convs, pads, strict=True):
-            pad[:, 1:-1, 1:-1] = x.reshape(n, h, w, c)
-            y = np.take(pad.reshape(n, -1), idx, axis=1) @ wmat
-            y += b
-            x = np.maximum(y, 0, out=y)  # (n, ho*wo, c_out) == channel-last (n, ho, wo, c_out)
-        x = x.reshape(n, -1)
+        plan = self._plans.get(n)
+        if plan is None:
+            plan = self._plans[n] = self._plan(n)
+        plan[0][0][:-2] = obs.reshape(-1)
+        for i, ((buf, idx), (_, size, wmat, out_size)) in enumerate(zip(plan, self.convs, strict=True)):
+            cols = np.take(buf, idx)
+            if i + 1 < len(plan):
+                y = plan[i + 1][0][:-2].reshape(-1, wmat.shape[1])
+                np.matmul(cols, wmat, out=y)
+            else:
+                y = cols @ wmat
+            np.maximum(y, 0, out=y)
+        x = y.reshape(n, -1)
         for wt, b, kind in self.layers:
-            x = x @ wt + b
+            x = x @ wt
+            x += b
             if kind == "relu":
                 np.maximum(x, 0, out=x)
             elif kind == "tanh":
