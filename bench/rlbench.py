@@ -10,8 +10,13 @@ Latency of one joint decision (1 copy, ``--uavs`` UAVs, map ``--map``), median o
 
 - ``raw_torch_us``: the policy network alone (torch, inference mode) on a prepared observation;
 - ``raw_numpy_us``: the same actor exported to numpy (:class:`planners.rl.networks.NumpyActor`);
+- ``raw_numpy_canvas_us``: that actor reading the ego windows from the simulator's canvas (what ``act`` does);
 - ``observe_us``: the simulator's observation;
-- ``act_us``: the full :meth:`Planner.act` (observation, network, action choice, timing bookkeeping).
+- ``act_via_observe_us``: observation array, then the numpy actor, then argmax (the act path before the
+  canvas, for the ratio);
+- ``act_us``: the full :meth:`Planner.act` (canvas, network, action choice, timing bookkeeping).
+
+Each is the best median of ``--rounds`` interleaved rounds of ``--calls`` calls.
 
 ``eval``: the shipped models (``results/models/``) on E1, E2, E3 with 3 UAVs, and one planner's policy with
 3-8 UAVs and on random maps of other sizes without retraining (``--out results/models/eval.json``).
@@ -123,8 +128,21 @@ def _median_us(fn: Any, calls: int) -> tuple[float, float]:
     return ts[len(ts) // 2] / 1e3, ts[int(len(ts) * 0.9)] / 1e3
 
 
+def _best_of_rounds(fns: dict[str, Any], calls: int, rounds: int) -> dict[str, tuple[float, float]]:
+    """Each function's median and p90 (us) in its best of ``rounds`` interleaved rounds: a shared machine's
+    interference only ever adds time, and interleaving exposes every path to the same drift."""
+    best: dict[str, tuple[float, float]] = {}
+    for _ in range(rounds):
+        for name, fn in fns.items():
+            med, p90 = _median_us(fn, calls)
+            if name not in best or med < best[name][0]:
+                best[name] = (med, p90)
+    return best
+
+
 def run_latency(planner_name: str, map_name: str, uavs: int, calls: int, threads: int,
-                model: str | None) -> dict[str, Any]:
+                model: str | None, rounds: int = 5) -> dict[str, Any]:
+    import numpy as np
     import torch
 
     from envs.config import EnvConfig
@@ -150,18 +168,24 @@ def run_latency(planner_name: str, map_name: str, uavs: int, calls: int, threads
     flat = obs.reshape(uavs, *obs.shape[2:])
     state = p.reset(sim)
     out: dict[str, Any] = {"planner": planner_name, "map": map_name, "uavs": uavs, "calls": calls,
-                           "threads": threads, "model": source, "inference": p.params.get("inference")}
-    with torch.inference_mode():
-        out["raw_torch_us"], out["raw_torch_p90_us"] = _median_us(lambda: p.logits(flat, state), calls)
+                           "rounds": rounds, "threads": threads, "model": source,
+                           "inference": p.params.get("inference")}
+
+    def raw_torch() -> None:
+        with torch.inference_mode():
+            p.logits(flat, state)
+
+    fns: dict[str, Any] = {"raw_torch": raw_torch, "observe": sim.observe, "act": lambda: p.act(sim, state)}
     if not p.recurrent and not p.decentralized:
         na = NumpyActor(p.model.policy, tuple(flat.shape[1:]))
-        out["raw_numpy_us"], out["raw_numpy_p90_us"] = _median_us(lambda: na(flat), calls)
-    out["observe_us"], _ = _median_us(sim.observe, calls)
-
-    def act() -> None:
-        p.act(sim, state)
-
-    out["act_us"], out["act_p90_us"] = _median_us(act, calls)
+        fns["raw_numpy"] = lambda: na(flat)
+        # the act path before the canvas (observation array, then the network): the ratio's baseline
+        fns["act_via_observe"] = lambda: na(sim.observe().reshape(uavs, *obs.shape[2:])).argmax(1)
+        if p.config.view == "ego":
+            r = p.config.ego_radius
+            fns["raw_numpy_canvas"] = lambda: na.from_canvas(*sim.ego_canvas(r, np.float32))
+    for name, (med, p90) in _best_of_rounds(fns, calls, rounds).items():
+        out[f"{name}_us"], out[f"{name}_p90_us"] = med, p90
     return out
 
 
@@ -235,11 +259,15 @@ def cmd_bench_rl(args: argparse.Namespace) -> int:
             res["eval"] = run_eval(args.planners, args.episodes, args.seed, args.sizes, args.uav_counts,
                                    args.general, Path(tmp))
     if args.what in ("all", "latency"):
-        res["latency"] = run_latency(args.planner, args.map, args.uavs, args.calls, args.threads, args.model)
+        res["latency"] = run_latency(args.planner, args.map, args.uavs, args.calls, args.threads, args.model,
+                                     args.rounds)
         lat = res["latency"]
-        print(f"latency ({args.planner}, {args.uavs} UAVs, {args.map}, {args.threads} thread): raw torch "
-              f"{lat['raw_torch_us']:.1f} us, raw numpy {lat.get('raw_numpy_us', float('nan')):.1f} us, "
-              f"observe {lat['observe_us']:.1f} us, full act {lat['act_us']:.1f} us (medians)")
+        nan = float("nan")
+        print(f"latency ({args.planner}, {args.uavs} UAVs, {args.map}, {args.threads} thread; best median of "
+              f"{args.rounds} rounds): raw torch {lat['raw_torch_us']:.1f} us, raw numpy "
+              f"{lat.get('raw_numpy_us', nan):.1f} us (from the canvas {lat.get('raw_numpy_canvas_us', nan):.1f} "
+              f"us), observe {lat['observe_us']:.1f} us, full act {lat['act_us']:.1f} us against "
+              f"{lat.get('act_via_observe_us', nan):.1f} us via the observation array")
     if args.what in ("all", "throughput"):
         sketch = None if args.no_reference else Path(args.reference) if args.reference else DEFAULT_SKETCH
         if sketch is not None and not sketch.exists():
@@ -279,7 +307,8 @@ def add_arguments(b: argparse.ArgumentParser) -> None:
     b.add_argument("--model", help="model zip for the latency test (default: the shipped one)")
     b.add_argument("--map", default="E1")
     b.add_argument("--uavs", type=int, default=3)
-    b.add_argument("--calls", type=int, default=3000, help="decisions timed for the latency (default 3000)")
+    b.add_argument("--calls", type=int, default=3000, help="decisions timed per round (default 3000)")
+    b.add_argument("--rounds", type=int, default=5, help="interleaved latency rounds, best median kept (default 5)")
     b.add_argument("--json", action="store_true")
     b.add_argument("--out", help="also write the JSON record here")
 

@@ -66,9 +66,10 @@ MAPS: tuple[tuple[str, int, int, int], ...] = (
     ("random24x24_s7.txt", 24, 24, 7), ("random32x32_s7.txt", 32, 32, 7),
 )
 
-#: agent-steps per second per worker (1 torch thread, shared 2-core machine, other jobs running): a
-#: conservative reading of paper.toml's measured 1109 / 2261 / 1573 / 533; only for `studies list` estimates
-RATES = {"ppo": 800.0, "a2c": 1600.0, "pg": 1100.0, "recurrent_ppo": 350.0}
+#: agent-steps per second per worker (1 torch thread, 2 jobs on the 2-core machine): the median fit rate of
+#: the study records of 2026-12-13 (ppo 2,750, recurrent_ppo 2,060; a2c and pg scaled from paper.toml's
+#: ratios), rounded down; only for `studies list` estimates
+RATES = {"ppo": 2500.0, "a2c": 4000.0, "pg": 3000.0, "recurrent_ppo": 1800.0}
 
 METRIC_LABELS = {
     "coverage": "coverage %", "steps": "steps to full coverage\n(censored at the step limit)",
@@ -77,7 +78,7 @@ METRIC_LABELS = {
     "decision_ms": "time per joint decision (ms)", "once_s": "planning + preparation time per plan (s)",
     "full_coverage_rate": "full-coverage episodes %",
     "curve:episode_return": "training reward\n(episode return, all UAVs)",
-    "curve:coverage": "training coverage %",
+    "curve:coverage": "training coverage %", "curve:wall_s": "training time (s)",
 }
 PERCENT = {"coverage", "full_coverage_rate", "curve:coverage"}
 #: a ``curve:`` metric is read from the training curve in the record (``info["curve"]``, one entry per rollout
@@ -195,12 +196,15 @@ STUDIES: dict[str, Study] = {s.name: s for s in (
             kind="bar", claim="(companion of Fig 8: coverage, every planner)"),
     )),
     Study("study_modes", (
-        Fig("fig09_modes_reward", "Fig 9", "Centralized vs decentralized training: reward against agent-steps",
-            "episode_return", "budget", groups=("mode",),
+        Fig("fig09_modes_reward", "Fig 9", "Centralized vs decentralized training: training reward",
+            "curve:episode_return", "train_steps", groups=("mode",),
             claim="centralized training learns slower at first but ends with a good reward", expect="rises"),
         Fig("fig10_modes_time", "Fig 10", "Centralized vs decentralized training: training time",
-            "fit_s", "budget", groups=("mode",),
+            "curve:wall_s", "train_steps", groups=("mode",),
             claim="centralized training is slower in the short term (more data per update)"),
+        Fig("fig09b_modes_evaluation", "Fig 9", "Centralized vs decentralized: evaluation coverage after training",
+            "coverage", "test_map", kind="bar", groups=("mode",),
+            claim="(companion of Fig 9: the trained policies, evaluated)"),
     ), variants=(Variant("mode", "ppo", {"mode": "decentralized"}, "decentralized"),)),
     Study("study_ppo_sweeps", tuple(
         Fig(f"{num}_ppo_{setting}", paper, f"PPO: evaluation reward on E1 against the {what}", "episode_return",
@@ -383,10 +387,11 @@ def points(study: Study, out: str | Path, path: Path | None = None) -> tuple[lis
 
 
 def curve_points(metric: str, pts: list[dict[str, Any]], bins: int = CURVE_BINS) -> list[dict[str, Any]]:
-    """One point per (record, span of training) from the records' training curves: the episode-weighted mean
-    of ``metric`` (``curve:NAME``) over the rollouts that ended in the span, at ``train_steps`` = the span's
-    end. The spans divide the longest training of the points into ``bins`` equal parts, so that seeds (whose
-    episodes end in different rollouts) meet at the same x."""
+    """One point per (record, span of training) from the records' training curves, at ``train_steps`` = the
+    span's end: for an episode metric (``curve:episode_return``, ``curve:coverage``) the episode-weighted mean
+    over the rollouts that ended in the span; for ``curve:wall_s`` the clock at the span's last rollout. The
+    spans divide the longest training of the points into ``bins`` equal parts, so that seeds (whose episodes
+    end in different rollouts) meet at the same x."""
     key = metric.split(":", 1)[1]
     longest = max((t for p in pts for t in p["curve"].get("timesteps", [])), default=0)
     if longest <= 0:
@@ -395,12 +400,19 @@ def curve_points(metric: str, pts: list[dict[str, Any]], bins: int = CURVE_BINS)
     out = []
     for p in pts:
         c = p["curve"]
+        vals = c.get(key, [])
+        weights = c.get("episodes", [1] * len(vals)) if key != "wall_s" else [1] * len(vals)
         acc: dict[int, list[float]] = {}
-        for t, n, v in zip(c.get("timesteps", []), c.get("episodes", []), c.get(key, []), strict=False):
+        for t, n, v in zip(c.get("timesteps", []), weights, vals, strict=False):
+            if v is None or not n:
+                continue
             b = min(bins, max(1, math.ceil(t / width - 1e-9)))
             a = acc.setdefault(b, [0.0, 0.0])
-            a[0] += n * v
-            a[1] += n
+            if key == "wall_s":
+                a[:] = [float(v), 1.0]  # rollouts come in order: the last one of the span
+            else:
+                a[0] += n * v
+                a[1] += n
         for b, (total, n) in acc.items():
             out.append({**p, "train_steps": int(round(b * width)), metric: total / n})
     return out
@@ -851,7 +863,7 @@ def _positive(value: str) -> int:
     return n
 
 
-if register not in cli.EXTRA_COMMANDS:
+if __name__ != "__main__" and register not in cli.EXTRA_COMMANDS:  # `python -m` imports bench.studies anew
     cli.EXTRA_COMMANDS.append(register)
 
 

@@ -264,8 +264,7 @@ class CoverageSim:
         self.c_turns = np.zeros((B, U), np.int64)
         self.energy = np.zeros((B, U), np.float64)
         self.ret = np.zeros((B, U), np.float64)
-        self._ego_template: np.ndarray | None = None
-        self._ego_r = -1
+        self._ego_templates: dict[tuple[int, int, np.dtype], np.ndarray] = {}
         self.reset()
 
     def _build_step_tables(self) -> None:
@@ -457,23 +456,38 @@ class CoverageSim:
             flat[(self._off_other + self.pos[:, self._pair_u]).ravel()] = 1
         return obs.reshape(B, U, 4, sc.H, sc.W)
 
-    def _observe_ego(self, r: int) -> np.ndarray:
-        # One padded 4-channel canvas per copy (self channel left empty), then every UAV's window is one
-        # gather from a sliding-window view of it; the self channel is the centre by construction.
+    def ego_canvas(self, r: int, dtype: Any = np.uint8) -> tuple[np.ndarray, np.ndarray]:
+        """The source of every UAV's ego window: one padded canvas per copy, (B, 5, H + 2r, W + 2r), with
+        channels 0 obstacles and no-fly zones (2 off the map), 1 zeros, 2 all UAVs, 3 covered, 4 ones; and
+        each UAV's window origin, (B, U) flat indices into the canvas array. UAV ``u``'s window is
+        ``canvas[b, :4, py:py + 2r + 1, px:px + 2r + 1]`` with its centre set to 1 in channel 1 (itself) and
+        to 0 in channel 2 (the others): :meth:`observe` ``("ego")``. The zeros and ones channels let a
+        consumer read the windows straight from the canvas by index (``NumpyActor.from_canvas``)."""
         sc, B = self.sc, self.B
         H, W = sc.H, sc.W
-        if self._ego_template is None or self._ego_template.shape[0] != B or self._ego_r != r:
-            tmpl = np.zeros((B, 4, H + 2 * r, W + 2 * r), np.uint8)
+        Hp, Wp = H + 2 * r, W + 2 * r
+        key = (B, r, np.dtype(dtype))
+        tmpl = self._ego_templates.get(key)
+        if tmpl is None:
+            tmpl = np.zeros((B, 5, Hp, Wp), dtype)
             tmpl[:, 0] = 2
             tmpl[:, 0, r:r + H, r:r + W] = self._base.reshape(H, W)
-            self._ego_template, self._ego_r = tmpl, r
-        canvas = self._ego_template.copy()
+            tmpl[:, 4] = 1
+            self._ego_templates[key] = tmpl
+        canvas = tmpl.copy()
         inner = canvas[:, :, r:r + H, r:r + W]
         inner[:, 3] = self.covered[:, : sc.HW].reshape(B, H, W)
         py, px = np.divmod(self.pos, W)  # window top-left in padded coords equals the UAV cell
         inner[:, 2][self._bidx, py, px] = 1
+        origin = self._bidx * (5 * Hp * Wp) + py * Wp + px
+        return canvas, origin
+
+    def _observe_ego(self, r: int) -> np.ndarray:
+        # every UAV's window is one gather from a sliding-window view of its copy's canvas
+        canvas, _ = self.ego_canvas(r)
+        py, px = np.divmod(self.pos, self.sc.W)
         side = 2 * r + 1
-        win = np.lib.stride_tricks.sliding_window_view(canvas, (side, side), axis=(2, 3))
+        win = np.lib.stride_tricks.sliding_window_view(canvas[:, :4], (side, side), axis=(2, 3))
         obs = win[self._bidx, :, py, px]  # (B, U, 4, side, side), a copy
         obs[:, :, 2, r, r] = 0
         obs[:, :, 1, r, r] = 1

@@ -184,8 +184,34 @@ def test_training_records_its_learning_curve(tmp_path):
     p = tiny("ppo", seed=0)
     p.fit(960)  # one episode of E1 is 126 joint steps: 2 copies x 3 UAVs x 126 = 756 agent-steps
     c = p.info["curve"]
-    assert c["timesteps"] == sorted(c["timesteps"]) and c["timesteps"][-1] <= p.num_timesteps
+    assert c["timesteps"] == sorted(c["timesteps"]) and c["timesteps"][-1] == p.num_timesteps
+    assert len(c["timesteps"]) == p.num_timesteps // 96  # one entry per rollout (2 copies x 3 UAVs x 16)
+    assert c["wall_s"] == sorted(c["wall_s"]) and c["wall_s"][-1] > 0
     assert sum(c["episodes"]) >= 2 and len(c["episodes"]) == len(c["episode_return"]) == len(c["coverage"])
-    assert all(0 < v <= 1 for v in c["coverage"])
+    assert all((v is None) == (n == 0) for v, n in zip(c["coverage"], c["episodes"], strict=True))
+    assert all(0 < v <= 1 for v in c["coverage"] if v is not None)
     q = make_planner("ppo", EnvConfig(map="E1"), seed=0).load(p.save(tmp_path / "m.zip"))
     assert q.info["curve"] == c
+
+
+@pytest.mark.parametrize("map_name,uavs,copies", [("E1", 3, 1), ("E3", 5, 3), ("random", 8, 2)])
+def test_numpy_actor_reads_the_ego_windows_from_the_canvas(map_name, uavs, copies):
+    """The act path reads the first convolution's taps from the simulator's canvas; its logits equal the
+    actor's on ``observe("ego")`` on any map size, UAV count and copy count, along random trajectories."""
+    from envs.maps import random_map
+    from envs.sim import CoverageSim, Scenario
+    from planners.rl.networks import NumpyActor
+
+    p = tiny("ppo", EnvConfig(map="E1", view="ego"))
+    cfg = EnvConfig(map="E1" if map_name == "random" else map_name, n_uavs=uavs, view="ego", starts="random",
+                    ego_radius=p.config.ego_radius)
+    sc = Scenario(cfg, grid=random_map(20, 20, 3)) if map_name == "random" else Scenario(cfg)
+    sim = CoverageSim(sc, copies, seed=1)
+    na = NumpyActor(p.model.policy, p.scenario_obs_shape())
+    rng = np.random.default_rng(0)
+    for _ in range(25):
+        obs = sim.observe()
+        want = na(obs.reshape(-1, *obs.shape[2:]))
+        got = na.from_canvas(*sim.ego_canvas(cfg.ego_radius, np.float32))
+        np.testing.assert_allclose(got, want, rtol=1e-4, atol=1e-4)
+        sim.step(rng.integers(0, 4, (copies, uavs)))

@@ -196,6 +196,13 @@ def test_curve_points_bin_the_training_curves_by_agent_steps():
     got = sorted((p["seed"], p["train_steps"], round(p["curve:coverage"], 6)) for p in pts)
     assert got == [(0, 20, round((0.2 + 3 * 0.6) / 4, 6)), (0, 40, 0.9), (1, 40, 0.5)]
     assert studies.curve_points("curve:coverage", [{**base, "curve": {}}]) == []
+    # rollouts without episodes carry None and are skipped; the clock takes the span's last rollout
+    c = {"timesteps": [10, 20, 30, 40], "episodes": [0, 2, 0, 1], "coverage": [None, 0.4, None, 0.8],
+         "wall_s": [1.0, 2.0, 3.0, 4.5]}
+    pts = studies.curve_points("curve:coverage", [{**base, "curve": c}], bins=2)
+    assert sorted((p["train_steps"], p["curve:coverage"]) for p in pts) == [(20, 0.4), (40, 0.8)]
+    pts = studies.curve_points("curve:wall_s", [{**base, "curve": c}], bins=2)
+    assert sorted((p["train_steps"], p["curve:wall_s"]) for p in pts) == [(20, 2.0), (40, 4.5)]
 
 
 def test_trend_wording_says_when_a_change_is_within_the_ci():

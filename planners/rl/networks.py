@@ -219,6 +219,9 @@ class NumpyActor:
         self.layers.append((an.weight.detach().numpy().T.copy(), an.bias.detach().numpy().copy(), "none"))
         self.obs_shape = obs_shape
         self._plans: dict[int, list[tuple[np.ndarray, np.ndarray]]] = {}
+        self._canvas_taps: dict[tuple[int, ...], np.ndarray] = {}
+        conv1 = next(m for m in fe.conv if isinstance(m, nn.Conv2d))
+        self._stride1 = conv1.stride[0]
 
     def _plan(self, n: int) -> list[tuple[np.ndarray, np.ndarray]]:
         """Per convolution, for a batch of ``n``: its input buffer (n x in size, then the zero and the one)
@@ -240,8 +243,50 @@ class NumpyActor:
         if plan is None:
             plan = self._plans[n] = self._plan(n)
         plan[0][0][:-2] = obs.reshape(-1)
-        for i, ((buf, idx), (_, size, wmat, out_size)) in enumerate(zip(plan, self.convs, strict=True)):
-            cols = np.take(buf, idx)
+        return self._forward(np.take(plan[0][0], plan[0][1]), plan, n)
+
+    def from_canvas(self, canvas: np.ndarray, origin: np.ndarray) -> np.ndarray:
+        """Logits (B * U, n_actions) of every UAV's ego window, read straight from the simulator's canvas
+        (:meth:`envs.sim.CoverageSim.ego_canvas`, float32) without building the windows: the first
+        convolution's taps index the canvas at each window's origin. Equal to ``self(sim.observe("ego"))``."""
+        taps = self._canvas_taps.get(canvas.shape)
+        if taps is None:
+            taps = self._canvas_taps[canvas.shape] = self._taps_on_canvas(canvas.shape)
+        n = origin.size
+        plan = self._plans.get(n)
+        if plan is None:
+            plan = self._plans[n] = self._plan(n)
+        idx = origin.reshape(-1, 1, 1) + taps  # (n, out cells, taps)
+        return self._forward(np.take(canvas, idx.reshape(-1, taps.shape[1])), plan, n)
+
+    def _taps_on_canvas(self, shape: tuple[int, ...]) -> np.ndarray:
+        """The first convolution's taps, (out cells, taps + 1), as flat canvas offsets from a window's origin:
+        a tap off the window reads the zeros channel, the window centre reads the ones channel for "this UAV"
+        and the zeros channel for "the others", every other tap reads its channel; the last tap (the bias)
+        reads a one."""
+        _, ch, Hp, Wp = shape
+        c, side, _ = self.obs_shape
+        if ch != 5 or c != 4:
+            raise ValueError(f"from_canvas needs a 5-channel canvas and a 4-channel observation, got {shape}")
+        r, s = side // 2, self._stride1
+        ho = (side + 2 - 3) // s + 1
+        oy, ox = np.meshgrid(np.arange(ho) * s - 1, np.arange(ho) * s - 1, indexing="ij")
+        ky, kx, kc = np.meshgrid(np.arange(3), np.arange(3), np.arange(c), indexing="ij")
+        y = oy.reshape(-1, 1) + ky.reshape(1, -1)
+        x = ox.reshape(-1, 1) + kx.reshape(1, -1)
+        k = np.broadcast_to(kc.reshape(1, -1), y.shape).copy()
+        off = (y < 0) | (y >= side) | (x < 0) | (x >= side)
+        centre = (y == r) & (x == r)
+        k[off | ((k == 1) & ~centre) | ((k == 2) & centre)] = 1  # the zeros channel
+        k[(kc.reshape(1, -1) == 1) & centre & ~off] = 4  # this UAV: a one
+        y, x = np.where(off, 0, y), np.where(off, 0, x)
+        taps = k * (Hp * Wp) + y * Wp + x
+        return np.concatenate([taps, np.full((taps.shape[0], 1), 4 * Hp * Wp)], axis=1).astype(np.intp)
+
+    def _forward(self, cols: np.ndarray, plan: list[tuple[np.ndarray, np.ndarray]], n: int) -> np.ndarray:
+        for i, (_, _, wmat, _) in enumerate(self.convs):
+            if i > 0:
+                cols = np.take(plan[i][0], plan[i][1])
             if i + 1 < len(plan):
                 y = plan[i + 1][0][:-2].reshape(-1, wmat.shape[1])
                 np.matmul(cols, wmat, out=y)

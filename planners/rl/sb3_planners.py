@@ -37,6 +37,7 @@ import json
 import os
 import platform
 import random
+import time
 import zipfile
 from collections.abc import Iterator
 from pathlib import Path
@@ -132,16 +133,24 @@ COMMON: dict[str, Any] = {
 
 
 class TrainingCurve(BaseCallback):
-    """The learning curve of a training: after every rollout, the agent-step counter and the mean team return
-    and coverage of the episodes that ended in it (stochastic policy, training maps and starts), appended to
-    ``curve`` (lists ``timesteps``, ``episodes``, ``episode_return``, ``coverage``). Rollouts in which no
-    episode ended add nothing. The runner stores it in the record (``info["curve"]``); Fig 7 draws it."""
+    """The learning curve of a training, appended to ``curve`` after every rollout: the agent-step counter
+    (``timesteps``), the training's wall-clock seconds so far (``wall_s``), and the number, mean team return
+    and mean coverage of the episodes that ended in the rollout (``episodes``, ``episode_return``,
+    ``coverage``; None when none ended). Stochastic policy, on the training maps and starts. The runner stores
+    it in the record (``info["curve"]``); Figs 7, 9 and 10 draw it."""
 
-    def __init__(self, curve: dict[str, list[float]]):
+    def __init__(self, curve: dict[str, list[Any]]):
         super().__init__(verbose=0)
         self.curve = curve
         self._returns: list[float] = []
         self._coverage: list[float] = []
+        self._t0 = 0.0
+        self._wall0 = 0.0
+
+    def _on_training_start(self) -> None:
+        self._t0 = time.perf_counter()
+        wall = self.curve.get("wall_s") or [0.0]
+        self._wall0 = float(wall[-1])  # a resumed training continues the clock
 
     def _on_step(self) -> bool:
         seen: set[int] = set()
@@ -154,12 +163,12 @@ class TrainingCurve(BaseCallback):
         return True
 
     def _on_rollout_end(self) -> None:
-        if self._returns:
-            c = self.curve
-            c.setdefault("timesteps", []).append(int(self.num_timesteps))
-            c.setdefault("episodes", []).append(len(self._returns))
-            c.setdefault("episode_return", []).append(round(float(np.mean(self._returns)), 4))
-            c.setdefault("coverage", []).append(round(float(np.mean(self._coverage)), 5))
+        c, n = self.curve, len(self._returns)
+        c.setdefault("timesteps", []).append(int(self.num_timesteps))
+        c.setdefault("wall_s", []).append(round(self._wall0 + time.perf_counter() - self._t0, 4))
+        c.setdefault("episodes", []).append(n)
+        c.setdefault("episode_return", []).append(round(float(np.mean(self._returns)), 4) if n else None)
+        c.setdefault("coverage", []).append(round(float(np.mean(self._coverage)), 5) if n else None)
         self._returns, self._coverage = [], []
 
 
@@ -317,13 +326,17 @@ class SB3Planner(Planner):
 
     def _act(self, sim: CoverageSim, state: Any) -> tuple[np.ndarray, Any]:
         self._require_model()
-        obs = sim.observe()
-        B, U = obs.shape[:2]
-        flat = obs.reshape(B * U, *obs.shape[2:])
+        B, U = sim.B, sim.U
         na = self._numpy_actor()
-        if na is not None:
-            lg = na(flat)
+        if na is not None and self.config.view == "ego":
+            # the policy's ego windows are read straight from the simulator's canvas (no observation array)
+            lg = na.from_canvas(*sim.ego_canvas(self.config.ego_radius, np.float32))
+        elif na is not None:
+            obs = sim.observe()
+            lg = na(obs.reshape(B * U, *obs.shape[2:]))
         else:
+            obs = sim.observe()
+            flat = obs.reshape(B * U, *obs.shape[2:])
             with torch.inference_mode():
                 logits, state = self.logits(flat, state)
                 lg = logits.numpy()
