@@ -46,10 +46,10 @@ def _worker(planner: str, timesteps: int, threads: int, settings: dict[str, Any]
     from stable_baselines3.common.callbacks import BaseCallback
 
     from envs.config import EnvConfig
-    from planners import make_planner
+    from planners.rl.sb3_planners import make_rl_planner
 
     torch.set_num_threads(threads)
-    p = make_planner(planner, EnvConfig(map="E1", n_uavs=3), seed=0, threads=threads, **settings)
+    p = make_rl_planner(planner, EnvConfig(map="E1", n_uavs=3), seed=0, threads=threads, **settings)
     p.build()
 
     class Split(BaseCallback):  # type: ignore[misc]
@@ -147,11 +147,11 @@ def run_latency(planner_name: str, map_name: str, uavs: int, calls: int, threads
 
     from envs.config import EnvConfig
     from envs.sim import CoverageSim
-    from planners import make_planner
     from planners.rl.networks import NumpyActor
+    from planners.rl.sb3_planners import make_rl_planner
 
     torch.set_num_threads(threads)
-    p = make_planner(planner_name, EnvConfig(map=map_name, n_uavs=uavs), seed=0, threads=threads)
+    p = make_rl_planner(planner_name, EnvConfig(map=map_name, n_uavs=uavs), seed=0, threads=threads)
     source = "untrained (latency does not depend on the weights)"
     if model:
         p.load(model)
@@ -204,11 +204,11 @@ def run_eval(planners: list[str], episodes: int, seed: int, sizes: list[int], ua
     E1-E3 and on random maps of the given sides, without retraining."""
     from envs.config import EnvConfig
     from envs.maps import random_map
-    from planners import make_planner
+    from planners.rl.sb3_planners import make_rl_planner
 
     out: dict[str, Any] = {"episodes": episodes, "seed": seed, "models": {}}
     for name in planners:
-        p = make_planner(name, EnvConfig(map="E1", n_uavs=3), seed=seed).load_default()
+        p = make_rl_planner(name, EnvConfig(map="E1", n_uavs=3), seed=seed).load_default()
         rows: dict[str, Any] = {"model": str(p.default_model_path()), "timesteps": p.num_timesteps,
                                 "deterministic": p.params["deterministic"]}
         for m in ("E1", "E2", "E3"):
@@ -216,7 +216,7 @@ def run_eval(planners: list[str], episodes: int, seed: int, sizes: list[int], ua
             print(f"{name:14s} {m}  coverage {rows[m]['coverage']:.3f}", file=sys.stderr)
         out["models"][name] = rows
     if general:
-        p = make_planner(general, EnvConfig(map="E1", n_uavs=3), seed=seed).load_default()
+        p = make_rl_planner(general, EnvConfig(map="E1", n_uavs=3), seed=seed).load_default()
         g: dict[str, Any] = {"planner": general, "uavs": {}, "maps": {}}
         for u in uav_counts:
             g["uavs"][str(u)] = {m: _eval(p.transfer(EnvConfig(map=m, n_uavs=u)), episodes, seed)["coverage"]

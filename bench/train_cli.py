@@ -118,7 +118,12 @@ def cmd_train(args: argparse.Namespace) -> int:
         params["threads"] = args.threads
     out = Path(args.out) if args.out else _default_out(args)
     ckpt, final = out / "checkpoint.zip", out / "model.zip"
-    planner = cls(cfg, seed=args.seed, **params)
+    from planners.rl.sb3_planners import make_rl_planner
+
+    try:
+        planner = make_rl_planner(args.planner, cfg, seed=args.seed, **params)
+    except ValueError as exc:
+        raise UsageError(str(exc)) from None
 
     if ckpt.exists() and not args.resume:
         raise UsageError(f"{ckpt} exists: pass --resume to continue it, or another --out")

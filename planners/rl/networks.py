@@ -24,7 +24,7 @@ experience, while all UAVs step the same environment in lock-step.
 
 from __future__ import annotations
 
-from typing import Any
+from typing import Any, cast
 
 import gymnasium
 import numpy as np
@@ -89,9 +89,14 @@ class DecentralizedPolicy(BasePolicy):
         self._kwargs = kwargs
         self.agents = nn.ModuleList(ActorCriticPolicy(observation_space, action_space, lr_schedule, **kwargs)
                                     for _ in range(n_agents))
-        for a in self.agents:
+        for a in self.policies:
             a.optimizer = None  # type: ignore[assignment]  # the one optimizer below holds them all
         self.optimizer = optimizer_class(self.parameters(), lr=lr_schedule(1), **optimizer_kwargs)
+
+    @property
+    def policies(self) -> list[ActorCriticPolicy]:
+        """The per-UAV actor-critics (``agents`` typed as what they are)."""
+        return cast(list[ActorCriticPolicy], list(self.agents))
 
     def _get_constructor_parameters(self) -> dict[str, Any]:
         data = super()._get_constructor_parameters()
@@ -112,7 +117,7 @@ class DecentralizedPolicy(BasePolicy):
         actions = torch.zeros(n, dtype=torch.long, device=obs.device)
         values = torch.zeros(n, 1, device=obs.device)
         logp = torch.zeros(n, device=obs.device)
-        for agent, idx in zip(self.agents, groups, strict=True):
+        for agent, idx in zip(self.policies, groups, strict=True):
             if len(idx):
                 a, v, lp = agent(clean[idx], deterministic)
                 actions[idx], values[idx], logp[idx] = a.long(), v, lp
@@ -125,29 +130,31 @@ class DecentralizedPolicy(BasePolicy):
         values = torch.zeros(n, 1, device=obs.device)
         logp = torch.zeros(n, device=obs.device)
         ent = torch.zeros(n, device=obs.device)
-        for agent, idx in zip(self.agents, groups, strict=True):
+        for agent, idx in zip(self.policies, groups, strict=True):
             if len(idx):
                 v, lp, e = agent.evaluate_actions(clean[idx], actions[idx])
                 values = values.index_put((idx,), v)
                 logp = logp.index_put((idx,), lp)
-                ent = ent.index_put((idx,), e)
+                if e is not None:  # SB3 returns None for distributions without a closed-form entropy
+                    ent = ent.index_put((idx,), e)
         return values, logp, ent
 
     def predict_values(self, obs: torch.Tensor) -> torch.Tensor:
         clean, groups = self._route(obs)
         values = torch.zeros(obs.shape[0], 1, device=obs.device)
-        for agent, idx in zip(self.agents, groups, strict=True):
+        for agent, idx in zip(self.policies, groups, strict=True):
             if len(idx):
                 values[idx] = agent.predict_values(clean[idx])
         return values
 
-    def _predict(self, observation: torch.Tensor, deterministic: bool = False) -> torch.Tensor:
+    def _predict(self, observation: torch.Tensor, deterministic: bool = False  # type: ignore[override]
+                 ) -> torch.Tensor:
         return self.forward(observation, deterministic)[0]
 
     def action_logits(self, obs: torch.Tensor, agent_ids: torch.Tensor) -> torch.Tensor:
         """Action logits of untagged observations ``obs`` for UAVs ``agent_ids`` (used by ``act``)."""
         out = torch.empty(obs.shape[0], int(self.action_space.n), device=obs.device)  # type: ignore[attr-defined]
-        for u, agent in enumerate(self.agents):
+        for u, agent in enumerate(self.policies):
             idx = torch.nonzero(agent_ids == u).squeeze(1)
             if len(idx):
                 out[idx] = policy_logits(agent, obs[idx])
@@ -196,6 +203,8 @@ class NumpyActor:
                 size = c * h * w
                 idx = np.where((y >= 0) & (y < h) & (x >= 0) & (x < w), idx, -1)  # -1: the zero, fixed below
                 idx = np.concatenate([idx, np.full((idx.shape[0], 1), -2)], axis=1)  # -2: the one (bias)
+                if m.bias is None:
+                    raise ValueError(f"NumpyActor needs convolutions with a bias, got {m}")
                 wmat = m.weight.detach().permute(2, 3, 1, 0).reshape(9 * c, -1).numpy()
                 wmat = np.concatenate([wmat, m.bias.detach().numpy()[None]]).astype(np.float32)
                 self.convs.append((idx.astype(np.intp), size, wmat, ho * wo * m.out_channels))
@@ -204,7 +213,7 @@ class NumpyActor:
             elif not isinstance(m, nn.ReLU | nn.Flatten):
                 raise ValueError(f"NumpyActor cannot export layer {m}")
         # torch flattens (C, H, W); our activations are (H, W, C): permute the first linear layer's columns
-        lin = fe.head[0]
+        lin = cast(nn.Linear, fe.head[0])
         perm = np.arange(c * h * w).reshape(c, h, w).transpose(1, 2, 0).reshape(-1)
         self.layers: list[tuple[np.ndarray, np.ndarray, str]] = [
             (lin.weight.detach().numpy()[:, perm].T.copy(), lin.bias.detach().numpy().copy(), "relu")]
@@ -215,7 +224,7 @@ class NumpyActor:
                 nxt = mods[i + 1] if i + 1 < len(mods) else None
                 kind = act_name.get(type(nxt), "none") if nxt is not None else "none"
                 self.layers.append((m.weight.detach().numpy().T.copy(), m.bias.detach().numpy().copy(), kind))
-        an = policy.action_net
+        an = cast(nn.Linear, policy.action_net)
         self.layers.append((an.weight.detach().numpy().T.copy(), an.bias.detach().numpy().copy(), "none"))
         self.obs_shape = obs_shape
         self._plans: dict[int, list[tuple[np.ndarray, np.ndarray]]] = {}

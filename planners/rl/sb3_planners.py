@@ -237,7 +237,7 @@ class SB3Planner(Planner):
 
         seed = self.seed if seed is None else seed
         cfg = self.train_config()
-        kw = {"tag_agents": self.decentralized, "bootstrap_truncation": self.name != "pg",
+        kw: dict[str, Any] = {"tag_agents": self.decentralized, "bootstrap_truncation": self.name != "pg",
               "reward_scale": float(self.params["reward_scale"])}
         maps = list(self.params["train_maps"])
         if not maps:
@@ -421,10 +421,23 @@ class SB3Planner(Planner):
         """A planner for ``config`` that runs this planner's trained policy (same network object)."""
         other = type(self)(config, seed=self.seed, **self.params)
         if self.model is not None:
-            meta = {"planner": self.name, "params": self.params, "config": self.trained_on or self._meta_config()}
+            meta: dict[str, Any] = {"planner": self.name, "params": self.params,
+                                    "config": self.trained_on or self._meta_config()}
             other.check_compatible(meta, source=f"{self.name} policy trained on {meta['config']['map']}")
             other.model, other.trained_on = self.model, self.trained_on
         return other
+
+
+def make_rl_planner(name: str, config: EnvConfig, seed: int = 0, **params: Any) -> SB3Planner:
+    """:func:`planners.make_planner` for the SB3-backed learners (training, latency, model loading);
+    a one-line ``ValueError`` for any other planner."""
+    from planners import PLANNERS
+
+    cls = PLANNERS[name]
+    if not (isinstance(cls, type) and issubclass(cls, SB3Planner)):
+        rl = ", ".join(n for n in PLANNERS if PLANNERS[n].learns)
+        raise ValueError(f"planner {name!r} is not one of the RL planners ({rl})")
+    return cls(config, seed=seed, **params)
 
 
 # ---- the four planners ------------------------------------------------------------------------------------
