@@ -42,15 +42,20 @@ def _jobs(value: str) -> int:
     return n
 
 
+def add_run_args(parser: argparse.ArgumentParser, out_help: str) -> None:
+    """The runner's options, shared by ``uavbench run`` and ``uavbench studies``."""
+    parser.add_argument("--out", default="results", help=out_help)
+    parser.add_argument("--jobs", type=_jobs, default=min(2, os.cpu_count() or 1), help="parallel workers")
+    parser.add_argument("--threads", type=_jobs, help="torch threads per worker (default: cores / jobs)")
+    parser.add_argument("--backend", choices=("local", "ray"), default="local")
+    parser.add_argument("--address", help="Ray cluster address (default: start a local Ray instance)")
+
+
 def register(sub: Any) -> None:
     r = sub.add_parser("run", help="run an experiment (resumable: finished cells are skipped)")
     r.add_argument("experiment", nargs="?", default="paper",
                    help="experiment file or built-in name (paper, quick; default paper)")
-    r.add_argument("--out", default="results", help="output folder (records in OUT/runs/NAME/records/)")
-    r.add_argument("--jobs", type=_jobs, default=min(2, os.cpu_count() or 1), help="parallel workers")
-    r.add_argument("--threads", type=_jobs, help="torch threads per worker (default: cores / jobs)")
-    r.add_argument("--backend", choices=("local", "ray"), default="local")
-    r.add_argument("--address", help="Ray cluster address (default: start a local Ray instance)")
+    add_run_args(r, "output folder (records in OUT/runs/NAME/records/)")
     r.set_defaults(func=cmd_run)
 
     p = sub.add_parser("report", help="tables, figures and REPORT.md from an experiment's records")

@@ -40,7 +40,6 @@ import csv
 import dataclasses
 import io
 import math
-import os
 import sys
 import textwrap
 import tomllib
@@ -54,6 +53,7 @@ from bench.atomic import atomic_write, write_bytes, write_text
 from bench.experiment import EXPERIMENTS_DIR, Experiment, ExperimentError, parse_experiment
 from bench.report import mean_ci, refresh_studies_section
 from bench.runner import REPO, load_records, records_path
+from bench.runner_cli import add_run_args
 
 MAPS_DIR = EXPERIMENTS_DIR / "maps"
 #: generated maps the studies use: (file name, height, width, seed); `uavbench studies maps` rewrites them
@@ -838,11 +838,7 @@ def register(sub: Any) -> None:
     s = sub.add_parser("studies", help="the paper's studies (Figs 5-20): list, run, figures, maps")
     s.add_argument("action", choices=("list", "run", "figures", "maps"))
     s.add_argument("studies", nargs="*", metavar="STUDY", help=f"study names (default all: {', '.join(STUDIES)})")
-    s.add_argument("--out", default="results", help="records in OUT/runs/STUDY/, figures in OUT/figures/")
-    s.add_argument("--jobs", type=_positive, default=min(2, os.cpu_count() or 1), help="parallel workers (run)")
-    s.add_argument("--threads", type=_positive, help="torch threads per worker (run)")
-    s.add_argument("--backend", choices=("local", "ray"), default="local")
-    s.add_argument("--address", help="Ray cluster address (run --backend ray)")
+    add_run_args(s, "records in OUT/runs/STUDY/, figures in OUT/figures/")
     s.set_defaults(func=cmd_studies)
 
     g = sub.add_parser("genmap", help="write a random connected map (same seed, same map)")
@@ -854,13 +850,6 @@ def register(sub: Any) -> None:
     g.add_argument("--starts", type=int, default=8, help="start cells (default 8)")
     g.add_argument("--out", required=True, help="map file to write")
     g.set_defaults(func=cmd_genmap)
-
-
-def _positive(value: str) -> int:
-    n = int(value)
-    if n < 1:
-        raise argparse.ArgumentTypeError(f"must be >= 1, got {n}")
-    return n
 
 
 if __name__ != "__main__" and register not in cli.EXTRA_COMMANDS:  # `python -m` imports bench.studies anew
