@@ -745,9 +745,10 @@ def update_section(path: Path, name: str, body: str) -> Path:
 
 # ---- maps ---------------------------------------------------------------------------------------------
 def generate_map(size: int, seed: int, out: str | Path, width: int | None = None, obstacles: float = 0.2,
-                 nfz: float = 0.03, starts: int = 8) -> Path:
-    """Write :func:`envs.maps.random_map` as a map file (atomically); the same arguments give the same file."""
-    from envs.maps import MAX_SIDE, MIN_SIDE, parse_map, random_map
+                 nfz: float = 0.03, starts: int = 8, kind: str = "random") -> Path:
+    """Write :func:`envs.maps.random_map` (``kind="random"``) or :func:`envs.maps.maze_map` (``"maze"``;
+    ``obstacles`` is unused) as a map file, atomically; the same arguments give the same file."""
+    from envs.maps import MAX_SIDE, MIN_SIDE, maze_map, parse_map, random_map
 
     width = width or size
     for what, v in (("size", size), ("width", width)):
@@ -759,7 +760,10 @@ def generate_map(size: int, seed: int, out: str | Path, width: int | None = None
         raise StudyError(f"--starts {starts}: must be >= 0")
     if seed < 0:
         raise StudyError(f"--seed {seed}: must be >= 0")
-    gm = random_map(size, width, seed, obstacle_density=obstacles, nfz_density=nfz, n_starts=starts)
+    if kind == "maze":
+        gm = maze_map(size, width, seed, nfz_density=nfz, n_starts=starts)
+    else:
+        gm = random_map(size, width, seed, obstacle_density=obstacles, nfz_density=nfz, n_starts=starts)
     text = gm.to_text()
     parse_map(text, source=str(out))  # the file must load
     return write_text(out, text)
@@ -827,7 +831,7 @@ def _cmd(args: argparse.Namespace) -> int:
 def cmd_genmap(args: argparse.Namespace) -> int:
     try:
         p = generate_map(args.size, args.seed, args.out, width=args.width, obstacles=args.obstacles, nfz=args.nfz,
-                         starts=args.starts)
+                         starts=args.starts, kind=args.kind)
     except StudyError as exc:
         raise cli.UsageError(str(exc)) from None
     print(f"wrote {p}")
@@ -845,7 +849,9 @@ def register(sub: Any) -> None:
     g.add_argument("--size", type=int, required=True, help="height (and width unless --width)")
     g.add_argument("--width", type=int, help="width (default: --size)")
     g.add_argument("--seed", type=int, required=True)
-    g.add_argument("--obstacles", type=float, default=0.2, help="obstacle density (default 0.2)")
+    g.add_argument("--kind", choices=("random", "maze"), default="random",
+                   help="random obstacles (default) or a maze of one-cell corridors, like E3")
+    g.add_argument("--obstacles", type=float, default=0.2, help="obstacle density (default 0.2; random only)")
     g.add_argument("--nfz", type=float, default=0.03, help="no-fly-zone density (default 0.03)")
     g.add_argument("--starts", type=int, default=8, help="start cells (default 8)")
     g.add_argument("--out", required=True, help="map file to write")

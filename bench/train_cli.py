@@ -97,6 +97,11 @@ class _TrainCallback:
         return CB()
 
 
+#: settings a ``--set`` may change on ``--resume`` (the rest come from the checkpoint): the training maps and
+#: start rule, which change what the policy sees next, not the shape of the model or its rollout buffer
+RESUME_OVERRIDES = ("train_maps", "train_starts")
+
+
 def _sigterm(signum: int, frame: Any) -> None:
     raise KeyboardInterrupt  # SIGTERM: save a checkpoint and stop, as Ctrl-C does
 
@@ -113,6 +118,7 @@ def cmd_train(args: argparse.Namespace) -> int:
         raise UsageError(f"--timesteps must be >= 1, got {args.timesteps}")
     cfg = cli._env_config(args)
     params = cli._parse_settings(args.set)
+    explicit = dict(params)
     params["mode"] = args.mode
     if args.threads is not None:
         params["threads"] = args.threads
@@ -139,7 +145,12 @@ def cmd_train(args: argparse.Namespace) -> int:
         if meta["params"].get("mode") != args.mode:
             raise UsageError(f"{ckpt} is {meta['params'].get('mode')}, the command asks --mode {args.mode}")
         planner.seed = int(meta["seed"])
-        planner.load(ckpt)
+        planner.load(ckpt)  # the checkpoint's settings replace the command's ...
+        for key in RESUME_OVERRIDES:  # ... except what may change between legs of a training (fine-tuning)
+            if key in explicit and explicit[key] != planner.params.get(key):
+                print(f"resuming with {key}={explicit[key]!r} (checkpoint: {planner.params.get(key)!r})",
+                      file=sys.stderr)
+                planner.params[key] = explicit[key]
         planner.model.set_env(planner.make_env(seed=planner.seed + planner.num_timesteps))
         print(f"resuming {ckpt} at {planner.num_timesteps} agent-steps", file=sys.stderr)
     elif args.resume:

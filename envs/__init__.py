@@ -2,7 +2,7 @@
 PettingZoo interface. Every planner runs in it and every metric is measured by it."""
 
 from envs.config import EnergyConfig, EnvConfig, RewardConfig
-from envs.maps import GridMap, MapError, builtin_maps, load_map, parse_map, random_map
+from envs.maps import GridMap, MapError, builtin_maps, load_map, maze_map, parse_map, random_map
 from envs.metrics import EpisodeMetrics, summarize
 from envs.rollout import paths_to_actions, rollout
 from envs.sim import IDLE, CoverageSim, Scenario, StepResult
@@ -18,4 +18,4 @@ def parallel_env(map: str = "E1", n_uavs: int = 3, render_mode: str | None = Non
 
 __all__ = ["IDLE", "CoverageSim", "EnergyConfig", "EnvConfig", "EpisodeMetrics", "GridMap", "MapError",
            "RewardConfig", "Scenario", "StepResult", "builtin_maps", "load_map", "paths_to_actions",
-           "parallel_env", "parse_map", "random_map", "rollout", "summarize"]
+           "parallel_env", "maze_map", "parse_map", "random_map", "rollout", "summarize"]

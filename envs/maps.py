@@ -240,6 +240,54 @@ def check_starts(gm: GridMap, n_uavs: int) -> None:
         raise MapError(gm.source or gm.name, f"{n_uavs} UAVs but only {gm.n_coverable} coverable cells")
 
 
+def maze_map(height: int, width: int, seed: int, braid: float = 0.3, nfz_density: float = 0.02,
+             n_starts: int = 8, name: str | None = None) -> GridMap:
+    """A random maze like E3: corridors one cell wide carved by a depth-first search between the cells of even
+    row and column, then a fraction ``braid`` of the walls left between two corridors knocked through (loops,
+    fewer dead ends); the top row is a free start row, a few no-fly cells are dropped on corridors, and
+    ``n_starts`` start cells go on the first coverable cells. Connected by construction (cells cut off by
+    no-fly zones become obstacles, as in :func:`random_map`); the same seed gives the same map."""
+    rng = np.random.default_rng(seed)
+    free = np.zeros((height, width), bool)
+    nodes = [(r, c) for r in range(0, height, 2) for c in range(0, width, 2)]
+    seen = {nodes[0]}
+    stack = [nodes[0]]
+    free[nodes[0]] = True
+    while stack:  # iterative depth-first carving
+        r, c = stack[-1]
+        nxt = [(r + dr, c + dc) for dr, dc in ((2, 0), (-2, 0), (0, 2), (0, -2))
+               if 0 <= r + dr < height and 0 <= c + dc < width and (r + dr, c + dc) not in seen]
+        if not nxt:
+            stack.pop()
+            continue
+        nr, nc = nxt[int(rng.integers(len(nxt)))]
+        free[(r + nr) // 2, (c + nc) // 2] = free[nr, nc] = True
+        seen.add((nr, nc))
+        stack.append((nr, nc))
+    for r in range(height):  # braid: open walls that separate two corridor cells
+        for c in range(width):
+            if free[r, c]:
+                continue
+            between = (0 < r < height - 1 and free[r - 1, c] and free[r + 1, c]) or \
+                      (0 < c < width - 1 and free[r, c - 1] and free[r, c + 1])
+            if between and rng.random() < braid:
+                free[r, c] = True
+    free[0] = True  # the start row
+    nfz = free & (rng.random((height, width)) < nfz_density)
+    nfz[0] = False
+    cov = free & ~nfz
+    first = tuple(int(v) for v in np.argwhere(cov)[0])
+    reach = reachable_from(free, [first])  # type: ignore[list-item]
+    grid = np.full((height, width), OBSTACLE)
+    grid[free & reach] = FREE
+    grid[nfz & reach] = NFZ
+    for r, c in np.argwhere(grid == FREE)[:n_starts]:
+        grid[r, c] = START
+    text = "\n".join("".join(row) for row in grid) + "\n"
+    label = name or f"maze{height}x{width}_s{seed}"
+    return parse_map(text, source=f"generated:{label}", name=label)
+
+
 def random_map(height: int, width: int, seed: int, obstacle_density: float = 0.2,
                nfz_density: float = 0.03, n_starts: int = 8, name: str | None = None) -> GridMap:
     """A random connected map: obstacles and NFZ cells dropped at random, then cells cut off from the

@@ -6,7 +6,7 @@ import sys
 import numpy as np
 import pytest
 
-from envs import EnvConfig, MapError, Scenario, builtin_maps, load_map, parse_map, random_map
+from envs import EnvConfig, MapError, Scenario, builtin_maps, load_map, maze_map, parse_map, random_map
 
 
 def write(tmp_path, text, name="m.txt", binary=False):
@@ -108,6 +108,24 @@ def test_random_map_generator_is_seeded_and_connected():
     assert m1.to_text() == m2.to_text()
     assert random_map(16, 20, seed=4).to_text() != m1.to_text()
     assert m1.shape == (16, 20) and len(m1.starts) == 8
+
+
+@pytest.mark.parametrize("size", [(12, 12), (9, 15), (24, 24)])
+def test_maze_map_generator_is_seeded_connected_and_corridor_like(size):
+    """Mazes (training augmentation for E3-like maps): same seed same map, every coverable cell reachable
+    (parse_map validates it), a free start row, and mostly one-cell corridors (<= 2 free neighbours)."""
+    m = maze_map(*size, seed=5)
+    assert m.to_text() == maze_map(*size, seed=5).to_text() != maze_map(*size, seed=6).to_text()
+    assert m.shape == size and len(m.starts) == 8 and all(r == 0 for r, _ in m.starts)
+    g = np.array([list(row) for row in m.to_text().splitlines()])
+    free = g != "#"
+    pad = np.pad(free, 1)
+    nb = pad[:-2, 1:-1].astype(int) + pad[2:, 1:-1] + pad[1:-1, :-2] + pad[1:-1, 2:]
+    corridor = (nb[free][g[free] != "S"] <= 2).mean()
+    r = np.array([list(row) for row in random_map(*size, seed=5).to_text().splitlines()]) != "#"
+    rp = np.pad(r, 1)
+    rnb = rp[:-2, 1:-1].astype(int) + rp[2:, 1:-1] + rp[1:-1, :-2] + rp[1:-1, 2:]
+    assert corridor > 0.4 and corridor > (rnb[r] <= 2).mean()  # more corridor than a random map
 
 
 def test_cli_prints_one_line_and_exits_2(tmp_path):

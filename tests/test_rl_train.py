@@ -44,3 +44,15 @@ def test_train_refuses_a_checkpoint_of_another_task(tmp_path):
     out = tmp_path / "run"
     assert main([*ARGS, "--timesteps", "48", "--out", str(out)]) == 0
     assert main([*ARGS[:4], "E2", *ARGS[5:], "--timesteps", "96", "--out", str(out), "--resume"]) == 2
+
+
+def test_resume_may_change_the_training_maps(tmp_path):
+    """A resumed leg keeps the checkpoint's settings, except the training maps and start rule that a
+    ``--set`` changes (fine-tuning on new maps); the counter continues."""
+    out = tmp_path / "run"
+    assert main([*ARGS, "--timesteps", "48", "--out", str(out)]) == 0
+    assert main([*ARGS, "--timesteps", "96", "--out", str(out), "--resume",
+                 "--set", 'train_maps=["maze:12:12:1"]', "--set", "learning_rate=0.5"]) == 0
+    meta = read_meta(out / "model.zip")
+    assert meta["params"]["train_maps"] == ["maze:12:12:1"] and meta["num_timesteps"] >= 96
+    assert meta["params"]["learning_rate"] != 0.5  # not a resume override: the checkpoint's value stays

@@ -13,8 +13,9 @@ Settings common to all (``--set key=value`` on the CLI):
                   or ``full`` (the paper's H x W image; runs only on maps of the trained size)
 ``ego_radius``    half side of the ego window (11: a 12x12 map is fully visible from every cell)
 ``train_starts``  start rule while training: ``random`` (augmentation) or ``map``
-``train_maps``    extra training maps mixed with the task map, one per group of copies: names, paths or
-                  ``random:H:W:SEED`` (:func:`envs.maps.random_map`); augmentation, off by default
+``train_maps``    extra training maps mixed with the task map, one per group of copies: names, paths,
+                  ``random:H:W:SEED`` (:func:`envs.maps.random_map`) or ``maze:H:W:SEED``
+                  (:func:`envs.maps.maze_map`); augmentation, off by default
 ``n_copies``      simulator copies while training (sub-envs = copies x UAVs)
 ``reward_scale``  the learner sees rewards x this (0.1: returns of ~-100 would otherwise make the value loss
                   swamp the policy gradient through the shared CNN and the gradient-norm clip)
@@ -111,15 +112,18 @@ def _seed_states(seed: int) -> tuple[torch.Tensor, Any, Any]:
 
 
 def task_for_map(cfg: EnvConfig, ref: str) -> Scenario | EnvConfig:
-    """``cfg`` on another map: a name or path, or ``random:H:W:SEED`` (:func:`envs.maps.random_map`)."""
-    if ref.startswith("random:"):
-        from envs.maps import random_map
+    """``cfg`` on another map: a name or path, ``random:H:W:SEED`` (:func:`envs.maps.random_map`) or
+    ``maze:H:W:SEED`` (:func:`envs.maps.maze_map`)."""
+    kind = ref.split(":", 1)[0]
+    if kind in ("random", "maze"):
+        from envs.maps import maze_map, random_map
 
         try:
             h, w, s = (int(v) for v in ref.split(":")[1:])
         except ValueError:
-            raise ValueError(f"train map {ref!r}: expected random:H:W:SEED") from None
-        return Scenario(cfg, grid=random_map(h, w, s, n_starts=max(8, cfg.n_uavs)))
+            raise ValueError(f"train map {ref!r}: expected {kind}:H:W:SEED") from None
+        make = random_map if kind == "random" else maze_map
+        return Scenario(cfg, grid=make(h, w, s, n_starts=max(8, cfg.n_uavs)))
     return cfg.replace(map=ref)
 
 
