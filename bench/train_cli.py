@@ -155,11 +155,11 @@ def cmd_train(args: argparse.Namespace) -> int:
         print(f"resuming {ckpt} at {planner.num_timesteps} agent-steps", file=sys.stderr)
     elif args.resume:
         print(f"no checkpoint in {out}: starting fresh", file=sys.stderr)
-    out.mkdir(parents=True, exist_ok=True)
-    if planner.model is None:
+    if planner.model is None:  # built before OUT exists, so that a bad setting leaves no folder behind
         planner.build(tensorboard_log=str(out / "tb"))
     else:
         planner.model.tensorboard_log = str(out / "tb")
+    out.mkdir(parents=True, exist_ok=True)
 
     start = planner.num_timesteps
     todo = args.timesteps - start

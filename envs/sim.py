@@ -264,7 +264,7 @@ class CoverageSim:
         self.c_turns = np.zeros((B, U), np.int64)
         self.energy = np.zeros((B, U), np.float64)
         self.ret = np.zeros((B, U), np.float64)
-        self._ego_templates: dict[tuple[int, int, np.dtype], np.ndarray] = {}
+        self._ego_templates: dict[tuple[int, int, np.dtype, int], np.ndarray] = {}
         self.reset()
 
     def _build_step_tables(self) -> None:
@@ -463,31 +463,34 @@ class CoverageSim:
         ``canvas[b, :4, py:py + 2r + 1, px:px + 2r + 1]`` with its centre set to 1 in channel 1 (itself) and
         to 0 in channel 2 (the others): :meth:`observe` ``("ego")``. The zeros and ones channels let a
         consumer read the windows straight from the canvas by index (``NumpyActor.from_canvas``)."""
+        canvas, py, px = self._canvas(r, dtype, 5)
+        Hp, Wp = canvas.shape[2:]
+        return canvas, self._bidx * (5 * Hp * Wp) + py * Wp + px
+
+    def _canvas(self, r: int, dtype: Any, channels: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        # the first 4 channels of the ego canvas (5 with the ones channel), and the window origins (py, px)
         sc, B = self.sc, self.B
         H, W = sc.H, sc.W
-        Hp, Wp = H + 2 * r, W + 2 * r
-        key = (B, r, np.dtype(dtype))
+        key = (B, r, np.dtype(dtype), channels)
         tmpl = self._ego_templates.get(key)
         if tmpl is None:
-            tmpl = np.zeros((B, 5, Hp, Wp), dtype)
+            tmpl = np.zeros((B, channels, H + 2 * r, W + 2 * r), dtype)
             tmpl[:, 0] = 2
             tmpl[:, 0, r:r + H, r:r + W] = self._base.reshape(H, W)
-            tmpl[:, 4] = 1
+            tmpl[:, 4:] = 1
             self._ego_templates[key] = tmpl
         canvas = tmpl.copy()
         inner = canvas[:, :, r:r + H, r:r + W]
         inner[:, 3] = self.covered[:, : sc.HW].reshape(B, H, W)
         py, px = np.divmod(self.pos, W)  # window top-left in padded coords equals the UAV cell
         inner[:, 2][self._bidx, py, px] = 1
-        origin = self._bidx * (5 * Hp * Wp) + py * Wp + px
-        return canvas, origin
+        return canvas, py, px
 
     def _observe_ego(self, r: int) -> np.ndarray:
-        # every UAV's window is one gather from a sliding-window view of its copy's canvas
-        canvas, _ = self.ego_canvas(r)
-        py, px = np.divmod(self.pos, self.sc.W)
+        # every UAV's window is one gather from a sliding-window view of its copy's (4-channel) canvas
+        canvas, py, px = self._canvas(r, np.uint8, 4)
         side = 2 * r + 1
-        win = np.lib.stride_tricks.sliding_window_view(canvas[:, :4], (side, side), axis=(2, 3))
+        win = np.lib.stride_tricks.sliding_window_view(canvas, (side, side), axis=(2, 3))
         obs = win[self._bidx, :, py, px]  # (B, U, 4, side, side), a copy
         obs[:, :, 2, r, r] = 0
         obs[:, :, 1, r, r] = 1

@@ -56,3 +56,9 @@ def test_resume_may_change_the_training_maps(tmp_path):
     meta = read_meta(out / "model.zip")
     assert meta["params"]["train_maps"] == ["maze:12:12:1"] and meta["num_timesteps"] >= 96
     assert meta["params"]["learning_rate"] != 0.5  # not a resume override: the checkpoint's value stays
+
+
+def test_a_bad_training_map_is_one_line_and_leaves_no_folder(tmp_path, capsys):
+    out = tmp_path / "run"
+    assert main([*ARGS, "--timesteps", "48", "--out", str(out), "--set", 'train_maps=["maze:12:x:1"]']) == 2
+    assert "expected maze:H:W:SEED" in capsys.readouterr().err and not out.exists()
