@@ -34,8 +34,15 @@ SPACES: dict[str, dict[str, tuple[Any, ...]]] = {
         "n_epochs": ("int", 1, 6),
     },
 }
+# A2C and PG make one gradient step per rollout: the rollout size (copies x steps) sets how many updates a
+# budget buys, so it is searched with the step size
 SPACES["a2c"] = {k: SPACES["ppo"][k] for k in ("learning_rate", "ent_coef", "gamma")} | {
-    "n_steps": ("cat", [8, 16, 32])}
+    "n_steps": ("cat", [5, 8, 16, 32]), "n_copies": ("cat", [4, 8, 16, 32]),
+    "gae_lambda": ("float", 0.9, 1.0), "max_grad_norm": ("float", 0.5, 5.0, True)}
+SPACES["pg"] = {k: SPACES["ppo"][k] for k in ("learning_rate", "ent_coef", "gamma")} | {
+    "n_steps": ("cat", [256, 512, 1024]), "n_copies": ("cat", [4, 8, 16, 32]),
+    "max_grad_norm": ("float", 0.5, 5.0, True)}  # n_steps > i_max: only finished episodes are learned from
+SPACES["recurrent_ppo"] = dict(SPACES["ppo"]) | {"lstm_hidden_size": ("cat", [32, 64, 128])}
 
 
 def sample(trial: Any, space: dict[str, tuple[Any, ...]]) -> dict[str, Any]:
