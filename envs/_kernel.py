@@ -135,3 +135,35 @@ def step_kernel(a, pos, heading, run, covered, n_covered, t, full_step, c_obstac
         for u in range(U):
             ret[b, u] += reward[b, u]
     return reward, terminated, truncated, any_coll_batch
+
+
+@njit(cache=True, nogil=True)
+def frontier_kernel(covered, coverable, nbrs, cap, out):  # pragma: no cover - compiled
+    """Multi-source BFS per copy: ``out[b, c]`` = moves from ``c`` to the nearest uncovered coverable cell
+    through coverable cells (``nbrs[c]``: the coverable neighbours, -1 padded), capped at ``cap``."""
+    B = covered.shape[0]
+    HW = coverable.shape[0]
+    M = nbrs.shape[1]
+    q = np.empty(HW, np.int64)
+    for b in range(B):
+        head = 0
+        tail = 0
+        for c in range(HW):
+            if coverable[c] and not covered[b, c]:
+                out[b, c] = 0
+                q[tail] = c
+                tail += 1
+            else:
+                out[b, c] = cap
+        while head < tail:
+            c = q[head]
+            head += 1
+            d = out[b, c] + 1
+            if d >= cap:
+                continue
+            for m in range(M):
+                n = nbrs[c, m]
+                if n >= 0 and out[b, n] > d:
+                    out[b, n] = d
+                    q[tail] = n
+                    tail += 1

@@ -25,6 +25,8 @@ REWARD_KINDS = ("T1", "T2", "T3", "shaped")
 ACTION_SETS = (4, 5, 8)
 VIEWS = ("full", "ego")
 START_RULES = ("map", "random")
+FRONTIER_CAP = 63
+"""The largest value of the ``frontier`` channel (distances at or beyond it, and unreachable cells)."""
 
 
 @dataclass(frozen=True)
@@ -118,6 +120,11 @@ class EnvConfig:
     """Observation: ``full`` (the paper's 4 x H x W image) or ``ego`` (a window centred on the UAV)."""
     ego_radius: int = 7
     """Half side of the ``ego`` window: (2r+1) x (2r+1) cells, off-map cells shown as obstacles."""
+    frontier: bool = False
+    """Observation: add a fifth channel, each cell's distance in moves (through coverable cells, with this
+    action set) to the nearest uncovered coverable cell, capped at ``FRONTIER_CAP`` (obstacles, no-fly and
+    off-map cells read the cap). Not in the paper: it is a function of channels 0 and 3, a geodesic distance
+    that a small CNN does not learn to compute on maze-like maps (docs/rl.md)."""
     starts: str = "map"
     """``map``: the map's S cells (seeded random cells when it has none); ``random``: seeded random
     distinct coverable cells every episode (augmentation for training)."""

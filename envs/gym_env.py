@@ -20,7 +20,7 @@ class CoverageEnv(gymnasium.Env):
         self.config = config or EnvConfig()
         self.sim = CoverageSim(Scenario(self.config), 1)
         c, h, w = self.sim.observation_shape()
-        self.observation_space = gymnasium.spaces.Box(0, 2, (self.sim.U * c, h, w), np.uint8)
+        self.observation_space = gymnasium.spaces.Box(0, self.sim.sc.observation_high, (self.sim.U * c, h, w), np.uint8)
         self.action_space = gymnasium.spaces.MultiDiscrete([self.config.actions] * self.sim.U)
         self.render_mode = render_mode
 

@@ -4,7 +4,8 @@
 agents             ``uav_0`` ... ``uav_{n-1}`` (fixed; all leave together when the episode ends)
 actions            ``Discrete(4|5|8)``: N, E, S, W (+ HOVER) (+ NE, SE, SW, NW)
 observation        ``Box(0, 2, (4, h, w), uint8)``: obstacles/NFZ (2/1), self, other UAVs, covered
-                   cells; ``view="full"`` is the whole map, ``view="ego"`` a window centred on the UAV
+                   cells; ``view="full"`` is the whole map, ``view="ego"`` a window centred on the UAV;
+                   ``frontier=True`` adds a fifth channel, moves to the nearest uncovered cell (high 63)
 rewards            per UAV, the reward kind of the config (``T1``, ``T2``, ``T3`` or ``shaped``)
 termination        every coverable cell covered; truncation at ``i_max`` steps
 infos              ``{}`` during the episode; at its end each agent's info holds ``"metrics"``
@@ -41,7 +42,7 @@ class CoverageParallelEnv(ParallelEnv):
         self.possible_agents = [f"uav_{i}" for i in range(n_uavs)]
         self.agents: list[str] = []
         shape = self.sim.observation_shape()
-        self._obs_space = gymnasium.spaces.Box(0, 2, shape, np.uint8)
+        self._obs_space = gymnasium.spaces.Box(0, self.scenario.observation_high, shape, np.uint8)
         self._act_space = gymnasium.spaces.Discrete(cfg.actions)
         self.action_names = ACTION_NAMES[cfg.actions]
 

@@ -29,7 +29,7 @@ from typing import Any
 
 import numpy as np
 
-from envs.config import EnvConfig
+from envs.config import FRONTIER_CAP, EnvConfig
 from envs.maps import GridMap, check_starts, load_map
 from envs.metrics import EpisodeMetrics
 
@@ -82,6 +82,7 @@ class Scenario:
         self.i_max = config.i_max or default_i_max(self.n_coverable, self.U, self.map.shape)
         self._build_move_tables()
         self._build_footprint()
+        self._build_frontier_table()
 
     # ---- tables ---------------------------------------------------------------------------------
     def _build_move_tables(self) -> None:
@@ -131,6 +132,31 @@ class Scenario:
             fp[:, k] = np.where(inb & self.coverable[cell], cell, self.HW)
         self.footprint = fp
         self.footprint_area = len(offs)
+
+    def _build_frontier_table(self) -> None:
+        """NBRS[cell] = the coverable cells one move away from a coverable ``cell`` (-1 padded): the graph of
+        the ``frontier`` channel's distances."""
+        moves = [a for a in range(self.n_actions) if self.action_moves[a]]
+        nb = self.next_cell[:, moves]
+        ok = ~self.blocked[:, moves] & self.coverable[nb] & self.coverable[:, None]
+        self.frontier_nbrs = np.where(ok, nb, -1).astype(np.int64)
+
+    @property
+    def n_channels(self) -> int:
+        """Observation channels: 4, or 5 with the ``frontier`` channel."""
+        return 5 if self.config.frontier else 4
+
+    def observation_shape(self, view: str | None = None) -> tuple[int, int, int]:
+        """(C, h, w) of one UAV's observation in ``view`` (default: the config's)."""
+        if (view or self.config.view) == "ego":
+            s = 2 * self.config.ego_radius + 1
+            return (self.n_channels, s, s)
+        return (self.n_channels, self.H, self.W)
+
+    @property
+    def observation_high(self) -> int:
+        """The largest value an observation holds (for ``Box`` spaces)."""
+        return FRONTIER_CAP if self.config.frontier else 2
 
     # ---- starts and bounds ----------------------------------------------------------------------
     @cached_property
@@ -242,9 +268,10 @@ class CoverageSim:
         inc[np.arange(len(self._pair_i)), self._pair_j] = 1
         self._pair_incidence = inc
         self._pair_u, self._pair_v = pu, pv
-        # flat offsets into a (B, U, 4, HW) observation for the self and others channels
-        self._off_self = ((np.arange(B)[:, None] * U + np.arange(U)[None]) * 4 + 1) * sc.HW
-        self._off_other = ((np.arange(B)[:, None] * U + pv[None]) * 4 + 2) * sc.HW
+        # flat offsets into a (B, U, C, HW) observation for the self and others channels
+        C = sc.n_channels
+        self._off_self = ((np.arange(B)[:, None] * U + np.arange(U)[None]) * C + 1) * sc.HW
+        self._off_other = ((np.arange(B)[:, None] * U + pv[None]) * C + 2) * sc.HW
         base = np.where(sc.obstacle, 2, np.where(sc.nfz, 1, 0)).astype(np.uint8)
         self._base = base
         self._build_step_tables()
@@ -264,7 +291,7 @@ class CoverageSim:
         self.c_turns = np.zeros((B, U), np.int64)
         self.energy = np.zeros((B, U), np.float64)
         self.ret = np.zeros((B, U), np.float64)
-        self._ego_templates: dict[tuple[int, int, np.dtype, int], np.ndarray] = {}
+        self._ego_templates: dict[tuple[int, int, np.dtype, bool], np.ndarray] = {}
         self.reset()
 
     def _build_step_tables(self) -> None:
@@ -433,12 +460,13 @@ class CoverageSim:
 
     # ---- observations ---------------------------------------------------------------------------
     def observe(self, view: str | None = None) -> np.ndarray:
-        """A new (B, U, 4, h, w) uint8 array, one image per UAV, channels:
+        """A new (B, U, C, h, w) uint8 array, one image per UAV, channels:
 
         0. obstacles and no-fly zones (2 obstacle or off-map, 1 no-fly zone, 0 free)
         1. this UAV (1 at its cell)
         2. the other UAVs (1 at their cells)
         3. covered cells (1)
+        4. with ``config.frontier`` only: moves to the nearest uncovered cell (:meth:`frontier_distance`)
 
         ``full`` (default from the config): the whole H x W map. ``ego``: a (2r+1) x (2r+1) window
         centred on the UAV, so one policy runs on maps of any size with any number of UAVs.
@@ -446,62 +474,90 @@ class CoverageSim:
         view = view or self.sc.config.view
         if view == "ego":
             return self._observe_ego(self.sc.config.ego_radius)
-        sc, B, U = self.sc, self.B, self.U
-        obs = np.zeros((B, U, 4, sc.HW), np.uint8)
+        sc, B, U, C = self.sc, self.B, self.U, self.sc.n_channels
+        obs = np.zeros((B, U, C, sc.HW), np.uint8)
         obs[:, :, 0] = self._base
         obs[:, :, 3] = self.covered[:, None, : sc.HW]
+        if C > 4:
+            obs[:, :, 4] = self.frontier_distance()[:, None]
         flat = obs.reshape(-1)
         flat[(self._off_self + self.pos).ravel()] = 1
         if U > 1:
             flat[(self._off_other + self.pos[:, self._pair_u]).ravel()] = 1
-        return obs.reshape(B, U, 4, sc.H, sc.W)
+        return obs.reshape(B, U, C, sc.H, sc.W)
+
+    def frontier_distance(self) -> np.ndarray:
+        """(B, HW) uint8: every cell's distance in moves, through coverable cells, to the nearest uncovered
+        coverable cell of its copy, capped at ``FRONTIER_CAP`` (also for obstacles, no-fly cells, and all
+        cells once everything is covered). The ``frontier`` observation channel."""
+        sc = self.sc
+        out = np.empty((self.B, sc.HW), np.uint8)
+        if self.backend == "numba":
+            from envs._kernel import frontier_kernel
+
+            frontier_kernel(self.covered, sc.coverable, sc.frontier_nbrs, FRONTIER_CAP, out)
+            return out
+        # reference: Bellman relaxation over all copies at once, one sweep per distance
+        d = np.where(sc.coverable & ~self.covered[:, : sc.HW], 0, FRONTIER_CAP).astype(np.int64)
+        nb = np.where(sc.frontier_nbrs >= 0, sc.frontier_nbrs, sc.HW)
+        pad = np.full((self.B, 1), FRONTIER_CAP, np.int64)
+        for _ in range(FRONTIER_CAP):
+            nd = np.minimum(d, np.concatenate([d, pad], 1)[:, nb].min(2) + 1)
+            nd = np.where(sc.coverable, np.minimum(nd, FRONTIER_CAP), FRONTIER_CAP)
+            if np.array_equal(nd, d):
+                break
+            d = nd
+        out[:] = d
+        return out
 
     def ego_canvas(self, r: int, dtype: Any = np.uint8) -> tuple[np.ndarray, np.ndarray]:
-        """The source of every UAV's ego window: one padded canvas per copy, (B, 5, H + 2r, W + 2r), with
-        channels 0 obstacles and no-fly zones (2 off the map), 1 zeros, 2 all UAVs, 3 covered, 4 ones; and
-        each UAV's window origin, (B, U) flat indices into the canvas array. UAV ``u``'s window is
-        ``canvas[b, :4, py:py + 2r + 1, px:px + 2r + 1]`` with its centre set to 1 in channel 1 (itself) and
-        to 0 in channel 2 (the others): :meth:`observe` ``("ego")``. The zeros and ones channels let a
-        consumer read the windows straight from the canvas by index (``NumpyActor.from_canvas``)."""
-        canvas, py, px = self._canvas(r, dtype, 5)
-        Hp, Wp = canvas.shape[2:]
-        return canvas, self._bidx * (5 * Hp * Wp) + py * Wp + px
+        """The source of every UAV's ego window: one padded canvas per copy, (B, C + 1, H + 2r, W + 2r), with
+        channels 0 obstacles and no-fly zones (2 off the map), 1 zeros, 2 all UAVs, 3 covered, (4 frontier,)
+        then a ones channel; and each UAV's window origin, (B, U) flat indices into the canvas array. UAV
+        ``u``'s window is ``canvas[b, :C, py:py + 2r + 1, px:px + 2r + 1]`` with its centre set to 1 in
+        channel 1 (itself) and to 0 in channel 2 (the others): :meth:`observe` ``("ego")``. The zeros and
+        ones channels let a consumer read the windows straight from the canvas by index
+        (``NumpyActor.from_canvas``)."""
+        canvas, py, px = self._canvas(r, dtype, True)
+        ch, Hp, Wp = canvas.shape[1:]
+        return canvas, self._bidx * (ch * Hp * Wp) + py * Wp + px
 
-    def _canvas(self, r: int, dtype: Any, channels: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        # the first 4 channels of the ego canvas (5 with the ones channel), and the window origins (py, px)
-        sc, B = self.sc, self.B
+    def _canvas(self, r: int, dtype: Any, ones: bool) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        # the observation channels of the ego canvas (and the ones channel), and the window origins (py, px)
+        sc, B, C = self.sc, self.B, self.sc.n_channels
         H, W = sc.H, sc.W
-        key = (B, r, np.dtype(dtype), channels)
+        key = (B, r, np.dtype(dtype), ones)
         tmpl = self._ego_templates.get(key)
         if tmpl is None:
-            tmpl = np.zeros((B, channels, H + 2 * r, W + 2 * r), dtype)
+            tmpl = np.zeros((B, C + ones, H + 2 * r, W + 2 * r), dtype)
             tmpl[:, 0] = 2
             tmpl[:, 0, r:r + H, r:r + W] = self._base.reshape(H, W)
-            tmpl[:, 4:] = 1
+            if C > 4:
+                tmpl[:, 4] = FRONTIER_CAP
+            if ones:
+                tmpl[:, C] = 1
             self._ego_templates[key] = tmpl
         canvas = tmpl.copy()
         inner = canvas[:, :, r:r + H, r:r + W]
         inner[:, 3] = self.covered[:, : sc.HW].reshape(B, H, W)
+        if C > 4:
+            inner[:, 4] = self.frontier_distance().reshape(B, H, W)
         py, px = np.divmod(self.pos, W)  # window top-left in padded coords equals the UAV cell
         inner[:, 2][self._bidx, py, px] = 1
         return canvas, py, px
 
     def _observe_ego(self, r: int) -> np.ndarray:
-        # every UAV's window is one gather from a sliding-window view of its copy's (4-channel) canvas
-        canvas, py, px = self._canvas(r, np.uint8, 4)
+        # every UAV's window is one gather from a sliding-window view of its copy's canvas
+        canvas, py, px = self._canvas(r, np.uint8, False)
         side = 2 * r + 1
         win = np.lib.stride_tricks.sliding_window_view(canvas, (side, side), axis=(2, 3))
-        obs = win[self._bidx, :, py, px]  # (B, U, 4, side, side), a copy
+        obs = win[self._bidx, :, py, px]  # (B, U, C, side, side), a copy
         obs[:, :, 2, r, r] = 0
         obs[:, :, 1, r, r] = 1
         return obs
 
     def observation_shape(self, view: str | None = None) -> tuple[int, int, int]:
-        view = view or self.sc.config.view
-        if view == "ego":
-            s = 2 * self.sc.config.ego_radius + 1
-            return (4, s, s)
-        return (4, self.sc.H, self.sc.W)
+        return self.sc.observation_shape(view)
 
     # ---- metrics --------------------------------------------------------------------------------
     def episode_metrics(self, b: int = 0) -> EpisodeMetrics:

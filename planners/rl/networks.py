@@ -35,18 +35,27 @@ from stable_baselines3.common.torch_layers import BaseFeaturesExtractor
 
 
 class CoverageCNN(BaseFeaturesExtractor):
-    """Small CNN feature extractor for (4, h, w) coverage images (any h, w >= 3).
+    """Small CNN feature extractor for (C, h, w) coverage images (C = 4, or 5 with the frontier channel;
+    any h, w >= 3).
 
     :param observation_space: the image space
     :param features_dim: size of the output feature vector
     :param channels: output channels of the three convolutions
     :param strides: their strides (``(2, 2, 1)`` for the 23x23 ego window: 23 -> 12 -> 6 -> 6)
+    :param input_scale: per input channel, a factor applied before the first convolution (None: none);
+        the ``frontier`` channel's distances (0-63) are scaled to the range of the 0/1/2 channels
     """
 
     def __init__(self, observation_space: gymnasium.spaces.Box, features_dim: int = 128,
-                 channels: tuple[int, int, int] = (16, 32, 32), strides: tuple[int, int, int] = (1, 2, 2)):
+                 channels: tuple[int, int, int] = (16, 32, 32), strides: tuple[int, int, int] = (1, 2, 2),
+                 input_scale: tuple[float, ...] | None = None):
         super().__init__(observation_space, features_dim)
         c_in = observation_space.shape[0]
+        if input_scale is not None and len(input_scale) != c_in:
+            raise ValueError(f"input_scale has {len(input_scale)} factors for {c_in} input channels")
+        # not persistent: a setting (rebuilt from the saved policy_kwargs), not a learned weight
+        scale = None if input_scale is None else torch.tensor(input_scale, dtype=torch.float32).view(-1, 1, 1)
+        self.register_buffer("input_scale", scale, persistent=False)
         layers: list[nn.Module] = []
         for c_out, s in zip(channels, strides, strict=True):
             layers += [nn.Conv2d(c_in, c_out, 3, stride=s, padding=1), nn.ReLU()]
@@ -56,7 +65,11 @@ class CoverageCNN(BaseFeaturesExtractor):
             n = self.conv(torch.zeros(1, *observation_space.shape)).shape[1]
         self.head = nn.Sequential(nn.Linear(n, features_dim), nn.ReLU())
 
+    input_scale: torch.Tensor | None
+
     def forward(self, obs: torch.Tensor) -> torch.Tensor:
+        if self.input_scale is not None:
+            obs = obs * self.input_scale
         return self.head(self.conv(obs))
 
 
@@ -187,6 +200,7 @@ class NumpyActor:
         if not isinstance(fe, CoverageCNN):
             raise ValueError("NumpyActor needs a CoverageCNN feature extractor")
         c, h, w = obs_shape
+        scale = fe.input_scale.reshape(-1).numpy() if fe.input_scale is not None else None
         channel_first = True  # the observation is (C, H, W); every activation after it is (H, W, C)
         #: per convolution: (tap index per (out cell, ky, kx, c_in) + bias column, in size, weights, out size)
         self.convs: list[tuple[np.ndarray, int, np.ndarray, int]] = []
@@ -206,6 +220,8 @@ class NumpyActor:
                 if m.bias is None:
                     raise ValueError(f"NumpyActor needs convolutions with a bias, got {m}")
                 wmat = m.weight.detach().permute(2, 3, 1, 0).reshape(9 * c, -1).numpy()
+                if channel_first and scale is not None:  # rows are (ky, kx, c_in): fold the input scale in
+                    wmat = wmat * np.tile(scale, 9)[:, None]
                 wmat = np.concatenate([wmat, m.bias.detach().numpy()[None]]).astype(np.float32)
                 self.convs.append((idx.astype(np.intp), size, wmat, ho * wo * m.out_channels))
                 c, h, w = m.out_channels, ho, wo
@@ -275,8 +291,9 @@ class NumpyActor:
         reads a one."""
         _, ch, Hp, Wp = shape
         c, side, _ = self.obs_shape
-        if ch != 5 or c != 4:
-            raise ValueError(f"from_canvas needs a 5-channel canvas and a 4-channel observation, got {shape}")
+        if ch != c + 1:
+            raise ValueError(f"from_canvas needs a canvas of the {c} observation channels and a ones channel, "
+                             f"got {shape}")
         r, s = side // 2, self._stride1
         ho = (side + 2 - 3) // s + 1
         oy, ox = np.meshgrid(np.arange(ho) * s - 1, np.arange(ho) * s - 1, indexing="ij")
@@ -287,10 +304,10 @@ class NumpyActor:
         off = (y < 0) | (y >= side) | (x < 0) | (x >= side)
         centre = (y == r) & (x == r)
         k[off | ((k == 1) & ~centre) | ((k == 2) & centre)] = 1  # the zeros channel
-        k[(kc.reshape(1, -1) == 1) & centre & ~off] = 4  # this UAV: a one
+        k[(kc.reshape(1, -1) == 1) & centre & ~off] = c  # this UAV: a one
         y, x = np.where(off, 0, y), np.where(off, 0, x)
         taps = k * (Hp * Wp) + y * Wp + x
-        return np.concatenate([taps, np.full((taps.shape[0], 1), 4 * Hp * Wp)], axis=1).astype(np.intp)
+        return np.concatenate([taps, np.full((taps.shape[0], 1), c * Hp * Wp)], axis=1).astype(np.intp)
 
     def _forward(self, cols: np.ndarray, plan: list[tuple[np.ndarray, np.ndarray]], n: int) -> np.ndarray:
         for i, (_, _, wmat, _) in enumerate(self.convs):

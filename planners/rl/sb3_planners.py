@@ -130,7 +130,7 @@ def task_for_map(cfg: EnvConfig, ref: str) -> Scenario | EnvConfig:
 COMMON: dict[str, Any] = {
     "mode": "centralized", "view": "ego", "ego_radius": 11, "train_starts": "random", "train_maps": [],
     "n_copies": 32, "threads": 1, "deterministic": False, "features_dim": 128, "channels": [16, 32, 32],
-    "strides": None, "reward_scale": 0.1, "inference": "numpy",
+    "strides": None, "reward_scale": 0.1, "inference": "numpy", "frontier": False,
     "net_arch": [64], "learning_rate": 5e-4, "gamma": 0.99, "ent_coef": 0.01, "vf_coef": 0.5,
     "max_grad_norm": 0.5,
 }
@@ -192,7 +192,7 @@ class SB3Planner(Planner):
         if p["mode"] == "decentralized" and self.recurrent:
             raise ValueError(f"planner {self.name!r}: decentralized mode is not supported for the LSTM policy")
         # the observation is part of the policy: act with the view it was trained on
-        self.config = config.replace(view=p["view"], ego_radius=int(p["ego_radius"]))
+        self.config = self._observation_config(config)
         self.scenario = Scenario(self.config)
         self.model: Any = None
         self.trained_on: dict[str, Any] | None = None
@@ -200,6 +200,10 @@ class SB3Planner(Planner):
         self._env: Any = None
 
     # ---- settings -----------------------------------------------------------------------------------------
+    def _observation_config(self, config: EnvConfig) -> EnvConfig:
+        p = self.params
+        return config.replace(view=p["view"], ego_radius=int(p["ego_radius"]), frontier=bool(p["frontier"]))
+
     @property
     def decentralized(self) -> bool:
         return self.params["mode"] == "decentralized"
@@ -212,11 +216,16 @@ class SB3Planner(Planner):
         kw: dict[str, Any] = {"features_extractor_class": CoverageCNN, "normalize_images": False,
                               "features_extractor_kwargs": {"features_dim": int(p["features_dim"]),
                                                             "channels": tuple(p["channels"]),
-                                                            "strides": self.strides()},
+                                                            "strides": self.strides(),
+                                                            "input_scale": self.input_scale()},
                               "net_arch": dict(pi=list(p["net_arch"]), vf=list(p["net_arch"]))}
         if self.decentralized:
             kw["n_agents"] = self.config.n_uavs
         return kw
+
+    def input_scale(self) -> tuple[float, ...] | None:
+        # distances 0-63 in the frontier channel; 1/16 puts a few moves in the range of the 0/1/2 channels
+        return (1.0, 1.0, 1.0, 1.0, 1 / 16) if self.params["frontier"] else None
 
     def strides(self) -> tuple[int, int, int]:
         if self.params["strides"]:
@@ -314,13 +323,10 @@ class SB3Planner(Planner):
         return self._np_actor
 
     def scenario_obs_shape(self) -> tuple[int, int, int]:
-        if self.config.view == "ego":
-            s = 2 * self.config.ego_radius + 1
-            return (4, s, s)
-        return (4, self.scenario.H, self.scenario.W)
+        return self.scenario.observation_shape()
 
     def logits(self, obs: np.ndarray, state: Any = None) -> tuple[torch.Tensor, Any]:
-        """Raw network: action logits of a (N, 4, h, w) uint8 batch (UAV-major within each copy)."""
+        """Raw network: action logits of a (N, C, h, w) uint8 batch (UAV-major within each copy)."""
         x = torch.from_numpy(obs).float()
         pol = self.model.policy
         if self.decentralized:
@@ -400,7 +406,7 @@ class SB3Planner(Planner):
         meta = read_meta(path)
         self.check_compatible(meta, source=str(path))
         self.params = {**self.defaults, **meta["params"]}
-        self.config = self.config.replace(view=self.params["view"], ego_radius=int(self.params["ego_radius"]))
+        self.config = self._observation_config(self.config)
         self.scenario = Scenario(self.config)
         self.trained_on = meta["config"]
         torch.set_num_threads(int(self.params["threads"]))

@@ -45,7 +45,8 @@ class CoverageVecEnv(VecEnv):
         self.bootstrap_truncation = bootstrap_truncation
         self.reward_scale = float(reward_scale)
         shape = self.sim.observation_shape()
-        obs_space = gymnasium.spaces.Box(0, max(2, self.n_uavs) if tag_agents else 2, shape, np.uint8)
+        high = self.scenario.observation_high
+        obs_space = gymnasium.spaces.Box(0, max(high, self.n_uavs) if tag_agents else high, shape, np.uint8)
         act_space = gymnasium.spaces.Discrete(self.scenario.n_actions)
         super().__init__(n_copies * self.n_uavs, obs_space, act_space)
         self._actions: np.ndarray | None = None
