@@ -244,4 +244,8 @@ def _load_extra_commands() -> None:
 
 
 if __name__ == "__main__":
-    sys.exit(main())
+    # run as ``python -m bench.cli``: the other modules register their commands on ``bench.cli``, the
+    # importable module, not on this ``__main__`` copy of it
+    from bench.cli import main as _main
+
+    sys.exit(_main())

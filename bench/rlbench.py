@@ -199,9 +199,10 @@ def _eval(planner: Any, episodes: int, seed: int) -> dict[str, Any]:
 
 
 def run_eval(planners: list[str], episodes: int, seed: int, sizes: list[int], uav_counts: list[int],
-             general: str | None, maps_dir: Path) -> dict[str, Any]:
-    """The shipped models on E1-E3 (3 UAVs), and ``general`` (one planner) with other UAV counts on
-    E1-E3 and on random maps of the given sides, without retraining."""
+             general: str | None, maps_dir: Path, general_model: str | None = None) -> dict[str, Any]:
+    """The shipped models on E1-E3 (3 UAVs), and ``general`` (one planner; its shipped model, or
+    ``general_model``) with other UAV counts on E1-E3 and on random maps of the given sides, without
+    retraining."""
     from envs.config import EnvConfig
     from envs.maps import random_map
     from planners.rl.sb3_planners import make_rl_planner
@@ -216,8 +217,10 @@ def run_eval(planners: list[str], episodes: int, seed: int, sizes: list[int], ua
             print(f"{name:14s} {m}  coverage {rows[m]['coverage']:.3f}", file=sys.stderr)
         out["models"][name] = rows
     if general:
-        p = make_rl_planner(general, EnvConfig(map="E1", n_uavs=3), seed=seed).load_default()
-        g: dict[str, Any] = {"planner": general, "uavs": {}, "maps": {}}
+        p = make_rl_planner(general, EnvConfig(map="E1", n_uavs=3), seed=seed)
+        p = p.load(general_model) if general_model else p.load_default()
+        g: dict[str, Any] = {"planner": general, "model": general_model or str(p.default_model_path()),
+                             "uavs": {}, "maps": {}}
         for u in uav_counts:
             g["uavs"][str(u)] = {m: _eval(p.transfer(EnvConfig(map=m, n_uavs=u)), episodes, seed)["coverage"]
                                  for m in ("E1", "E2", "E3")}
@@ -257,7 +260,7 @@ def cmd_bench_rl(args: argparse.Namespace) -> int:
 
         with tempfile.TemporaryDirectory() as tmp:
             res["eval"] = run_eval(args.planners, args.episodes, args.seed, args.sizes, args.uav_counts,
-                                   args.general, Path(tmp))
+                                   args.general, Path(tmp), args.model)
     if args.what in ("all", "latency"):
         res["latency"] = run_latency(args.planner, args.map, args.uavs, args.calls, args.threads, args.model,
                                      args.rounds)
@@ -304,7 +307,8 @@ def add_arguments(b: argparse.ArgumentParser) -> None:
     b.add_argument("--no-reference", action="store_true", help="skip the sketch")
     b.add_argument("--settings", help="JSON dict of ppo settings for the uavbench run")
     b.add_argument("--planner", default="ppo", help="planner for the latency test (default ppo)")
-    b.add_argument("--model", help="model zip for the latency test (default: the shipped one)")
+    b.add_argument("--model", help="model zip for the latency test and for eval's generalisation part "
+                   "(default: the shipped one)")
     b.add_argument("--map", default="E1")
     b.add_argument("--uavs", type=int, default=3)
     b.add_argument("--calls", type=int, default=3000, help="decisions timed per round (default 3000)")

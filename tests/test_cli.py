@@ -78,3 +78,6 @@ def test_bench_env_runs_and_reports_reference_ratio(capsys):
 def test_console_script_and_module_entry_point():
     out = subprocess.run([sys.executable, "-m", "bench", "planners"], capture_output=True, text=True)
     assert out.returncode == 0 and "greedy" in out.stdout
+    # the commands other modules register are there under ``python -m bench.cli`` too
+    out = subprocess.run([sys.executable, "-m", "bench.cli", "tune", "--help"], capture_output=True, text=True)
+    assert out.returncode == 0 and "--trials" in out.stdout

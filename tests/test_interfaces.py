@@ -12,8 +12,10 @@ def test_pettingzoo_parallel_api(actions):
     parallel_api_test(parallel_env(map="E1", n_uavs=3, actions=actions), num_cycles=300)
 
 
-def test_pettingzoo_parallel_api_ego_random_starts():
-    parallel_api_test(parallel_env(map="E3", n_uavs=4, view="ego", starts="random", reward="T1"), num_cycles=200)
+@pytest.mark.parametrize("frontier", [False, True])
+def test_pettingzoo_parallel_api_ego_random_starts(frontier):
+    parallel_api_test(parallel_env(map="E3", n_uavs=4, view="ego", starts="random", reward="T1", frontier=frontier),
+                      num_cycles=200)
 
 
 def test_pettingzoo_seed_test():
@@ -35,6 +37,7 @@ def test_sb3_check_env_on_gymnasium_view():
     from envs.gym_env import CoverageEnv
 
     check_env(CoverageEnv(EnvConfig(map="E1", n_uavs=3)), warn=True)
+    check_env(CoverageEnv(EnvConfig(map="E3", n_uavs=2, frontier=True)), warn=True)  # the 5-channel image
 
 
 def test_vecenv_bridge_autoreset_and_infos():

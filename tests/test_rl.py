@@ -161,12 +161,12 @@ def test_model_records_its_config(tmp_path):
     assert {"torch", "stable_baselines3", "sb3_contrib", "numpy"} <= set(meta["versions"])
 
 
-@pytest.mark.parametrize("view", ["ego", "full"])
-def test_numpy_actor_gives_the_torch_logits(view):
+@pytest.mark.parametrize("view,frontier", [("ego", False), ("full", False), ("ego", True), ("full", True)])
+def test_numpy_actor_gives_the_torch_logits(view, frontier):
     from envs import CoverageSim
     from planners.rl.networks import NumpyActor, policy_logits
 
-    p = tiny("ppo", view=view)
+    p = tiny("ppo", view=view, frontier=frontier)
     sim = CoverageSim(p.scenario, 2, seed=1)
     obs = sim.observe()
     flat = obs.reshape(-1, *obs.shape[2:])
@@ -194,17 +194,18 @@ def test_training_records_its_learning_curve(tmp_path):
     assert q.info["curve"] == c
 
 
-@pytest.mark.parametrize("map_name,uavs,copies", [("E1", 3, 1), ("E3", 5, 3), ("random", 8, 2)])
-def test_numpy_actor_reads_the_ego_windows_from_the_canvas(map_name, uavs, copies):
+@pytest.mark.parametrize("map_name,uavs,copies,frontier", [("E1", 3, 1, False), ("E3", 5, 3, False),
+                                                            ("random", 8, 2, False), ("E3", 3, 2, True)])
+def test_numpy_actor_reads_the_ego_windows_from_the_canvas(map_name, uavs, copies, frontier):
     """The act path reads the first convolution's taps from the simulator's canvas; its logits equal the
     actor's on ``observe("ego")`` on any map size, UAV count and copy count, along random trajectories."""
     from envs.maps import random_map
     from envs.sim import CoverageSim, Scenario
     from planners.rl.networks import NumpyActor
 
-    p = tiny("ppo", EnvConfig(map="E1", view="ego"))
+    p = tiny("ppo", EnvConfig(map="E1", view="ego"), frontier=frontier)
     cfg = EnvConfig(map="E1" if map_name == "random" else map_name, n_uavs=uavs, view="ego", starts="random",
-                    ego_radius=p.config.ego_radius)
+                    ego_radius=p.config.ego_radius, frontier=frontier)
     sc = Scenario(cfg, grid=random_map(20, 20, 3)) if map_name == "random" else Scenario(cfg)
     sim = CoverageSim(sc, copies, seed=1)
     na = NumpyActor(p.model.policy, p.scenario_obs_shape())

@@ -258,3 +258,66 @@ def test_ego_view_equals_cell_by_cell_reference(map_name, uavs, radius):
         assert np.array_equal(sim.observe(), _ego_reference(sim, radius))
         if res.done.any():
             sim.reset(mask=res.done)
+
+
+def _frontier_reference(sim):
+    """Moves to the nearest uncovered coverable cell, by a breadth-first search from every cell."""
+    from collections import deque
+
+    from envs.config import FRONTIER_CAP
+
+    sc = sim.sc
+    out = np.full((sim.B, sc.HW), FRONTIER_CAP, np.int64)
+    moves = [a for a in range(sc.n_actions) if sc.action_moves[a]]
+    for b in range(sim.B):
+        for c0 in np.flatnonzero(sc.coverable):
+            seen, q = {int(c0)}, deque([(int(c0), 0)])
+            while q:
+                c, d = q.popleft()
+                if not sim.covered[b, c]:
+                    out[b, c0] = min(d, FRONTIER_CAP)
+                    break
+                for a in moves:
+                    n = int(sc.next_cell[c, a])
+                    if not sc.blocked[c, a] and sc.coverable[n] and n not in seen:
+                        seen.add(n)
+                        q.append((n, d + 1))
+    return out
+
+
+@pytest.mark.parametrize("backend", BACKENDS)
+def test_frontier_channel_is_the_distance_to_the_nearest_uncovered_cell(backend):
+    # everything covered but (3,1), below the no-fly cell (2,1): (0,2) reaches it round the obstacles
+    sim = make("SS.#\n.###\n.N.#\n...#\n", 2, backend, frontier=True)
+    sim.covered[0, : sim.sc.HW] = sim.sc.coverable
+    sim.covered[0, 13] = False
+    d = sim.frontier_distance()[0].reshape(4, 4)[:, :3]
+    assert d[3].tolist() == [1, 0, 1] and d[2, 0] == d[2, 2] == 2
+    assert d[1, 0] == 3 and d[0].tolist() == [4, 5, 6]
+    assert d[1, 1] == d[1, 2] == d[2, 1] == 63  # obstacles and the no-fly cell read the cap
+    sim.covered[0, 13] = True
+    assert (sim.frontier_distance() == 63).all()  # nothing left to cover
+    sim.covered[0, 13] = False
+    obs = sim.observe()
+    assert obs.shape == (1, 2, 5, 4, 4) and np.array_equal(obs[0, 0, 4], obs[0, 1, 4])
+    assert np.array_equal(obs[0, 0, 4, :, :3], d) and sim.sc.observation_high == 63
+
+
+@pytest.mark.parametrize("map_name,actions,uavs", [("E1", 4, 3), ("E3", 4, 2), ("E2", 8, 5)])
+def test_frontier_channel_equals_a_search_from_every_cell_on_both_backends(map_name, actions, uavs):
+    cfg = EnvConfig(map=map_name, n_uavs=uavs, actions=actions, frontier=True, starts="random", view="ego",
+                    ego_radius=4)
+    sims = [CoverageSim(cfg, 3, seed=2, backend=b) for b in BACKENDS]
+    rng = np.random.default_rng(1)
+    for _ in range(40):
+        want = _frontier_reference(sims[0])
+        for s in sims:
+            assert np.array_equal(s.frontier_distance(), want)
+        ego = sims[1].observe()
+        assert np.array_equal(ego, sims[0].observe()) and ego.shape[2] == 5
+        # the window's centre holds the UAV's own cell's distance; off-map cells read the cap
+        assert np.array_equal(ego[:, :, 4, 4, 4], np.take_along_axis(want, sims[0].pos, 1))
+        acts = rng.integers(0, actions, (3, uavs))
+        res = [s.step(acts) for s in sims]
+        for s in sims:
+            s.reset(mask=res[0].done)
