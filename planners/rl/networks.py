@@ -44,13 +44,19 @@ class CoverageCNN(BaseFeaturesExtractor):
     :param strides: their strides (``(2, 2, 1)`` for the 23x23 ego window: 23 -> 12 -> 6 -> 6)
     :param input_scale: per input channel, a factor applied before the first convolution (None: none);
         the ``frontier`` channel's distances (0-63) are scaled to the range of the 0/1/2 channels
+    :param patch: radius of a local patch, the (2p+1) x (2p+1) cells round the image centre (the UAV, in
+        an ego window), fed to the linear layer beside the convolutions' output (0: none). Strided
+        convolutions blur which neighbour is a wall; the patch gives the exact neighbourhood
     """
 
     def __init__(self, observation_space: gymnasium.spaces.Box, features_dim: int = 128,
                  channels: tuple[int, int, int] = (16, 32, 32), strides: tuple[int, int, int] = (1, 2, 2),
-                 input_scale: tuple[float, ...] | None = None):
+                 input_scale: tuple[float, ...] | None = None, patch: int = 0):
         super().__init__(observation_space, features_dim)
-        c_in = observation_space.shape[0]
+        c_in, h, w = observation_space.shape
+        if patch < 0 or 2 * patch + 1 > min(h, w):
+            raise ValueError(f"patch radius {patch} does not fit a {h}x{w} image")
+        self.patch = int(patch)
         if input_scale is not None and len(input_scale) != c_in:
             raise ValueError(f"input_scale has {len(input_scale)} factors for {c_in} input channels")
         # not persistent: a setting (rebuilt from the saved policy_kwargs), not a learned weight
@@ -63,14 +69,19 @@ class CoverageCNN(BaseFeaturesExtractor):
         self.conv = nn.Sequential(*layers, nn.Flatten())
         with torch.no_grad():
             n = self.conv(torch.zeros(1, *observation_space.shape)).shape[1]
-        self.head = nn.Sequential(nn.Linear(n, features_dim), nn.ReLU())
+        n_patch = observation_space.shape[0] * (2 * patch + 1) ** 2 if patch else 0
+        self.head = nn.Sequential(nn.Linear(n + n_patch, features_dim), nn.ReLU())
 
     input_scale: torch.Tensor | None
 
     def forward(self, obs: torch.Tensor) -> torch.Tensor:
         if self.input_scale is not None:
             obs = obs * self.input_scale
-        return self.head(self.conv(obs))
+        x = self.conv(obs)
+        if self.patch:
+            p, cy, cx = self.patch, obs.shape[2] // 2, obs.shape[3] // 2
+            x = torch.cat([x, obs[:, :, cy - p:cy + p + 1, cx - p:cx + p + 1].flatten(1)], 1)
+        return self.head(x)
 
 
 # ---- decentralized: one actor-critic per UAV ---------------------------------------------------------------
@@ -230,9 +241,20 @@ class NumpyActor:
                 raise ValueError(f"NumpyActor cannot export layer {m}")
         # torch flattens (C, H, W); our activations are (H, W, C): permute the first linear layer's columns
         lin = cast(nn.Linear, fe.head[0])
-        perm = np.arange(c * h * w).reshape(c, h, w).transpose(1, 2, 0).reshape(-1)
+        n_conv = c * h * w
+        perm = np.arange(n_conv).reshape(c, h, w).transpose(1, 2, 0).reshape(-1)
+        w_lin = lin.weight.detach().numpy()
         self.layers: list[tuple[np.ndarray, np.ndarray, str]] = [
-            (lin.weight.detach().numpy()[:, perm].T.copy(), lin.bias.detach().numpy().copy(), "relu")]
+            (w_lin[:, perm].T.copy(), lin.bias.detach().numpy().copy(), "relu")]
+        #: the local patch's columns of the first linear layer, rows (channel, dy, dx), input scale folded in
+        self.patch = fe.patch
+        self._w_patch: np.ndarray | None = None
+        if self.patch:
+            side = 2 * self.patch + 1
+            wp = w_lin[:, n_conv:].T.copy()
+            if scale is not None:
+                wp *= np.repeat(scale, side * side)[:, None]
+            self._w_patch = np.ascontiguousarray(wp, np.float32)
         act_name = {nn.Tanh: "tanh", nn.ReLU: "relu"}
         mods = list(policy.mlp_extractor.policy_net)
         for i, m in enumerate(mods):
@@ -268,7 +290,11 @@ class NumpyActor:
         if plan is None:
             plan = self._plans[n] = self._plan(n)
         plan[0][0][:-2] = obs.reshape(-1)
-        return self._forward(np.take(plan[0][0], plan[0][1]), plan, n)
+        patch = None
+        if self.patch:
+            p, cy, cx = self.patch, obs.shape[2] // 2, obs.shape[3] // 2
+            patch = obs[:, :, cy - p:cy + p + 1, cx - p:cx + p + 1].reshape(n, -1).astype(np.float32)
+        return self._forward(np.take(plan[0][0], plan[0][1]), plan, n, patch)
 
     def from_canvas(self, canvas: np.ndarray, origin: np.ndarray) -> np.ndarray:
         """Logits (B * U, n_actions) of every UAV's ego window, read straight from the simulator's canvas
@@ -282,7 +308,39 @@ class NumpyActor:
         if plan is None:
             plan = self._plans[n] = self._plan(n)
         idx = origin.reshape(-1, 1, 1) + taps  # (n, out cells, taps)
-        return self._forward(np.take(canvas, idx.reshape(-1, taps.shape[1])), plan, n)
+        patch = None
+        if self.patch:
+            ptaps = self._canvas_taps.get((-1, *canvas.shape))
+            if ptaps is None:
+                ptaps = self._canvas_taps[(-1, *canvas.shape)] = self._patch_on_canvas(canvas.shape)
+            patch = np.take(canvas, origin.reshape(-1, 1) + ptaps)
+        return self._forward(np.take(canvas, idx.reshape(-1, taps.shape[1])), plan, n, patch)
+
+    def _canvas_offsets(self, y: np.ndarray, x: np.ndarray, k: np.ndarray, shape: tuple[int, ...]) -> np.ndarray:
+        """Flat canvas offsets, from a window's origin, of window cells (y, x) in observation channel k: off
+        the window reads the zeros channel, the centre reads the ones channel for "this UAV" and the zeros
+        channel for "the others", every other cell reads its channel."""
+        _, ch, Hp, Wp = shape
+        c, side, _ = self.obs_shape
+        if ch != c + 1:
+            raise ValueError(f"from_canvas needs a canvas of the {c} observation channels and a ones channel, "
+                             f"got {shape}")
+        r = side // 2
+        k = np.broadcast_to(k, y.shape).copy()
+        self_ch = k == 1
+        off = (y < 0) | (y >= side) | (x < 0) | (x >= side)
+        centre = (y == r) & (x == r)
+        k[off | (self_ch & ~centre) | ((k == 2) & centre)] = 1  # the zeros channel
+        k[self_ch & centre & ~off] = c  # this UAV: a one
+        y, x = np.where(off, 0, y), np.where(off, 0, x)
+        return (k * (Hp * Wp) + y * Wp + x).astype(np.intp)
+
+    def _patch_on_canvas(self, shape: tuple[int, ...]) -> np.ndarray:
+        """The local patch's cells, (channel, dy, dx) order, as flat canvas offsets from a window's origin."""
+        c, side, _ = self.obs_shape
+        r, p = side // 2, self.patch
+        kc, dy, dx = np.meshgrid(np.arange(c), np.arange(-p, p + 1), np.arange(-p, p + 1), indexing="ij")
+        return self._canvas_offsets((r + dy).reshape(-1), (r + dx).reshape(-1), kc.reshape(-1), shape)
 
     def _taps_on_canvas(self, shape: tuple[int, ...]) -> np.ndarray:
         """The first convolution's taps, (out cells, taps + 1), as flat canvas offsets from a window's origin:
@@ -291,25 +349,17 @@ class NumpyActor:
         reads a one."""
         _, ch, Hp, Wp = shape
         c, side, _ = self.obs_shape
-        if ch != c + 1:
-            raise ValueError(f"from_canvas needs a canvas of the {c} observation channels and a ones channel, "
-                             f"got {shape}")
-        r, s = side // 2, self._stride1
+        s = self._stride1
         ho = (side + 2 - 3) // s + 1
         oy, ox = np.meshgrid(np.arange(ho) * s - 1, np.arange(ho) * s - 1, indexing="ij")
         ky, kx, kc = np.meshgrid(np.arange(3), np.arange(3), np.arange(c), indexing="ij")
         y = oy.reshape(-1, 1) + ky.reshape(1, -1)
         x = ox.reshape(-1, 1) + kx.reshape(1, -1)
-        k = np.broadcast_to(kc.reshape(1, -1), y.shape).copy()
-        off = (y < 0) | (y >= side) | (x < 0) | (x >= side)
-        centre = (y == r) & (x == r)
-        k[off | ((k == 1) & ~centre) | ((k == 2) & centre)] = 1  # the zeros channel
-        k[(kc.reshape(1, -1) == 1) & centre & ~off] = c  # this UAV: a one
-        y, x = np.where(off, 0, y), np.where(off, 0, x)
-        taps = k * (Hp * Wp) + y * Wp + x
+        taps = self._canvas_offsets(y, x, kc.reshape(1, -1), shape)
         return np.concatenate([taps, np.full((taps.shape[0], 1), c * Hp * Wp)], axis=1).astype(np.intp)
 
-    def _forward(self, cols: np.ndarray, plan: list[tuple[np.ndarray, np.ndarray]], n: int) -> np.ndarray:
+    def _forward(self, cols: np.ndarray, plan: list[tuple[np.ndarray, np.ndarray]], n: int,
+                 patch: np.ndarray | None = None) -> np.ndarray:
         for i, (_, _, wmat, _) in enumerate(self.convs):
             if i > 0:
                 cols = np.take(plan[i][0], plan[i][1])
@@ -320,8 +370,10 @@ class NumpyActor:
                 y = cols @ wmat
             np.maximum(y, 0, out=y)
         x = y.reshape(n, -1)
-        for wt, b, kind in self.layers:
+        for i, (wt, b, kind) in enumerate(self.layers):
             x = x @ wt
+            if i == 0 and patch is not None and self._w_patch is not None:
+                x += patch @ self._w_patch
             x += b
             if kind == "relu":
                 np.maximum(x, 0, out=x)

@@ -131,6 +131,7 @@ COMMON: dict[str, Any] = {
     "mode": "centralized", "view": "ego", "ego_radius": 11, "train_starts": "random", "train_maps": [],
     "n_copies": 32, "threads": 1, "deterministic": False, "features_dim": 128, "channels": [16, 32, 32],
     "strides": None, "reward_scale": 0.1, "inference": "numpy", "frontier": False,
+    "patch": 0,
     "net_arch": [64], "learning_rate": 5e-4, "gamma": 0.99, "ent_coef": 0.01, "vf_coef": 0.5,
     "max_grad_norm": 0.5,
 }
@@ -189,6 +190,8 @@ class SB3Planner(Planner):
         p = self.params
         if p["mode"] not in MODES:
             raise ValueError(f"planner {self.name!r}: mode must be one of {', '.join(MODES)}, got {p['mode']!r}")
+        if int(p["patch"]) and p["view"] != "ego":
+            raise ValueError(f"planner {self.name!r}: patch (a patch round the UAV) needs view='ego'")
         if p["mode"] == "decentralized" and self.recurrent:
             raise ValueError(f"planner {self.name!r}: decentralized mode is not supported for the LSTM policy")
         # the observation is part of the policy: act with the view it was trained on
@@ -217,7 +220,8 @@ class SB3Planner(Planner):
                               "features_extractor_kwargs": {"features_dim": int(p["features_dim"]),
                                                             "channels": tuple(p["channels"]),
                                                             "strides": self.strides(),
-                                                            "input_scale": self.input_scale()},
+                                                            "input_scale": self.input_scale(),
+                                                            "patch": int(p["patch"])},
                               "net_arch": dict(pi=list(p["net_arch"]), vf=list(p["net_arch"]))}
         if self.decentralized:
             kw["n_agents"] = self.config.n_uavs
