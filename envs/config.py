@@ -24,7 +24,7 @@ from typing import Any
 REWARD_KINDS = ("T1", "T2", "T3", "shaped")
 ACTION_SETS = (4, 5, 8)
 VIEWS = ("full", "ego")
-START_RULES = ("map", "random")
+START_RULES = ("map", "random", "mixed")
 FRONTIER_CAP = 63
 """The largest value of the ``frontier`` channel (distances at or beyond it, and unreachable cells)."""
 
@@ -127,7 +127,8 @@ class EnvConfig:
     that a small CNN does not learn to compute on maze-like maps (docs/rl.md)."""
     starts: str = "map"
     """``map``: the map's S cells (seeded random cells when it has none); ``random``: seeded random
-    distinct coverable cells every episode (augmentation for training)."""
+    distinct coverable cells every episode (augmentation for training); ``mixed``: each episode one or the
+    other, with even odds (training that also sees the UAVs packed on the map's start cells)."""
 
     def __post_init__(self) -> None:
         if self.actions not in ACTION_SETS:

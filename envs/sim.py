@@ -166,17 +166,28 @@ class Scenario:
     @property
     def fixed_starts(self) -> np.ndarray | None:
         """(U,) flat start cells from the map's S cells, or None when starts are drawn at random."""
-        if self.config.starts == "map" and self.map.starts:
+        if self.config.starts == "map":
+            return self.map_starts
+        return None
+
+    @property
+    def map_starts(self) -> np.ndarray | None:
+        """(U,) flat cells of the map's first U S cells, or None when the map has none."""
+        if self.map.starts:
             return np.array([r * self.W + c for r, c in self.map.starts[: self.U]], np.int64)
         return None
 
     def sample_starts(self, rng: np.random.Generator, k: int) -> np.ndarray:
-        """(k, U) start cells: the map's S cells, or U distinct coverable cells drawn uniformly per copy."""
+        """(k, U) start cells: the map's S cells, or U distinct coverable cells drawn uniformly per copy
+        (``mixed``: a fair coin per copy picks one or the other)."""
         fixed = self.fixed_starts
         if fixed is not None:
             return np.repeat(fixed[None], k, 0)
         keys = rng.random((k, len(self.coverable_cells)))
-        return self.coverable_cells[np.argsort(keys, 1)[:, : self.U]]
+        out = self.coverable_cells[np.argsort(keys, 1)[:, : self.U]]
+        if self.config.starts == "mixed" and self.map_starts is not None:
+            out[rng.random(k) < 0.5] = self.map_starts
+        return out
 
     def distances_from(self, sources: np.ndarray) -> np.ndarray:
         """(HW,) steps from the nearest source through passable cells with this action set's moves."""

@@ -161,12 +161,13 @@ def test_model_records_its_config(tmp_path):
     assert {"torch", "stable_baselines3", "sb3_contrib", "numpy"} <= set(meta["versions"])
 
 
-@pytest.mark.parametrize("view,frontier", [("ego", False), ("full", False), ("ego", True), ("full", True)])
-def test_numpy_actor_gives_the_torch_logits(view, frontier):
+@pytest.mark.parametrize("view,frontier,patch", [("ego", False, 0), ("full", False, 0), ("ego", True, 2),
+                                                 ("full", True, 0), ("ego", False, 11)])
+def test_numpy_actor_gives_the_torch_logits(view, frontier, patch):
     from envs import CoverageSim
     from planners.rl.networks import NumpyActor, policy_logits
 
-    p = tiny("ppo", view=view, frontier=frontier)
+    p = tiny("ppo", view=view, frontier=frontier, patch=patch)
     sim = CoverageSim(p.scenario, 2, seed=1)
     obs = sim.observe()
     flat = obs.reshape(-1, *obs.shape[2:])
@@ -194,16 +195,20 @@ def test_training_records_its_learning_curve(tmp_path):
     assert q.info["curve"] == c
 
 
-@pytest.mark.parametrize("map_name,uavs,copies,frontier", [("E1", 3, 1, False), ("E3", 5, 3, False),
-                                                            ("random", 8, 2, False), ("E3", 3, 2, True)])
-def test_numpy_actor_reads_the_ego_windows_from_the_canvas(map_name, uavs, copies, frontier):
-    """The act path reads the first convolution's taps from the simulator's canvas; its logits equal the
-    actor's on ``observe("ego")`` on any map size, UAV count and copy count, along random trajectories."""
+@pytest.mark.parametrize("map_name,uavs,copies,frontier,patch", [
+    ("E1", 3, 1, False, 0), ("E3", 5, 3, False, 0), ("random", 8, 2, False, 0), ("E3", 3, 2, True, 2),
+    ("random", 4, 1, True, 3)])
+def test_numpy_actor_reads_the_ego_windows_from_the_canvas(map_name, uavs, copies, frontier, patch):
+    """The act path reads the first convolution's taps (and the local patch) from the simulator's canvas;
+    its logits equal the actor's on ``observe("ego")`` on any map size, UAV count and copy count, along
+    random trajectories."""
     from envs.maps import random_map
     from envs.sim import CoverageSim, Scenario
     from planners.rl.networks import NumpyActor
 
-    p = tiny("ppo", EnvConfig(map="E1", view="ego"), frontier=frontier)
+    p = tiny("ppo", EnvConfig(map="E1", view="ego"), frontier=frontier, patch=patch)
+    with torch.no_grad():  # a tiny training leaves the patch weights near their start: make them count
+        p.model.policy.features_extractor.head[0].weight.mul_(10)
     cfg = EnvConfig(map="E1" if map_name == "random" else map_name, n_uavs=uavs, view="ego", starts="random",
                     ego_radius=p.config.ego_radius, frontier=frontier)
     sc = Scenario(cfg, grid=random_map(20, 20, 3)) if map_name == "random" else Scenario(cfg)
@@ -216,3 +221,10 @@ def test_numpy_actor_reads_the_ego_windows_from_the_canvas(map_name, uavs, copie
         got = na.from_canvas(*sim.ego_canvas(cfg.ego_radius, np.float32))
         np.testing.assert_allclose(got, want, rtol=1e-4, atol=1e-4)
         sim.step(rng.integers(0, 4, (copies, uavs)))
+
+
+def test_patch_needs_the_ego_view_and_a_window_that_holds_it():
+    with pytest.raises(ValueError, match="needs view='ego'"):
+        make_planner("ppo", EnvConfig(map="E1"), view="full", patch=2)
+    with pytest.raises(ValueError, match="does not fit"):
+        tiny("ppo", ego_radius=2, patch=3)

@@ -219,6 +219,15 @@ def test_rollout_matches_stepping_and_paths():
         paths_to_actions(sc, [[0, 2], [1, 13]])
 
 
+def test_mixed_starts_use_the_map_cells_in_about_half_the_episodes():
+    cfg = EnvConfig(map="E3", n_uavs=3, starts="mixed")
+    a, b = CoverageSim(cfg, 200, seed=5), CoverageSim(cfg, 200, seed=5)
+    assert np.array_equal(a.starts, b.starts)
+    on_map = (a.starts == a.sc.map_starts).all(1)
+    assert 70 < on_map.sum() < 130
+    assert all(len(set(row)) == 3 and a.sc.coverable[row].all() for row in a.starts[~on_map])
+
+
 def test_same_seed_same_random_starts():
     cfg = EnvConfig(map="E2", n_uavs=4, starts="random")
     a, b = CoverageSim(cfg, 8, seed=5), CoverageSim(cfg, 8, seed=5)

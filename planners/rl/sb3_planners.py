@@ -12,7 +12,8 @@ Settings common to all (``--set key=value`` on the CLI):
 ``view``          observation: ``ego`` (window centred on the UAV, runs on any map size and UAV count)
                   or ``full`` (the paper's H x W image; runs only on maps of the trained size)
 ``ego_radius``    half side of the ego window (11: a 12x12 map is fully visible from every cell)
-``train_starts``  start rule while training: ``random`` (augmentation) or ``map``
+``train_starts``  start rule while training: ``random`` (augmentation), ``map``, or ``mixed`` (each
+                  episode one or the other)
 ``train_maps``    extra training maps mixed with the task map, one per group of copies: names, paths,
                   ``random:H:W:SEED`` (:func:`envs.maps.random_map`) or ``maze:H:W:SEED``
                   (:func:`envs.maps.maze_map`); augmentation, off by default
@@ -23,6 +24,10 @@ Settings common to all (``--set key=value`` on the CLI):
 ``deterministic`` act by argmax (True) or by sampling from the planner's own generator (False)
 ``inference``     ``numpy``: feed-forward centralized actors run as numpy arithmetic (exported weights,
                   same logits; torch's per-op overhead dominates a 3-UAV decision); ``torch``: SB3's net
+``frontier``      add the observation channel of moves to the nearest uncovered cell (not in the paper;
+                  :attr:`envs.config.EnvConfig.frontier`)
+``patch``         radius of the local patch round the UAV fed to the linear layer beside the CNN (0: none;
+                  ego view only; :class:`planners.rl.networks.CoverageCNN`)
 ================= ====================================================================================
 
 plus each algorithm's hyper-parameters (``learning_rate``, ``n_steps``, ...). Randomness: SB3 is given no
