@@ -228,3 +228,14 @@ def test_patch_needs_the_ego_view_and_a_window_that_holds_it():
         make_planner("ppo", EnvConfig(map="E1"), view="full", patch=2)
     with pytest.raises(ValueError, match="does not fit"):
         tiny("ppo", ego_radius=2, patch=3)
+
+
+def test_train_map_seed_ranges_expand():
+    from planners.rl.sb3_planners import expand_train_maps
+
+    assert expand_train_maps(["E1", "maze:12:12:3-5", "random:8:8:2-2"]) == [
+        "E1", "maze:12:12:3", "maze:12:12:4", "maze:12:12:5", "random:8:8:2"]
+    with pytest.raises(ValueError, match="last seed is below"):
+        expand_train_maps(["maze:12:12:5-3"])
+    with pytest.raises(ValueError, match="FIRST-LAST"):
+        expand_train_maps(["maze:12:12:a-b"])

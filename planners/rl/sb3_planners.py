@@ -16,7 +16,8 @@ Settings common to all (``--set key=value`` on the CLI):
                   episode one or the other)
 ``train_maps``    extra training maps mixed with the task map, one per group of copies: names, paths,
                   ``random:H:W:SEED`` (:func:`envs.maps.random_map`) or ``maze:H:W:SEED``
-                  (:func:`envs.maps.maze_map`); augmentation, off by default
+                  (:func:`envs.maps.maze_map`), ``SEED`` may be a range ``A-B``; augmentation, off by
+                  default
 ``n_copies``      simulator copies while training (sub-envs = copies x UAVs)
 ``reward_scale``  the learner sees rewards x this (0.1: returns of ~-100 would otherwise make the value loss
                   swamp the policy gradient through the shared CNN and the gradient-norm clip)
@@ -114,6 +115,25 @@ def _seed_states(seed: int) -> tuple[torch.Tensor, Any, Any]:
     rs = np.random.RandomState(seed)
     r = random.Random(seed)
     return g.get_state(), rs.get_state(), r.getstate()
+
+
+def expand_train_maps(refs: list[str]) -> list[str]:
+    """``random:H:W:A-B`` and ``maze:H:W:A-B`` stand for the maps of seeds A to B (many generated maps, for
+    training that generalises, without a list of hundreds); other references are kept as they are."""
+    out: list[str] = []
+    for ref in refs:
+        head, _, seeds = ref.rpartition(":")
+        if head.split(":", 1)[0] in ("random", "maze") and "-" in seeds:
+            try:
+                a, b = (int(v) for v in seeds.split("-"))
+            except ValueError:
+                raise ValueError(f"train map {ref!r}: expected {head}:FIRST-LAST seeds") from None
+            if b < a:
+                raise ValueError(f"train map {ref!r}: the last seed is below the first")
+            out += [f"{head}:{k}" for k in range(a, b + 1)]
+        else:
+            out.append(ref)
+    return out
 
 
 def task_for_map(cfg: EnvConfig, ref: str) -> Scenario | EnvConfig:
@@ -261,7 +281,7 @@ class SB3Planner(Planner):
         cfg = self.train_config()
         kw: dict[str, Any] = {"tag_agents": self.decentralized, "bootstrap_truncation": self.name != "pg",
               "reward_scale": float(self.params["reward_scale"])}
-        maps = list(self.params["train_maps"])
+        maps = expand_train_maps(list(self.params["train_maps"]))
         if not maps:
             return CoverageVecEnv(cfg, int(self.params["n_copies"]), seed=seed, **kw)
         return MultiMapVecEnv([cfg] + [task_for_map(cfg, m) for m in maps], int(self.params["n_copies"]),
