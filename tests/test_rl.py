@@ -182,7 +182,7 @@ def test_numpy_actor_gives_the_torch_logits(view, frontier, patch):
 def test_training_records_its_learning_curve(tmp_path):
     """Every rollout in which episodes ended adds one point: the mean team return and coverage of those
     episodes, at the agent-step counter; the curve survives save/load (so --resume continues it)."""
-    p = tiny("ppo", seed=0)
+    p = tiny("ppo", seed=0, curve_every=0)
     p.fit(960)  # one episode of E1 is 126 joint steps: 2 copies x 3 UAVs x 126 = 756 agent-steps
     c = p.info["curve"]
     assert c["timesteps"] == sorted(c["timesteps"]) and c["timesteps"][-1] == p.num_timesteps
@@ -193,6 +193,11 @@ def test_training_records_its_learning_curve(tmp_path):
     assert all(0 < v <= 1 for v in c["coverage"] if v is not None)
     q = make_planner("ppo", EnvConfig(map="E1"), seed=0).load(p.save(tmp_path / "m.zip"))
     assert q.info["curve"] == c
+    # with curve_every, short rollouts are pooled: points at least that many agent-steps apart, same episodes
+    r = tiny("ppo", seed=0, curve_every=300).fit(960)
+    t = r.info["curve"]["timesteps"]
+    assert len(t) < len(c["timesteps"]) and all(b - a >= 300 for a, b in zip([0, *t], t, strict=False))
+    assert sum(r.info["curve"]["episodes"]) <= sum(c["episodes"])
 
 
 @pytest.mark.parametrize("map_name,uavs,copies,frontier,patch", [

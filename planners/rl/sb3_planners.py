@@ -27,6 +27,7 @@ Settings common to all (``--set key=value`` on the CLI):
                   same logits; torch's per-op overhead dominates a 3-UAV decision); ``torch``: SB3's net
 ``frontier``      add the observation channel of moves to the nearest uncovered cell (not in the paper;
                   :attr:`envs.config.EnvConfig.frontier`)
+``curve_every``   agent-steps at least between two points of the learning curve (shorter rollouts pooled)
 ``patch``         radius of the local patch round the UAV fed to the linear layer beside the CNN (0: none;
                   ego view only; :class:`planners.rl.networks.CoverageCNN`)
 ================= ====================================================================================
@@ -156,7 +157,7 @@ COMMON: dict[str, Any] = {
     "mode": "centralized", "view": "ego", "ego_radius": 11, "train_starts": "random", "train_maps": [],
     "n_copies": 32, "threads": 1, "deterministic": False, "features_dim": 128, "channels": [16, 32, 32],
     "strides": None, "reward_scale": 0.1, "inference": "numpy", "frontier": False,
-    "patch": 0,
+    "patch": 0, "curve_every": 4096,
     "net_arch": [64], "learning_rate": 5e-4, "gamma": 0.99, "ent_coef": 0.01, "vf_coef": 0.5,
     "max_grad_norm": 0.5,
 }
@@ -167,11 +168,17 @@ class TrainingCurve(BaseCallback):
     (``timesteps``), the training's wall-clock seconds so far (``wall_s``), and the number, mean team return
     and mean coverage of the episodes that ended in the rollout (``episodes``, ``episode_return``,
     ``coverage``; None when none ended). Stochastic policy, on the training maps and starts. The runner stores
-    it in the record (``info["curve"]``); Figs 7, 9 and 10 draw it."""
+    it in the record (``info["curve"]``); Figs 7, 9 and 10 draw it.
 
-    def __init__(self, curve: dict[str, list[Any]]):
+    :param every: agent-steps at least between two points: rollouts shorter than that are pooled into one
+        point (A2C's rollouts of a few hundred agent-steps would otherwise make a long training's curve,
+        saved in the model zip, megabytes long)
+    """
+
+    def __init__(self, curve: dict[str, list[Any]], every: int = 0):
         super().__init__(verbose=0)
         self.curve = curve
+        self.every = int(every)
         self._returns: list[float] = []
         self._coverage: list[float] = []
         self._t0 = 0.0
@@ -194,6 +201,9 @@ class TrainingCurve(BaseCallback):
 
     def _on_rollout_end(self) -> None:
         c, n = self.curve, len(self._returns)
+        last = c["timesteps"][-1] if c.get("timesteps") else 0
+        if self.num_timesteps - last < self.every:
+            return
         c.setdefault("timesteps", []).append(int(self.num_timesteps))
         c.setdefault("wall_s", []).append(round(self._wall0 + time.perf_counter() - self._t0, 4))
         c.setdefault("episodes", []).append(n)
@@ -306,7 +316,7 @@ class SB3Planner(Planner):
         elif self.model.env is None:
             self.model.set_env(self.make_env(seed=self.seed + int(self.model.num_timesteps)))
         torch.set_num_threads(int(self.params["threads"]))
-        curve = TrainingCurve(self.info.setdefault("curve", {}))
+        curve = TrainingCurve(self.info.setdefault("curve", {}), int(self.params["curve_every"]))
         extra = callback if isinstance(callback, list) else [callback] if callback is not None else []
         callback = CallbackList([curve, *extra])
         with private_rng(self):
