@@ -244,3 +244,27 @@ def test_train_map_seed_ranges_expand():
         expand_train_maps(["maze:12:12:5-3"])
     with pytest.raises(ValueError, match="FIRST-LAST"):
         expand_train_maps(["maze:12:12:a-b"])
+
+
+@pytest.mark.parametrize("name", sorted(RL))
+def test_shipped_model_loads_and_flies_every_map(name):
+    """``uavbench evaluate --planner NAME`` works on a fresh clone: the shipped model loads and flies E1-E3."""
+    p = make_planner(name, EnvConfig(map="E1", n_uavs=3)).load_default()
+    for m in ("E1", "E2", "E3"):
+        res = evaluate(p.transfer(EnvConfig(map=m, n_uavs=3)), episodes=1, seed=0)
+        assert 0 < res.episodes[0].coverage <= 1
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("name", sorted(RL))
+def test_shipped_models_evaluate_at_the_reported_figures(name):
+    """The coverage figures in results/models/eval.json (docs/rl.md) come back from the shipped models:
+    20 seeded episodes per map; sampling is seeded, so only float rounding may move them."""
+    import json
+    from pathlib import Path
+
+    rec = json.loads((Path(__file__).parents[1] / "results/models/eval.json").read_text())["eval"]["models"][name]
+    p = make_planner(name, EnvConfig(map="E1", n_uavs=3)).load_default()
+    for m in ("E1", "E2", "E3"):
+        res = evaluate(p.transfer(EnvConfig(map=m, n_uavs=3)), episodes=20, seed=0)
+        assert np.mean([e.coverage for e in res.episodes]) == pytest.approx(rec[m]["coverage"], abs=0.02)
