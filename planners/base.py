@@ -68,6 +68,11 @@ class Planner(ABC):
         if unknown:
             known = ", ".join(sorted(self.defaults)) or "none"
             raise ValueError(f"planner {self.name!r}: unknown setting(s) {', '.join(unknown)} (known: {known})")
+        # a switch given as a word ("maybe", "yes") would otherwise be read as True by bool()
+        wrong = sorted(k for k, v in params.items() if isinstance(self.defaults[k], bool) and not isinstance(v, bool))
+        if wrong:
+            raise ValueError(f"planner {self.name!r}: setting(s) {', '.join(wrong)} must be true or false, got "
+                             + ", ".join(repr(params[k]) for k in wrong))
         self.config = config
         self.seed = seed
         self.params: dict[str, Any] = {**self.defaults, **params}

@@ -40,6 +40,8 @@ def test_evaluate_map_file_and_actions(tmp_path, capsys):
     (["evaluate", "--planner", "greedy", "--map", "E1", "--uavs", "9"], "8 start cell(s) but 9 UAVs"),
     (["evaluate", "--planner", "greedy", "--episodes", "0"], "episodes must be >= 1"),
     (["evaluate", "--planner", "greedy", "--set", "speed=3"], "unknown setting(s) speed"),
+    (["train", "--planner", "ppo", "--set", "frontier=maybe", "--out", "/tmp/uavbench-never"],
+     "frontier must be true or false"),
     (["render", "--planner", "greedy", "--out", "x.jpg"], "must end in .gif or .png"),
     (["maps", "show", "no/such/map.txt"], "no such map file"),
 ])

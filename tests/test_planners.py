@@ -49,6 +49,12 @@ def test_unknown_setting_is_a_clear_error():
         PLANNERS["nope"]
 
 
+def test_a_switch_setting_must_be_true_or_false():
+    with pytest.raises(ValueError, match="frontier must be true or false, got 'maybe'"):
+        make_planner("ppo", EnvConfig(), frontier="maybe")
+    make_planner("ppo", EnvConfig(), frontier=True)
+
+
 @pytest.mark.parametrize("map_name", ["E1", "E2", "E3"])
 @pytest.mark.parametrize("actions", [4, 5, 8])
 def test_greedy_full_coverage_without_uav_collisions(map_name, actions):
