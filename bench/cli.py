@@ -168,6 +168,28 @@ def cmd_bench(args: argparse.Namespace) -> int:
     raise UsageError(f"unknown benchmark {args.what!r}")
 
 
+def cmd_models(args: argparse.Namespace) -> int:
+    """``models convert``: rewrite model zips pickle-free; ``models inspect``: what a model file holds."""
+    from planners.rl import persistence
+
+    if args.out and len(args.files) != 1:
+        raise UsageError("models convert --out takes one FILE")
+    for f in args.files:
+        path = Path(f)
+        if args.action == "inspect":
+            meta = persistence.read_meta(path)
+            persistence.read_weights(path)
+            pickles = "yes (ignored when loading; `uavbench models convert` removes them)" \
+                if persistence.holds_pickles(path) else "no"
+            print(f"{path}: planner {meta['planner']}, {meta['num_timesteps']} agent-steps, trained on "
+                  f"{meta['config'].get('map')!r} with {meta['config'].get('n_uavs')} UAVs; pickled values: {pickles}")
+            continue
+        had = persistence.holds_pickles(path)
+        out = persistence.convert(path, args.out)
+        print(f"{'converted' if had else 'rewrote'} {path} -> {out} (pickle-free)")
+    return 0
+
+
 # ---- parser -------------------------------------------------------------------------------------------
 def build_parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(prog="uavbench", description="Multi-UAV coverage: RL vs evolutionary planners")
@@ -177,6 +199,12 @@ def build_parser() -> argparse.ArgumentParser:
     m.add_argument("action", choices=("list", "show", "validate"))
     m.add_argument("maps", nargs="*", metavar="MAP", help="built-in name or path")
     m.set_defaults(func=cmd_maps)
+
+    mo = sub.add_parser("models", help="inspect model files, or rewrite old ones without pickled objects")
+    mo.add_argument("action", choices=("inspect", "convert"))
+    mo.add_argument("files", nargs="+", metavar="FILE", help="model .zip files")
+    mo.add_argument("--out", help="convert: write here instead of in place (one FILE)")
+    mo.set_defaults(func=cmd_models)
 
     pl = sub.add_parser("planners", help="list the registered planners")
     pl.set_defaults(func=cmd_planners)

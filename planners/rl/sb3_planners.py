@@ -58,10 +58,11 @@ from stable_baselines3.common.callbacks import BaseCallback, CallbackList
 from envs.config import EnvConfig
 from envs.sim import CoverageSim, Scenario
 from planners.base import Planner
+from planners.rl import persistence
 from planners.rl.networks import CoverageCNN, DecentralizedPolicy, NumpyActor, policy_logits
+from planners.rl.persistence import META_NAME, ModelFileError, read_meta  # noqa: F401 - re-exported
 
 MODEL_DIR = Path(__file__).resolve().parents[2] / "results" / "models"
-META_NAME = "uavbench.json"
 MODES = ("centralized", "decentralized")
 
 
@@ -79,18 +80,6 @@ def package_versions() -> dict[str, str]:
     return {"uavbench": ub, "python": platform.python_version(), "numpy": np.__version__,
             "torch": torch.__version__, "stable_baselines3": stable_baselines3.__version__,
             "sb3_contrib": sb3_contrib.__version__, "gymnasium": gymnasium.__version__}
-
-
-def read_meta(path: str | Path) -> dict[str, Any]:
-    """The config record stored in a saved model zip."""
-    path = Path(path)
-    if not path.exists():
-        raise ValueError(f"{path}: no such model file")
-    try:
-        with zipfile.ZipFile(path) as zf:
-            return json.loads(zf.read(META_NAME))
-    except (zipfile.BadZipFile, KeyError) as exc:
-        raise ValueError(f"{path}: not a uavbench model ({exc})") from None
 
 
 @contextlib.contextmanager
@@ -398,25 +387,23 @@ class SB3Planner(Planner):
         return self.train_config().to_dict()
 
     def save(self, path: str | Path) -> Path:
-        """Write the model zip atomically (temporary file in the same folder, then rename), with a
-        ``uavbench.json`` member recording the planner, its settings, the task it was trained on, the seed,
-        the timestep counter and the package versions."""
+        """Write the model zip atomically, pickle-free (:mod:`planners.rl.persistence`): the weights, SB3's
+        plain counters, and a ``uavbench.json`` member recording the planner, its settings, the task it was
+        trained on, the seed, the timestep counter, the package versions and the learning curve."""
         self._require_model()
         path = Path(path)
         if path.suffix != ".zip":
             path = path.with_suffix(".zip")
         path.parent.mkdir(parents=True, exist_ok=True)
-        tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp.zip")
+        tmp = path.with_name(f".{path.name}.{os.getpid()}.sb3.zip")
         meta = {"planner": self.name, "params": self.params, "config": self.trained_on or self._meta_config(),
                 "seed": self.seed, "num_timesteps": self.num_timesteps, "versions": package_versions(),
                 "curve": self.info.get("curve", {})}
-        self.model.save(tmp)
-        with zipfile.ZipFile(tmp, "a") as zf:
-            zf.writestr(META_NAME, json.dumps(meta, indent=1, sort_keys=True))
-        with open(tmp, "rb") as fh:
-            os.fsync(fh.fileno())
-        os.replace(tmp, path)
-        return path
+        try:
+            self.model.save(tmp)
+            return persistence.write_model(tmp, meta, path)
+        finally:
+            tmp.unlink(missing_ok=True)
 
     def check_compatible(self, meta: dict[str, Any], source: str = "model") -> None:
         """Raise ``ValueError`` (one line) if a model with this record cannot run this planner's task."""
@@ -441,20 +428,65 @@ class SB3Planner(Planner):
                              f"cannot fly {self.config.n_uavs}")
 
     def load(self, path: str | Path, env: Any = None) -> SB3Planner:
-        """Load a saved model (its settings replace this planner's); refuses a model that does not fit."""
+        """Load a saved model (its settings replace this planner's); refuses a model that does not fit.
+
+        Nothing in the file is unpickled: the settings come from its JSON record (checked against this
+        planner's), the network, spaces and schedules are rebuilt from them, and the weights are read as
+        tensors only (:mod:`planners.rl.persistence`)."""
         meta = read_meta(path)
+        if meta["planner"] != self.name:
+            raise ModelFileError(f"{path} was trained by planner {meta['planner']!r}, not {self.name!r}")
+        persistence.check_params(path, self.name, self.defaults, meta["params"])
+        try:
+            cfg = meta["config"]
+            EnvConfig(**{**cfg, "footprint": tuple(cfg.get("footprint", (1, 1)))})
+        except (TypeError, ValueError, KeyError, AttributeError) as exc:
+            raise ModelFileError(f"{path}: {META_NAME} 'config' is not a task ({exc})") from None
         self.check_compatible(meta, source=str(path))
-        self.params = {**self.defaults, **meta["params"]}
+        weights = persistence.read_weights(path)
+        counters = persistence.read_counters(path)
+        try:
+            probe = type(self)(self.config, seed=self.seed, **meta["params"])  # the stored values, validated
+        except ValueError as exc:
+            raise ModelFileError(f"{path}: stored settings are refused ({exc})") from None
+        self.params = probe.params
         self.config = self._observation_config(self.config)
         self.scenario = Scenario(self.config)
         self.trained_on = meta["config"]
         torch.set_num_threads(int(self.params["threads"]))
-        custom = {"policy_kwargs": self.policy_kwargs()} if not self.decentralized else None
-        self.model = self.algo_class().load(path, env=env, device="cpu", custom_objects=custom)
+        self.model = self._rebuild_model(path, weights, counters, int(meta["num_timesteps"]))
+        if env is not None:
+            self.model.set_env(env)
         self.info["model"] = str(path)
         self.info["model_timesteps"] = self.num_timesteps
         self.info["curve"] = meta.get("curve", {})  # continued by --resume
         return self
+
+    def _rebuild_model(self, path: str | Path, weights: dict[str, Any], counters: dict[str, Any],
+                       num_timesteps: int) -> Any:
+        """An SB3 model built from this planner's settings (as SB3's ``load`` does, without the file's
+        pickled objects), with the stored weights put in place."""
+        from planners.rl.vec_env import vec_spaces
+
+        cls = self.algo_class()
+        with private_rng(self):  # building the network draws initial weights: keep the global state untouched
+            model = cls(self.policy_class(), env=None, device="cpu", seed=None, verbose=0,
+                        policy_kwargs=self.policy_kwargs(), _init_setup_model=False, **self.algo_kwargs())
+            model.observation_space, model.action_space = vec_spaces(self.scenario, self.decentralized)
+            n_uavs = int(self.trained_on["n_uavs"]) if self.trained_on else self.config.n_uavs
+            model.n_envs = max(1, int(counters.get("n_envs", int(self.params["n_copies"]) * n_uavs)))
+            model._setup_model()
+        try:
+            model.set_parameters(weights, exact_match=True, device="cpu")
+        except (RuntimeError, ValueError, KeyError, TypeError, IndexError) as exc:
+            first = str(exc).strip().splitlines()[0][:200] if str(exc).strip() else type(exc).__name__
+            raise ModelFileError(f"{path}: the weights do not fit the network its settings describe "
+                                 f"({first})") from None
+        for key, value in counters.items():
+            if key != "n_envs":
+                setattr(model, key, value)
+        model.num_timesteps = num_timesteps
+        return model
 
     def default_model_path(self) -> Path:
         return MODEL_DIR / f"{self.name}_E1_3uav.zip"

@@ -22,6 +22,14 @@ from envs.config import EnvConfig
 from envs.sim import CoverageSim, Scenario
 
 
+def vec_spaces(scenario: Scenario, tag_agents: bool = False) -> tuple[gymnasium.spaces.Box, gymnasium.spaces.Discrete]:
+    """The observation and action spaces of one sub-env (also how a loaded model's spaces are rebuilt)."""
+    high = scenario.observation_high
+    obs = gymnasium.spaces.Box(0, max(high, scenario.config.n_uavs) if tag_agents else high,
+                               scenario.observation_shape(), np.uint8)
+    return obs, gymnasium.spaces.Discrete(scenario.n_actions)
+
+
 class CoverageVecEnv(VecEnv):
     """``n_copies`` x ``n_uavs`` sub-envs.
 
@@ -44,10 +52,7 @@ class CoverageVecEnv(VecEnv):
         self.tag_agents = tag_agents
         self.bootstrap_truncation = bootstrap_truncation
         self.reward_scale = float(reward_scale)
-        shape = self.sim.observation_shape()
-        high = self.scenario.observation_high
-        obs_space = gymnasium.spaces.Box(0, max(high, self.n_uavs) if tag_agents else high, shape, np.uint8)
-        act_space = gymnasium.spaces.Discrete(self.scenario.n_actions)
+        obs_space, act_space = vec_spaces(self.scenario, tag_agents)
         super().__init__(n_copies * self.n_uavs, obs_space, act_space)
         self._actions: np.ndarray | None = None
         self._seed = seed
