@@ -19,6 +19,7 @@ from __future__ import annotations
 from collections import deque
 from dataclasses import dataclass, field
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
@@ -211,10 +212,13 @@ def builtin_maps() -> list[str]:
 
 
 def load_map(map_ref: str | Path | GridMap) -> GridMap:
-    """Load a map by built-in name (``"E1"``) or by path; a :class:`GridMap` is returned as is."""
+    """Load a map by built-in name (``"E1"``), by generator reference (``"maze:24:24:7"``, see
+    :func:`generated_map`) or by path; a :class:`GridMap` is returned as is."""
     if isinstance(map_ref, GridMap):
         return map_ref
     ref = str(map_ref)
+    if ref.split(":", 1)[0] in GENERATORS:
+        return generated_map(ref)
     builtin = BUILTIN_DIR / f"{ref}.txt"
     if "/" not in ref and "\\" not in ref and not ref.endswith(".txt") and builtin.exists():
         return parse_map(builtin.read_bytes(), source=f"builtin:{ref}", name=ref)
@@ -320,3 +324,20 @@ def random_map(height: int, width: int, seed: int, obstacle_density: float = 0.2
     text = "\n".join("".join(row) for row in grid) + "\n"
     label = name or f"random{height}x{width}_s{seed}"
     return parse_map(text, source=f"generated:{label}", name=label)
+
+
+#: generated maps by reference ``KIND:H:W:SEED`` (usable wherever a map is taken: ``--map maze:24:24:7``)
+GENERATORS: dict[str, Any] = {"random": random_map, "maze": maze_map}
+MAX_GENERATED_SIDE = 256
+
+
+def generated_map(ref: str) -> GridMap:
+    """The map a reference ``KIND:H:W:SEED`` names (``KIND`` one of :data:`GENERATORS`), 8 start cells."""
+    kind, _, rest = ref.partition(":")
+    try:
+        h, w, seed = (int(v) for v in rest.split(":"))
+    except ValueError:
+        raise MapError(ref, f"expected {kind}:H:W:SEED with integers") from None
+    if not (4 <= h <= MAX_GENERATED_SIDE and 4 <= w <= MAX_GENERATED_SIDE) or seed < 0:
+        raise MapError(ref, f"sides must be in 4..{MAX_GENERATED_SIDE} and the seed >= 0")
+    return GENERATORS[kind](h, w, seed, name=f"{kind}{h}x{w}_s{seed}")
