@@ -109,6 +109,11 @@ def _sigterm(signum: int, frame: Any) -> None:
 def cmd_train(args: argparse.Namespace) -> int:
     from planners import PLANNERS
 
+    recipe = _apply_recipe(args) if args.recipe else None
+    if args.planner is None:
+        raise UsageError("train: give --planner or --recipe")
+    if args.timesteps is None:
+        args.timesteps = 1_000_000
     if args.planner not in PLANNERS:
         raise UsageError(f"unknown planner {args.planner!r} (known: {', '.join(PLANNERS)})")
     cls = PLANNERS[args.planner]
@@ -117,7 +122,7 @@ def cmd_train(args: argparse.Namespace) -> int:
     if args.timesteps < 1:
         raise UsageError(f"--timesteps must be >= 1, got {args.timesteps}")
     cfg = cli._env_config(args)
-    params = cli._parse_settings(args.set)
+    params = {**(recipe.settings if recipe else {}), **cli._parse_settings(args.set)}
     explicit = dict(params)
     params["mode"] = args.mode
     if args.threads is not None:
@@ -159,7 +164,12 @@ def cmd_train(args: argparse.Namespace) -> int:
         planner.build(tensorboard_log=str(out / "tb"))
     else:
         planner.model.tensorboard_log = str(out / "tb")
+    validation = recipe.validation if recipe else _validation_from_args(args)
     out.mkdir(parents=True, exist_ok=True)
+    if recipe is not None:
+        from bench.atomic import write_text
+
+        write_text(out / "recipe.toml", recipe.text)
 
     start = planner.num_timesteps
     todo = args.timesteps - start
@@ -168,14 +178,22 @@ def cmd_train(args: argparse.Namespace) -> int:
     if todo > 0:
         max_s = args.max_minutes * 60 if args.max_minutes else None
         cb = _TrainCallback.make(planner, args.timesteps, args.checkpoint_every, ckpt, not args.no_progress, max_s)
+        callbacks = [cb]
+        if validation is not None:
+            from bench.validation import make_callback
+
+            vcb = make_callback(planner, validation, out / "best.zip", out / "validation.json")
+            callbacks.append(vcb)
         old = signal.signal(signal.SIGTERM, _sigterm)
         try:
-            planner.learn(todo, callback=cb, tb_log_name=args.planner)
+            planner.learn(todo, callback=callbacks, tb_log_name=args.planner)
         except KeyboardInterrupt:
             interrupted = True
         finally:
             signal.signal(signal.SIGTERM, old)
         stopped = cb.stopped
+        if validation is not None and not interrupted and vcb.last < planner.num_timesteps:
+            vcb.evaluate_now()  # the final policy is a candidate too
     wall = time.perf_counter() - t0
     planner.save(ckpt)
     sps = (planner.num_timesteps - start) / wall if wall > 0 else 0.0
@@ -183,23 +201,88 @@ def cmd_train(args: argparse.Namespace) -> int:
               "planner": args.planner, "config": planner.train_config().to_dict(), "params": planner.params,
               "seed": planner.seed, "num_timesteps": planner.num_timesteps, "start_timesteps": start,
               "wall_s": round(wall, 2), "agent_steps_per_s": round(sps, 1), "torch_threads": planner.params["threads"],
-              "interrupted": interrupted, "stopped_by_max_minutes": stopped}
+              "interrupted": interrupted, "stopped_by_max_minutes": stopped,
+              "recipe": str(recipe.path) if recipe else None}
+    if validation is not None and (out / "validation.json").exists():
+        vlog = json.loads((out / "validation.json").read_text())
+        record["validation_best"] = vlog.get("best")
+        record["validation_s"] = round(sum(p.get("seconds", 0.0) for p in vlog.get("points", [])), 2)
     (out / "train.json").write_text(json.dumps(record, indent=1, sort_keys=True) + "\n")
     if interrupted:
         print(f"interrupted at {planner.num_timesteps} agent-steps; checkpoint {ckpt} (--resume continues)",
               file=sys.stderr)
         return 130
     planner.save(final)
+    if validation is not None:
+        print(f"best checkpoint on the validation maps: {out / 'best.zip'} ({out / 'validation.json'})")
     print(f"trained {args.planner} to {planner.num_timesteps} agent-steps in {wall:.1f} s "
           f"({sps:.0f} agent-steps/s); model {final}")
     return 0
 
 
+#: what a recipe sets, and the parser's defaults it replaces (a flag given explicitly must agree with it)
+_RECIPE_TASK = {"map": ("map", "E1"), "uavs": ("uavs", 3), "actions": ("actions", 4), "reward": ("reward", None),
+                "mode": ("mode", "centralized"), "seed": ("seed", 0)}
+
+
+def _apply_recipe(args: argparse.Namespace) -> Any:
+    """Fill the command's task, budget and settings from ``--recipe`` (``--set``, ``--timesteps``,
+    ``--max-minutes``, ``--threads`` and ``--out`` still apply on top of it)."""
+    from bench.recipes import check_recipe, load_recipe
+
+    recipe = load_recipe(args.recipe)
+    if args.planner not in (None, recipe.planner):
+        raise UsageError(f"--planner {args.planner} conflicts with recipe {recipe.name} ({recipe.planner})")
+    args.planner = recipe.planner
+    for key, (attr, default) in _RECIPE_TASK.items():
+        given, wanted = getattr(args, attr), getattr(recipe, key)
+        if given != default and given != wanted:
+            raise UsageError(f"--{attr.replace('_', '-')} {given} conflicts with recipe {recipe.name} ({wanted})")
+        setattr(args, attr, wanted)
+    if args.timesteps is None:
+        args.timesteps = recipe.timesteps
+    if args.max_minutes is None:
+        args.max_minutes = recipe.max_minutes
+    if args.threads is None:
+        args.threads = recipe.threads
+    check_recipe(recipe)
+    return recipe
+
+
+def _validation_from_args(args: argparse.Namespace) -> Any:
+    if not args.val_maps:
+        return None
+    from bench.validation import ValidationSet
+    from planners.rl.sb3_planners import expand_train_maps
+
+    return ValidationSet(maps=tuple(expand_train_maps(args.val_maps)), uavs=(args.uavs,),
+                         episodes=args.val_episodes, every=args.val_every, seed=args.seed)
+
+
+def cmd_recipes(args: argparse.Namespace) -> int:
+    """``uavbench recipes``: the built-in training recipes, one line each."""
+    from bench.recipes import list_recipes, load_recipe
+
+    for name in list_recipes():
+        r = load_recipe(name)
+        cap = f", <= {r.max_minutes:g} min" if r.max_minutes else ""
+        print(f"{name}\t{r.planner}\t{r.timesteps:,} agent-steps{cap}\t{r.description}")
+    return 0
+
+
 def register(sub: Any) -> None:
+    rc = sub.add_parser("recipes", help="list the training recipes (uavbench train --recipe NAME)")
+    rc.set_defaults(func=cmd_recipes)
     t = sub.add_parser("train", help="train an RL planner (progress bar, TensorBoard, checkpoints, --resume)")
     cli._add_task_args(t, planner=False)
-    t.add_argument("--planner", required=True, help=f"learning planner ({', '.join(RL_PLANNERS)})")
-    t.add_argument("--timesteps", type=int, default=1_000_000, help="total agent-steps (default 1e6)")
+    t.add_argument("--planner", help=f"learning planner ({', '.join(RL_PLANNERS)})")
+    t.add_argument("--recipe", help="a training recipe (built-in name, `uavbench recipes`, or a TOML path): "
+                                    "planner, task, budget, settings, validation maps")
+    t.add_argument("--timesteps", type=int, help="total agent-steps (default 1e6, or the recipe's)")
+    t.add_argument("--val-maps", nargs="+", metavar="MAP",
+                   help="validation maps (e.g. maze:16:16:9001-9004): OUT/best.zip keeps the best checkpoint")
+    t.add_argument("--val-every", type=int, default=250_000, help="agent-steps between validations")
+    t.add_argument("--val-episodes", type=int, default=2, help="episodes per validation map")
     t.add_argument("--mode", choices=("centralized", "decentralized"), default="centralized",
                    help="one shared actor-critic (default) or one per UAV")
     t.add_argument("--out", help="output folder (default runs/<planner>__<map>__<U>uav__<mode>__s<seed>)")

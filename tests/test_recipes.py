@@ -1,0 +1,75 @@
+"""Training recipes (``uavbench train --recipe``) and checkpoint choice on validation maps."""
+
+import json
+
+import pytest
+
+from bench.cli import main
+from bench.recipes import list_recipes, load_recipe
+from planners.rl.sb3_planners import read_meta
+
+TINY = """
+description = "tiny"
+planner = "ppo"
+map = "E1"
+timesteps = 96
+[settings]
+n_copies = 2
+n_steps = 8
+[validation]
+maps = ["maze:8:8:9001-9002"]
+episodes = 1
+every = 48
+"""
+
+
+def test_a_recipe_trains_and_keeps_the_best_checkpoint_on_validation_maps(tmp_path):
+    recipe = tmp_path / "tiny.toml"
+    recipe.write_text(TINY)
+    out = tmp_path / "run"
+    assert main(["train", "--recipe", str(recipe), "--out", str(out), "--no-progress"]) == 0
+    rec = json.loads((out / "train.json").read_text())
+    assert rec["recipe"] == str(recipe) and rec["num_timesteps"] >= 96 and rec["wall_s"] > 0
+    assert rec["params"]["n_copies"] == 2 and rec["validation_best"]["coverage"] > 0
+    log = json.loads((out / "validation.json").read_text())
+    assert [p["timesteps"] for p in log["points"]] == [48, 96]
+    assert {t["map"] for t in log["points"][0]["tasks"]} == {"maze:8:8:9001", "maze:8:8:9002"}
+    assert read_meta(out / "best.zip")["num_timesteps"] == log["best"]["timesteps"]
+    assert (out / "recipe.toml").read_text() == TINY
+
+
+@pytest.mark.parametrize("text, reason", [
+    ("planner = 'ppo'", "timesteps: missing"),
+    ("planner = 'ppo'\ntimesteps = 'lots'", "timesteps: expected int"),
+    ("planner = 'ppo'\ntimesteps = 10\nfoo = 1", "foo: unknown key"),
+    ("planner = 'ppo'\ntimesteps = 0", "timesteps: must be >= 1"),
+    ("planner = 'ppo'\ntimesteps = 10\n[settings]\nn_stepz = 3", "unknown setting"),
+    ("planner = 'greedy'\ntimesteps = 10", "not one of the RL planners"),
+    ("planner = 'ppo'\ntimesteps = 10\n[validation]\nmaps = ['maze:8:x:1']", "validation"),
+    ("planner = 'ppo'\ntimesteps = 10\n[validation]\nmaps = []", "at least one map"),
+    ("planner = ", "not valid TOML"),
+])
+def test_a_bad_recipe_is_one_line_and_exit_2(tmp_path, capsys, text, reason):
+    recipe = tmp_path / "bad.toml"
+    recipe.write_text(text)
+    out = tmp_path / "run"
+    assert main(["train", "--recipe", str(recipe), "--out", str(out), "--no-progress"]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and reason in err[0] and err[0].startswith("uavbench: error:"), err
+    assert not out.exists()
+
+
+def test_a_flag_that_contradicts_the_recipe_is_refused(tmp_path, capsys):
+    recipe = tmp_path / "tiny.toml"
+    recipe.write_text(TINY)
+    assert main(["train", "--recipe", str(recipe), "--map", "E2", "--out", str(tmp_path / "r")]) == 2
+    assert "conflicts with recipe" in capsys.readouterr().err
+    assert main(["train", "--recipe", str(tmp_path / "nope"), "--out", str(tmp_path / "r")]) == 2
+
+
+def test_built_in_recipes_load_and_build():
+    from bench.recipes import check_recipe
+
+    for name in list_recipes():
+        check_recipe(load_recipe(name))
+    assert main(["recipes"]) == 0
