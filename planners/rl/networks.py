@@ -15,6 +15,14 @@ The LSTM configurations of the paper's Fig. 3 are sb3-contrib's ``RecurrentActor
 this CNN (``lstm="actor"``: LSTM feature extractor in the actor, feed-forward critic; ``lstm="both"``: an
 LSTM in the critic as well); see :mod:`planners.rl.sb3_planners`.
 
+Invalid-move masking (setting ``mask``): :class:`MaskedActorCriticPolicy` and
+:class:`MaskedRecurrentActorCriticPolicy` add :data:`MASK_LOGIT` to the logit of every move whose destination
+is off the map or an obstacle, in sampling, ``log_prob`` and entropy (``forward``, ``evaluate_actions``,
+``get_distribution``), so every SB3 algorithm (PPO, A2C, REINFORCE, RecurrentPPO) trains the masked policy
+with no change of its own. The mask is read from the observation itself (:func:`blocked_moves`: channel 0 is 2
+exactly on obstacle and off-map cells; no-fly zones, 1, are penalised, never blocked, and stay allowed);
+hover is never masked.
+
 ``DecentralizedPolicy``: one independent actor-critic per UAV (no shared parameters). The UAV index
 travels in the observation itself (the self channel holds ``u + 1`` at the UAV's cell, written by
 :class:`planners.rl.vec_env.CoverageVecEnv` with ``tag_agents=True``), so every sample of a batch is
@@ -24,14 +32,21 @@ experience, while all UAVs step the same environment in lock-step.
 
 from __future__ import annotations
 
+import contextlib
+from collections.abc import Iterator
 from typing import Any, cast
 
 import gymnasium
 import numpy as np
 import torch
 import torch.nn as nn
+import torch.nn.functional as F
+from sb3_contrib.common.recurrent.policies import RecurrentActorCriticPolicy
+from stable_baselines3.common.distributions import Distribution
 from stable_baselines3.common.policies import ActorCriticPolicy, BasePolicy
 from stable_baselines3.common.torch_layers import BaseFeaturesExtractor
+
+from envs.sim import ACTION_HEADINGS, HEADINGS
 
 
 class CoverageCNN(BaseFeaturesExtractor):
@@ -84,6 +99,123 @@ class CoverageCNN(BaseFeaturesExtractor):
         return self.head(x)
 
 
+# ---- invalid-move masking ---------------------------------------------------------------------------------
+#: the logit given to a blocked move: finite, so softmax, log_prob and entropy stay finite (its probability
+#: underflows to exactly 0 in float32, so it is never sampled), yet far below any logit a network outputs
+MASK_LOGIT = -1e8
+MASK_VIEWS = ("ego", "full")
+
+
+def move_offsets(n_actions: int) -> tuple[np.ndarray, np.ndarray]:
+    """``(offsets, moves)``: per action its (drow, dcol) and whether it is a move (hover: (0, 0), False)."""
+    heads = ACTION_HEADINGS[n_actions]
+    off = np.array([HEADINGS[h] if h >= 0 else (0, 0) for h in heads], np.int64)
+    return off, np.array([h >= 0 for h in heads])
+
+
+def blocked_moves(obs: Any, n_actions: int, view: str) -> Any:
+    """(N, n_actions) bool: the moves of each observed UAV whose destination is off the map or an obstacle,
+    read from a (N, C, h, w) observation batch (torch tensor or numpy array, any dtype): channel 0 holds 2
+    there, in both views (the ego window pads off-map cells with 2). ``ego``: the UAV is the window centre;
+    ``full``: the UAV is where the self channel is > 0 (1, or ``u + 1`` when tagged), and the map is padded
+    with a ring of 2s for the off-map neighbours. A diagonal move checks its destination only, as the
+    simulator does; hover is never blocked."""
+    if view not in MASK_VIEWS:
+        raise ValueError(f"invalid-move mask: view must be one of {', '.join(MASK_VIEWS)}, got {view!r}")
+    off, moves = move_offsets(n_actions)
+    is_torch = isinstance(obs, torch.Tensor)
+    n, h, w = obs.shape[0], obs.shape[2], obs.shape[3]
+    if view == "ego":
+        ch0 = obs[:, 0].reshape(n, h * w)
+        idx = (h // 2 + off[:, 0]) * w + (w // 2 + off[:, 1])
+        vals = ch0[:, torch.from_numpy(idx)] if is_torch else ch0[:, idx]
+    else:
+        wp = w + 2
+        rel = off[:, 0] * wp + off[:, 1]
+        if is_torch:
+            ch0 = F.pad(obs[:, 0].float(), (1, 1, 1, 1), value=2.0).reshape(n, -1)
+            pos = obs[:, 1].reshape(n, -1).argmax(1)
+            at = (pos // w + 1) * wp + pos % w + 1
+            vals = torch.gather(ch0, 1, at[:, None] + torch.from_numpy(rel)[None])
+        else:
+            ch0 = np.pad(obs[:, 0], ((0, 0), (1, 1), (1, 1)), constant_values=2).reshape(n, -1)
+            pos = obs[:, 1].reshape(n, -1).argmax(1)
+            at = (pos // w + 1) * wp + pos % w + 1
+            vals = np.take_along_axis(ch0, at[:, None] + rel[None], 1)
+    return (vals == 2) & (torch.from_numpy(moves) if is_torch else moves)
+
+
+class MaskedPolicyMixin:
+    """Invalid-move masking for an SB3 actor-critic policy with a categorical action distribution: the
+    public entry points that build a distribution (``forward``, ``evaluate_actions``, ``get_distribution``,
+    with whatever extra arguments the policy class takes) compute the mask of their observation batch, and
+    ``_get_action_dist_from_latent`` adds it to the logits. ``_get_action_dist_from_latent`` has no access
+    to the observation, hence the mask set for the duration of the call (an unmasked call is an error)."""
+
+    mask_view: str = "ego"
+    _move_bias: torch.Tensor | None = None
+
+    def invalid_bias(self, obs: torch.Tensor) -> torch.Tensor:
+        """(N, A) float32: :data:`MASK_LOGIT` at blocked moves, 0 elsewhere (added to the logits)."""
+        blocked = blocked_moves(obs, int(self.action_space.n), self.mask_view)  # type: ignore[attr-defined]
+        return torch.where(blocked, MASK_LOGIT, 0.0).to(torch.float32)
+
+    @contextlib.contextmanager
+    def _masking(self, obs: torch.Tensor) -> Iterator[None]:
+        self._move_bias = self.invalid_bias(obs)
+        try:
+            yield
+        finally:
+            self._move_bias = None
+
+    def forward(self, obs: torch.Tensor, *args: Any, **kwargs: Any) -> Any:
+        with self._masking(obs):
+            return super().forward(obs, *args, **kwargs)  # type: ignore[misc]
+
+    def evaluate_actions(self, obs: torch.Tensor, *args: Any, **kwargs: Any) -> Any:
+        with self._masking(obs):
+            return super().evaluate_actions(obs, *args, **kwargs)  # type: ignore[misc]
+
+    def get_distribution(self, obs: torch.Tensor, *args: Any, **kwargs: Any) -> Any:
+        with self._masking(obs):
+            return super().get_distribution(obs, *args, **kwargs)  # type: ignore[misc]
+
+    def _get_action_dist_from_latent(self, latent_pi: torch.Tensor) -> Distribution:
+        if self._move_bias is None:
+            raise RuntimeError("masked policy: a distribution was asked for outside forward, evaluate_actions "
+                               "and get_distribution (no observation to mask)")
+        logits = self.action_net(latent_pi) + self._move_bias  # type: ignore[attr-defined]
+        return self.action_dist.proba_distribution(action_logits=logits)  # type: ignore[attr-defined]
+
+
+def _check_mask_view(mask_view: str) -> str:
+    if mask_view not in MASK_VIEWS:
+        raise ValueError(f"mask_view must be one of {', '.join(MASK_VIEWS)}, got {mask_view!r}")
+    return mask_view
+
+
+class MaskedActorCriticPolicy(MaskedPolicyMixin, ActorCriticPolicy):  # type: ignore[misc]  # *args wrappers
+    """SB3's ``ActorCriticPolicy`` with invalid-move masking; ``mask_view`` is the observation's view."""
+
+    def __init__(self, *args: Any, mask_view: str = "ego", **kwargs: Any):
+        super().__init__(*args, **kwargs)
+        self.mask_view = _check_mask_view(mask_view)
+
+    def _get_constructor_parameters(self) -> dict[str, Any]:
+        return {**super()._get_constructor_parameters(), "mask_view": self.mask_view}
+
+
+class MaskedRecurrentActorCriticPolicy(MaskedPolicyMixin, RecurrentActorCriticPolicy):  # type: ignore[misc]
+    """sb3-contrib's ``RecurrentActorCriticPolicy`` with invalid-move masking."""
+
+    def __init__(self, *args: Any, mask_view: str = "ego", **kwargs: Any):
+        super().__init__(*args, **kwargs)
+        self.mask_view = _check_mask_view(mask_view)
+
+    def _get_constructor_parameters(self) -> dict[str, Any]:
+        return {**super()._get_constructor_parameters(), "mask_view": self.mask_view}
+
+
 # ---- decentralized: one actor-critic per UAV ---------------------------------------------------------------
 def split_agent_tag(obs: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
     """``(ids, clean_obs)`` from a tagged observation batch: ``ids`` = 0-based UAV index of each sample
@@ -99,19 +231,24 @@ class DecentralizedPolicy(BasePolicy):
     """``n_agents`` independent :class:`ActorCriticPolicy` networks; each sample goes to its UAV's one.
 
     Accepts the same keyword arguments as ``ActorCriticPolicy`` (passed to every per-UAV policy) plus
-    ``n_agents``. One optimizer holds all parameters; Adam's state is per parameter, so the per-UAV
-    networks are updated independently (only gradient-norm clipping sees them together).
+    ``n_agents`` and ``mask_view`` (None: no masking; else every per-UAV policy is a
+    :class:`MaskedActorCriticPolicy` for that view, masking on the untagged observation). One optimizer holds
+    all parameters; Adam's state is per parameter, so the per-UAV networks are updated independently (only
+    gradient-norm clipping sees them together).
     """
 
     def __init__(self, observation_space: gymnasium.spaces.Space, action_space: gymnasium.spaces.Space,
-                 lr_schedule: Any, n_agents: int = 3, **kwargs: Any):
+                 lr_schedule: Any, n_agents: int = 3, mask_view: str | None = None, **kwargs: Any):
         optimizer_class = kwargs.get("optimizer_class", torch.optim.Adam)
         optimizer_kwargs = kwargs.get("optimizer_kwargs") or {}
         super().__init__(observation_space, action_space, normalize_images=False,
                          optimizer_class=optimizer_class, optimizer_kwargs=optimizer_kwargs)
         self.n_agents = n_agents
+        self.mask_view = mask_view
         self._kwargs = kwargs
-        self.agents = nn.ModuleList(ActorCriticPolicy(observation_space, action_space, lr_schedule, **kwargs)
+        agent_kw = dict(kwargs, mask_view=mask_view) if mask_view is not None else kwargs
+        agent_cls = MaskedActorCriticPolicy if mask_view is not None else ActorCriticPolicy
+        self.agents = nn.ModuleList(agent_cls(observation_space, action_space, lr_schedule, **agent_kw)
                                     for _ in range(n_agents))
         for a in self.policies:
             a.optimizer = None  # type: ignore[assignment]  # the one optimizer below holds them all
@@ -124,7 +261,7 @@ class DecentralizedPolicy(BasePolicy):
 
     def _get_constructor_parameters(self) -> dict[str, Any]:
         data = super()._get_constructor_parameters()
-        data.update(self._kwargs, n_agents=self.n_agents)
+        data.update(self._kwargs, n_agents=self.n_agents, mask_view=self.mask_view)
         return data
 
     def _route(self, obs: torch.Tensor) -> tuple[torch.Tensor, list[torch.Tensor]]:
@@ -186,9 +323,13 @@ class DecentralizedPolicy(BasePolicy):
 
 
 def policy_logits(policy: ActorCriticPolicy, obs: torch.Tensor) -> torch.Tensor:
-    """Action logits of a feed-forward actor-critic policy: the raw network, no SB3 ``predict`` overhead."""
+    """Action logits of a feed-forward actor-critic policy: the raw network, no SB3 ``predict`` overhead
+    (with the invalid-move mask added for a masked policy, as its distribution has it)."""
     feats = policy.pi_features_extractor(obs) if not policy.share_features_extractor else policy.features_extractor(obs)
-    return policy.action_net(policy.mlp_extractor.forward_actor(feats))
+    logits = policy.action_net(policy.mlp_extractor.forward_actor(feats))
+    if isinstance(policy, MaskedPolicyMixin):
+        logits = logits + policy.invalid_bias(obs)
+    return logits
 
 
 # ---- inference without torch: the actor exported to numpy ------------------------------------------------
@@ -200,7 +341,8 @@ class NumpyActor:
     Each convolution is one gather (im2col) and one matmul on a flat activation buffer of the whole batch:
     out-of-image taps point at a zero kept at the end of the buffer, and a one beside it carries the bias
     (an extra weight row), so there is no padding copy and no bias add; the matmul writes straight into the
-    next layer's buffer. The numpy call count, not the arithmetic, is what a 3-UAV decision costs.
+    next layer's buffer. The numpy call count, not the arithmetic, is what a 3-UAV decision costs. A masked
+    policy's invalid-move mask is added as its distribution adds it (:func:`blocked_moves`).
 
     :param policy: a trained policy; its weights are copied (re-export after further training)
     :param obs_shape: (C, H, W) of the observations it will see
@@ -269,6 +411,13 @@ class NumpyActor:
         self._canvas_taps: dict[tuple[int, ...], np.ndarray] = {}
         conv1 = next(m for m in fe.conv if isinstance(m, nn.Conv2d))
         self._stride1 = conv1.stride[0]
+        self.mask_view = policy.mask_view if isinstance(policy, MaskedPolicyMixin) else None
+        self.n_actions = int(policy.action_space.n)  # type: ignore[attr-defined]
+
+    def _mask(self, logits: np.ndarray, blocked: np.ndarray) -> np.ndarray:
+        # added, not set, so the float32 result is the torch policy's to the bit for equal logits
+        logits += np.where(blocked, np.float32(MASK_LOGIT), np.float32(0.0))
+        return logits
 
     def _plan(self, n: int) -> list[tuple[np.ndarray, np.ndarray]]:
         """Per convolution, for a batch of ``n``: its input buffer (n x in size, then the zero and the one)
@@ -294,7 +443,10 @@ class NumpyActor:
         if self.patch:
             p, cy, cx = self.patch, obs.shape[2] // 2, obs.shape[3] // 2
             patch = obs[:, :, cy - p:cy + p + 1, cx - p:cx + p + 1].reshape(n, -1).astype(np.float32)
-        return self._forward(np.take(plan[0][0], plan[0][1]), plan, n, patch)
+        out = self._forward(np.take(plan[0][0], plan[0][1]), plan, n, patch)
+        if self.mask_view is not None:
+            out = self._mask(out, blocked_moves(obs, self.n_actions, self.mask_view))
+        return out
 
     def from_canvas(self, canvas: np.ndarray, origin: np.ndarray) -> np.ndarray:
         """Logits (B * U, n_actions) of every UAV's ego window, read straight from the simulator's canvas
@@ -314,7 +466,16 @@ class NumpyActor:
             if ptaps is None:
                 ptaps = self._canvas_taps[(-1, *canvas.shape)] = self._patch_on_canvas(canvas.shape)
             patch = np.take(canvas, origin.reshape(-1, 1) + ptaps)
-        return self._forward(np.take(canvas, idx.reshape(-1, taps.shape[1])), plan, n, patch)
+        out = self._forward(np.take(canvas, idx.reshape(-1, taps.shape[1])), plan, n, patch)
+        if self.mask_view == "full":
+            raise ValueError("from_canvas reads ego windows; this policy masks full-map observations")
+        if self.mask_view is not None:  # channel 0 of the canvas round each window's centre
+            _, _, Hp, Wp = canvas.shape
+            r = self.obs_shape[1] // 2
+            off, moves = move_offsets(self.n_actions)
+            nb = (r + off[:, 0]) * Wp + (r + off[:, 1])
+            out = self._mask(out, (np.take(canvas, origin.reshape(-1, 1) + nb) == 2) & moves)
+        return out
 
     def _canvas_offsets(self, y: np.ndarray, x: np.ndarray, k: np.ndarray, shape: tuple[int, ...]) -> np.ndarray:
         """Flat canvas offsets, from a window's origin, of window cells (y, x) in observation channel k: off

@@ -30,6 +30,11 @@ Settings common to all (``--set key=value`` on the CLI):
 ``curve_every``   agent-steps at least between two points of the learning curve (shorter rollouts pooled)
 ``patch``         radius of the local patch round the UAV fed to the linear layer beside the CNN (0: none;
                   ego view only; :class:`planners.rl.networks.CoverageCNN`)
+``mask``          invalid-move masking (not in the paper; off by default): moves off the map or into an
+                  obstacle get logit :data:`~planners.rl.networks.MASK_LOGIT` while training (sampling,
+                  log-prob, entropy) and acting, read from the observation's obstacle channel, so a masked
+                  policy never collides with an obstacle; no-fly zones and hover are never masked. Every
+                  learner, both views, both modes (:class:`planners.rl.networks.MaskedPolicyMixin`)
 ================= ====================================================================================
 
 plus each algorithm's hyper-parameters (``learning_rate``, ``n_steps``, ...). Randomness: SB3 is given no
@@ -59,7 +64,14 @@ from envs.config import EnvConfig
 from envs.sim import CoverageSim, Scenario
 from planners.base import Planner
 from planners.rl import persistence
-from planners.rl.networks import CoverageCNN, DecentralizedPolicy, NumpyActor, policy_logits
+from planners.rl.networks import (
+    CoverageCNN,
+    DecentralizedPolicy,
+    MaskedActorCriticPolicy,
+    MaskedRecurrentActorCriticPolicy,
+    NumpyActor,
+    policy_logits,
+)
 from planners.rl.persistence import META_NAME, ModelFileError, read_meta  # noqa: F401 - re-exported
 
 MODEL_DIR = Path(__file__).resolve().parents[2] / "results" / "models"
@@ -146,7 +158,7 @@ COMMON: dict[str, Any] = {
     "mode": "centralized", "view": "ego", "ego_radius": 11, "train_starts": "random", "train_maps": [],
     "n_copies": 32, "threads": 1, "deterministic": False, "features_dim": 128, "channels": [16, 32, 32],
     "strides": None, "reward_scale": 0.1, "inference": "numpy", "frontier": False,
-    "patch": 0, "curve_every": 4096,
+    "patch": 0, "curve_every": 4096, "mask": False,
     "net_arch": [64], "learning_rate": 5e-4, "gamma": 0.99, "ent_coef": 0.01, "vf_coef": 0.5,
     "max_grad_norm": 0.5,
 }
@@ -249,6 +261,8 @@ class SB3Planner(Planner):
                               "net_arch": dict(pi=list(p["net_arch"]), vf=list(p["net_arch"]))}
         if self.decentralized:
             kw["n_agents"] = self.config.n_uavs
+        if self.params["mask"]:  # the masked policy classes (and the decentralized one) take the view
+            kw["mask_view"] = self.params["view"]
         return kw
 
     def input_scale(self) -> tuple[float, ...] | None:
@@ -263,7 +277,9 @@ class SB3Planner(Planner):
     def policy_class(self) -> Any:
         from stable_baselines3.common.policies import ActorCriticPolicy
 
-        return DecentralizedPolicy if self.decentralized else ActorCriticPolicy
+        if self.decentralized:
+            return DecentralizedPolicy  # masks in its per-UAV policies (policy_kwargs' mask_view)
+        return MaskedActorCriticPolicy if self.params["mask"] else ActorCriticPolicy
 
     def algo_class(self) -> Any:
         raise NotImplementedError
@@ -599,7 +615,7 @@ class RecurrentPPOPlanner(SB3Planner):
     def policy_class(self) -> Any:
         from sb3_contrib.common.recurrent.policies import RecurrentActorCriticPolicy
 
-        return RecurrentActorCriticPolicy
+        return MaskedRecurrentActorCriticPolicy if self.params["mask"] else RecurrentActorCriticPolicy
 
     def policy_kwargs(self) -> dict[str, Any]:
         kw = super().policy_kwargs()
@@ -621,4 +637,7 @@ class RecurrentPPOPlanner(SB3Planner):
             state = (torch.zeros(1, x.shape[0], n), torch.zeros(1, x.shape[0], n))
         feats = pol.pi_features_extractor(x) if not pol.share_features_extractor else pol.features_extractor(x)
         out, state = pol.lstm_actor(feats.unsqueeze(0), state)
-        return pol.action_net(pol.mlp_extractor.forward_actor(out.squeeze(0))), state
+        logits = pol.action_net(pol.mlp_extractor.forward_actor(out.squeeze(0)))
+        if isinstance(pol, MaskedRecurrentActorCriticPolicy):
+            logits = logits + pol.invalid_bias(x)
+        return logits, state
