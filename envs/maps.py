@@ -326,8 +326,63 @@ def random_map(height: int, width: int, seed: int, obstacle_density: float = 0.2
     return parse_map(text, source=f"generated:{label}", name=label)
 
 
+def rooms_map(height: int, width: int, seed: int, min_room: int = 3, max_room: int = 8, nfz_density: float = 0.02,
+              n_starts: int = 8, name: str | None = None) -> GridMap:
+    """Rooms and doors (like the MAPF benchmark's room maps), by recursive division: a chamber wider or
+    taller than ``max_room`` (or, at random, one of at least ``2 * min_room + 1``) is split by a wall one
+    cell thick with one door (two in a long wall, for loops); a wall is never put where it would close a
+    door of its chamber's walls, so the map is connected by construction. A few no-fly cells are dropped
+    (cells they cut off become obstacles, as in :func:`random_map`) and ``n_starts`` start cells go on the
+    first coverable cells. The same seed gives the same map."""
+    rng = np.random.default_rng(seed)
+    free = np.ones((height, width), bool)
+    doors: set[tuple[int, int]] = set()
+    stack = [(0, 0, height - 1, width - 1)]  # chambers, inclusive free bounds
+    while stack:
+        r0, c0, r1, c1 = stack.pop()
+        h, w = r1 - r0 + 1, c1 - c0 + 1
+        can_h, can_w = h >= 2 * min_room + 1, w >= 2 * min_room + 1
+        if not (can_h or can_w) or (max(h, w) <= max_room and rng.random() < 0.5):
+            continue
+        horizontal = can_h and (not can_w or h > w or (h == w and rng.random() < 0.5))
+        lo, hi, a0, a1 = (r0, r1, c0, c1) if horizontal else (c0, c1, r0, r1)
+        # a wall at k runs from a0 to a1; it must not end against a door of the chamber's walls
+        ks = [k for k in range(lo + min_room, hi - min_room + 1)
+              if not ({(k, a0 - 1), (k, a1 + 1)} if horizontal else {(a0 - 1, k), (a1 + 1, k)}) & doors]
+        if not ks:
+            continue
+        k = ks[int(rng.integers(len(ks)))]
+        n_doors = 2 if a1 - a0 + 1 >= 3 * max_room else 1
+        at = rng.choice(np.arange(a0, a1 + 1), size=n_doors, replace=False)
+        if horizontal:
+            free[k, a0:a1 + 1] = False
+            cells = [(k, int(c)) for c in at]
+            stack += [(r0, c0, k - 1, c1), (k + 1, c0, r1, c1)]
+        else:
+            free[a0:a1 + 1, k] = False
+            cells = [(int(r), k) for r in at]
+            stack += [(r0, c0, r1, k - 1), (r0, k + 1, r1, c1)]
+        for d in cells:
+            free[d] = True
+            doors.add(d)
+    nfz = free & (rng.random((height, width)) < nfz_density)
+    for d in doors:  # a no-fly door would cut a room off
+        nfz[d] = False
+    cov = free & ~nfz
+    first = tuple(int(v) for v in np.argwhere(cov)[0])
+    reach = reachable_from(free, [first])  # type: ignore[list-item]
+    grid = np.full((height, width), OBSTACLE)
+    grid[free & reach] = FREE
+    grid[nfz & reach] = NFZ
+    for r, c in np.argwhere(grid == FREE)[:n_starts]:
+        grid[r, c] = START
+    text = "\n".join("".join(row) for row in grid) + "\n"
+    label = name or f"rooms{height}x{width}_s{seed}"
+    return parse_map(text, source=f"generated:{label}", name=label)
+
+
 #: generated maps by reference ``KIND:H:W:SEED`` (usable wherever a map is taken: ``--map maze:24:24:7``)
-GENERATORS: dict[str, Any] = {"random": random_map, "maze": maze_map}
+GENERATORS: dict[str, Any] = {"random": random_map, "maze": maze_map, "rooms": rooms_map}
 MAX_GENERATED_SIDE = 256
 
 

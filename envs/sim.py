@@ -558,11 +558,19 @@ class CoverageSim:
         return canvas, py, px
 
     def _observe_ego(self, r: int) -> np.ndarray:
-        # every UAV's window is one gather from a sliding-window view of its copy's canvas
+        # every UAV's window is one gather from a sliding-window view of its copy's canvas (or one slice)
         canvas, py, px = self._canvas(r, np.uint8, False)
         side = 2 * r + 1
-        win = np.lib.stride_tricks.sliding_window_view(canvas, (side, side), axis=(2, 3))
-        obs = win[self._bidx, :, py, px]  # (B, U, C, side, side), a copy
+        if self.B * self.U <= 8:
+            # few windows (one-copy sims, e.g. a new map every episode): slicing is half the cost of the view
+            obs = np.empty((self.B, self.U, canvas.shape[1], side, side), np.uint8)
+            for b in range(self.B):
+                for u in range(self.U):
+                    y, x = py[b, u], px[b, u]
+                    obs[b, u] = canvas[b, :, y:y + side, x:x + side]
+        else:
+            win = np.lib.stride_tricks.sliding_window_view(canvas, (side, side), axis=(2, 3))
+            obs = win[self._bidx, :, py, px]  # (B, U, C, side, side), a copy
         obs[:, :, 2, r, r] = 0
         obs[:, :, 1, r, r] = 1
         return obs

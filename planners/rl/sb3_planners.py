@@ -18,6 +18,13 @@ Settings common to all (``--set key=value`` on the CLI):
                   ``random:H:W:SEED`` (:func:`envs.maps.random_map`) or ``maze:H:W:SEED``
                   (:func:`envs.maps.maze_map`), ``SEED`` may be a range ``A-B``; augmentation, off by
                   default
+``episode_maps``  a new generated map every episode (not in the paper; off by default): specs
+                  ``KIND:MIN-MAX`` or ``KIND:SIDE``, ``KIND`` ``random``, ``maze`` or ``rooms``
+                  (:data:`envs.maps.GENERATORS`); each such copy draws a spec, then height and width in its
+                  range, then a map seed, from its own generator seeded by the planner seed (same seed, same
+                  maps); ego view only (:class:`planners.rl.vec_env.EpisodeMapsVecEnv`)
+``episode_share`` with ``episode_maps``: the fraction of ``n_copies`` that fly a new generated map every
+                  episode (rounded, at least one); the others fly the task map and ``train_maps``
 ``n_copies``      simulator copies while training (sub-envs = copies x UAVs)
 ``reward_scale``  the learner sees rewards x this (0.1: returns of ~-100 would otherwise make the value loss
                   swamp the policy gradient through the shared CNN and the gradient-norm clip)
@@ -158,7 +165,7 @@ COMMON: dict[str, Any] = {
     "mode": "centralized", "view": "ego", "ego_radius": 11, "train_starts": "random", "train_maps": [],
     "n_copies": 32, "threads": 1, "deterministic": False, "features_dim": 128, "channels": [16, 32, 32],
     "strides": None, "reward_scale": 0.1, "inference": "numpy", "frontier": False,
-    "patch": 0, "curve_every": 4096, "mask": False,
+    "patch": 0, "curve_every": 4096, "mask": False, "episode_maps": [], "episode_share": 0.75,
     "net_arch": [64], "learning_rate": 5e-4, "gamma": 0.99, "ent_coef": 0.01, "vf_coef": 0.5,
     "max_grad_norm": 0.5,
 }
@@ -289,18 +296,39 @@ class SB3Planner(Planner):
 
     # ---- training -----------------------------------------------------------------------------------------
     def make_env(self, seed: int | None = None) -> Any:
-        """The training VecEnv: the task map (and ``train_maps``) with the training start rule."""
-        from planners.rl.vec_env import CoverageVecEnv, MultiMapVecEnv
+        """The training VecEnv: the task map (and ``train_maps``) with the training start rule, beside the
+        copies that fly a new generated map every episode (``episode_maps``, ``episode_share``)."""
+        from planners.rl.vec_env import (
+            ConcatVecEnv,
+            CoverageVecEnv,
+            EpisodeMapsVecEnv,
+            MultiMapVecEnv,
+            parse_episode_maps,
+        )
 
         seed = self.seed if seed is None else seed
         cfg = self.train_config()
         kw: dict[str, Any] = {"tag_agents": self.decentralized, "bootstrap_truncation": self.name != "pg",
               "reward_scale": float(self.params["reward_scale"])}
+        n = int(self.params["n_copies"])
+        em = self.params["episode_maps"]
+        specs = parse_episode_maps([em] if isinstance(em, str) else list(em))
+        share = self.params["episode_share"]
+        if isinstance(share, bool) or not isinstance(share, int | float) or not 0 < share <= 1:
+            raise ValueError(f"planner {self.name!r}: episode_share must be a number in (0, 1], got {share!r}")
+        n_gen = min(n, max(1, round(float(share) * n))) if specs else 0
+        if specs and share < 1 and n > 1:
+            n_gen = min(n_gen, n - 1)  # a share below 1 keeps the task map in training
         maps = expand_train_maps(list(self.params["train_maps"]))
-        if not maps:
-            return CoverageVecEnv(cfg, int(self.params["n_copies"]), seed=seed, **kw)
-        return MultiMapVecEnv([cfg] + [task_for_map(cfg, m) for m in maps], int(self.params["n_copies"]),
-                              seed=seed, **kw)
+        envs = []
+        if n - n_gen > 0:
+            envs.append(MultiMapVecEnv([cfg] + [task_for_map(cfg, m) for m in maps], n - n_gen, seed=seed, **kw)
+                        if maps else CoverageVecEnv(cfg, n - n_gen, seed=seed, **kw))
+        if n_gen:
+            # its own stream, so the fixed maps' starts are those of the same seed without episode maps
+            gen_seed = int(np.random.SeedSequence((seed, 0x6D617073)).generate_state(1)[0])
+            envs.append(EpisodeMapsVecEnv(cfg, specs, n_gen, seed=gen_seed, **kw))
+        return envs[0] if len(envs) == 1 else ConcatVecEnv(envs)
 
     def build(self, env: Any = None, tensorboard_log: str | None = None) -> Any:
         """Create the SB3 model (untrained) on ``env`` (default: :meth:`make_env`)."""

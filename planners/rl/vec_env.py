@@ -5,6 +5,12 @@ Sub-env ``i`` is UAV ``i % n_uavs`` of copy ``i // n_uavs``. A copy that ends re
 report ``done``); their infos carry ``terminal_observation``, ``TimeLimit.truncated``, the Monitor-style
 ``episode`` ({r, l, t}) that SB3 logs, and ``metrics`` (the :class:`envs.metrics.EpisodeMetrics` dict).
 Owned here rather than routed through SuperSuit, whose multi-agent bridge breaks with SB3 releases.
+
+Training on more than the task map: :class:`MultiMapVecEnv` holds one group of copies per fixed map
+(setting ``train_maps``); :class:`EpisodeMapsVecEnv` gives each copy a new generated map every episode
+(setting ``episode_maps``: ``KIND:MIN-MAX`` specs, ``KIND`` a generator of :data:`envs.maps.GENERATORS`,
+``random``, ``maze`` or ``rooms``; a copy's maps come from its own generator, spawned from the planner's
+seed, so the same seed gives the same maps). :class:`ConcatVecEnv` puts such VecEnvs side by side.
 """
 
 from __future__ import annotations
@@ -130,28 +136,17 @@ class CoverageVecEnv(VecEnv):
         return list(indices)
 
 
-class MultiMapVecEnv(VecEnv):
-    """Several :class:`CoverageVecEnv` (one per task, e.g. one per map) side by side as one VecEnv.
+class ConcatVecEnv(VecEnv):
+    """VecEnvs of one observation shape and action set side by side as one VecEnv (sub-envs in order)."""
 
-    The tasks must give the same observation shape (the ``ego`` view does on any map) and action set.
-    ``n_copies`` copies in all, split as evenly as possible over the tasks; sub-envs are the tasks' sub-envs
-    in order. Used to train on extra maps (augmentation).
-    """
-
-    def __init__(self, tasks: Sequence[Scenario | EnvConfig], n_copies: int = 16, seed: int | None = 0, **kw: Any):
-        if not tasks:
-            raise ValueError("MultiMapVecEnv needs at least one task")
-        k = len(tasks)
-        counts = [n_copies // k + (1 if i < n_copies % k else 0) for i in range(k)]
-        if min(counts) < 1:
-            raise ValueError(f"{n_copies} copies cannot be split over {k} maps")
-        ss = np.random.SeedSequence(seed)
-        seeds = [int(s.generate_state(1)[0]) for s in ss.spawn(k)]
-        self.envs = [CoverageVecEnv(t, c, seed=s, **kw) for t, c, s in zip(tasks, counts, seeds, strict=True)]
-        spaces = {(e.observation_space.shape, e.action_space.n) for e in self.envs}  # type: ignore[attr-defined]
+    def __init__(self, envs: Sequence[VecEnv]):
+        if not envs:
+            raise ValueError("ConcatVecEnv needs at least one VecEnv")
+        spaces = {(e.observation_space.shape, e.action_space.n) for e in envs}  # type: ignore[attr-defined]
         if len(spaces) != 1:
             raise ValueError(f"maps give different observation shapes or action sets {sorted(spaces)}: "
                              f"use the ego view")
+        self.envs = list(envs)
         self._bounds = np.cumsum([0] + [e.num_envs for e in self.envs])
         e0 = self.envs[0]
         super().__init__(int(self._bounds[-1]), e0.observation_space, e0.action_space)
@@ -194,3 +189,104 @@ class MultiMapVecEnv(VecEnv):
         if indices is None:
             return range(self.num_envs)
         return [indices] if isinstance(indices, int) else list(indices)
+
+
+class MultiMapVecEnv(ConcatVecEnv):
+    """Several :class:`CoverageVecEnv` (one per task, e.g. one per map) side by side as one VecEnv.
+
+    The tasks must give the same observation shape (the ``ego`` view does on any map) and action set.
+    ``n_copies`` copies in all, split as evenly as possible over the tasks; sub-envs are the tasks' sub-envs
+    in order. Used to train on extra maps (augmentation).
+    """
+
+    def __init__(self, tasks: Sequence[Scenario | EnvConfig], n_copies: int = 16, seed: int | None = 0, **kw: Any):
+        if not tasks:
+            raise ValueError("MultiMapVecEnv needs at least one task")
+        k = len(tasks)
+        counts = [n_copies // k + (1 if i < n_copies % k else 0) for i in range(k)]
+        if min(counts) < 1:
+            raise ValueError(f"{n_copies} copies cannot be split over {k} maps")
+        ss = np.random.SeedSequence(seed)
+        seeds = [int(s.generate_state(1)[0]) for s in ss.spawn(k)]
+        super().__init__([CoverageVecEnv(t, c, seed=s, **kw) for t, c, s in zip(tasks, counts, seeds, strict=True)])
+
+
+# ---- a new generated map every episode ---------------------------------------------------------------------
+def parse_episode_maps(specs: Sequence[str]) -> list[tuple[str, int, int]]:
+    """``KIND:A-B`` (sides drawn from A..B, height and width each) or ``KIND:N`` (N x N), ``KIND`` one of
+    :data:`envs.maps.GENERATORS`, as ``(kind, A, B)``; a one-line ``ValueError`` for anything else."""
+    from envs.maps import GENERATORS, MAX_SIDE, MIN_SIDE
+
+    out = []
+    for spec in specs:
+        kind, _, sides = str(spec).partition(":")
+        lo, _, hi = sides.partition("-")
+        try:
+            a, b = int(lo), int(hi or lo)
+        except ValueError:
+            a = b = -1
+        if kind not in GENERATORS or not MIN_SIDE <= a <= b <= MAX_SIDE:
+            raise ValueError(f"episode map {spec!r}: expected KIND:MIN-MAX or KIND:SIDE with KIND one of "
+                             f"{', '.join(GENERATORS)} and sides in {MIN_SIDE}..{MAX_SIDE}, MIN <= MAX")
+        out.append((kind, a, b))
+    return out
+
+
+class EpisodeMapSampler:
+    """Draws the maps of one copy, one per episode, from its own generator: a spec uniformly, then height
+    and width uniformly in its side range, then the generator's map seed (so a map is also reproducible by
+    its reference ``KIND:H:W:SEED``, its ``name``), and the simulator seed of the episode's starts."""
+
+    def __init__(self, specs: Sequence[tuple[str, int, int]], n_starts: int, rng: np.random.Generator):
+        self.specs, self.n_starts, self.rng = list(specs), int(n_starts), rng
+
+    def draw(self) -> tuple[Any, int]:
+        from envs.maps import GENERATORS
+
+        kind, a, b = self.specs[int(self.rng.integers(len(self.specs)))]
+        h, w = (int(v) for v in self.rng.integers(a, b + 1, size=2))
+        seed = int(self.rng.integers(2**31))
+        grid = GENERATORS[kind](h, w, seed, n_starts=self.n_starts, name=f"{kind}:{h}:{w}:{seed}")
+        return grid, int(self.rng.integers(2**63))
+
+
+class EpisodeMapsVecEnv(ConcatVecEnv):
+    """``n_copies`` copies, each flying a new generated map every episode (unlimited map diversity; jumanji's
+    Cleaner draws a new maze per episode). Each copy is its own one-copy :class:`CoverageVecEnv`, rebuilt on a
+    fresh map when its episode ends (the batched simulator's tables belong to one map); the terminal
+    observation, ``episode`` and ``metrics`` of the ended episode are the old map's. The ego view keeps the
+    observation shape the same on every map size.
+
+    :param task: the config (UAVs, actions, reward, view, start rule; its map is not used)
+    :param specs: :func:`parse_episode_maps` output
+    :param seed: seeds every copy's map generator (same seed, same maps, in the same order per copy)
+    :param kw: passed to every :class:`CoverageVecEnv`
+    """
+
+    def __init__(self, task: EnvConfig, specs: Sequence[tuple[str, int, int]], n_copies: int = 16,
+                 seed: int | None = 0, **kw: Any):
+        if task.view != "ego":
+            raise ValueError("a new map every episode needs the ego view (the full view's shape is the map's)")
+        if n_copies < 1:
+            raise ValueError(f"episode maps: n_copies must be >= 1, got {n_copies}")
+        self.task, self.kw, self.n_uavs = task, kw, task.n_uavs
+        n_starts = max(8, task.n_uavs)
+        self.samplers = [EpisodeMapSampler(specs, n_starts, np.random.default_rng(s))
+                         for s in np.random.SeedSequence(seed).spawn(n_copies)]
+        super().__init__([self._fresh(i) for i in range(n_copies)])
+
+    def _fresh(self, i: int) -> CoverageVecEnv:
+        grid, sim_seed = self.samplers[i].draw()
+        return CoverageVecEnv(Scenario(self.task, grid=grid), 1, seed=sim_seed, **self.kw)
+
+    def maps(self) -> list[str]:
+        """The reference of the map every copy flies now."""
+        return [e.scenario.map.name for e in self.envs]  # type: ignore[attr-defined]
+
+    def step_wait(self) -> VecEnvStepReturn:
+        obs, rew, done, infos = super().step_wait()
+        U = self.n_uavs
+        for i in np.flatnonzero(done[::U]):  # copy i ended its episode: the next one flies a new map
+            env = self.envs[i] = self._fresh(int(i))
+            obs[i * U:(i + 1) * U] = env._flat_obs()
+        return obs, rew, done, infos
