@@ -145,6 +145,78 @@ def blocked_moves(obs: Any, n_actions: int, view: str) -> Any:
     return (vals == 2) & (torch.from_numpy(moves) if is_torch else moves)
 
 
+class DestinationScore(nn.Module):
+    """A learned score of each move's destination cell, added to the move's logit: ``layers`` unpadded 3x3
+    convolutions (shared by every direction) over the ego window's crop round the UAV, read at the
+    destinations (the centre for hover). A move is judged by what lies round where it leads (uncovered
+    cells, the frontier distance, other UAVs), with the same weights for every direction, so the rule
+    learnt in one corridor holds in every other one, on any map size. Ego view only.
+
+    :param c_in: observation channels
+    :param n_actions: the action set (4, 5 or 8)
+    :param layers: convolutions (receptive field ``2 * layers + 1`` cells round a destination)
+    :param width: channels of the hidden convolutions
+    :param input_scale: per-channel factors applied to the crop (the frontier channel's 0-63 distances)
+    """
+
+    def __init__(self, c_in: int, n_actions: int, layers: int = 2, width: int = 16,
+                 input_scale: tuple[float, ...] | None = None):
+        super().__init__()
+        if layers < 1:
+            raise ValueError(f"destination score: layers must be >= 1, got {layers}")
+        off, _ = move_offsets(n_actions)
+        self.register_buffer("off", torch.from_numpy(np.asarray(off, np.int64)), persistent=False)
+        self.radius = 1 + int(layers)  # crop radius: the destinations' ring plus the receptive field
+        mods: list[nn.Module] = []
+        c = c_in
+        for i in range(layers):
+            last = i == layers - 1
+            mods.append(nn.Conv2d(c, 1 if last else width, 3))
+            if not last:
+                mods.append(nn.ReLU())
+            c = width
+        self.net = nn.Sequential(*mods)
+        scale = None if input_scale is None else torch.tensor(input_scale, dtype=torch.float32).view(1, -1, 1, 1)
+        self.register_buffer("scale", scale, persistent=False)
+
+    scale: torch.Tensor | None
+    off: torch.Tensor
+
+    def forward(self, obs: torch.Tensor) -> torch.Tensor:
+        """(N, n_actions) scores of a (N, C, h, w) ego batch."""
+        h, w, r = obs.shape[2], obs.shape[3], self.radius
+        if min(h, w) < 2 * r + 1:
+            raise ValueError(f"destination score needs an ego window of at least {2 * r + 1} cells, got {h}x{w}")
+        cy, cx = h // 2, w // 2
+        crop = obs[:, :, cy - r:cy + r + 1, cx - r:cx + r + 1].float()
+        if self.scale is not None:
+            crop = crop * self.scale
+        grid = self.net(crop)[:, 0]  # (N, 3, 3): the centre and its 8 neighbours
+        return grid[:, 1 + self.off[:, 0], 1 + self.off[:, 1]]
+
+    def numpy_weights(self) -> list[tuple[np.ndarray, np.ndarray]]:
+        """Per convolution, (weights as (9 * c_in, c_out) rows (ky, kx, c_in), bias) for :class:`NumpyActor`."""
+        out = []
+        for m in self.net:
+            if isinstance(m, nn.Conv2d):
+                wm = m.weight.detach().permute(2, 3, 1, 0).reshape(-1, m.out_channels).numpy().astype(np.float32)
+                out.append((np.ascontiguousarray(wm), cast(torch.Tensor, m.bias).detach().numpy().astype(np.float32)))
+        return out
+
+
+def numpy_destination_scores(crop: np.ndarray, convs: list[tuple[np.ndarray, np.ndarray]],
+                             off: np.ndarray) -> np.ndarray:
+    """:class:`DestinationScore` in numpy on a (N, C, S, S) float32 crop (input scale applied)."""
+    x = crop.transpose(0, 2, 3, 1)  # (N, S, S, C)
+    for i, (wm, b) in enumerate(convs):
+        win = np.lib.stride_tricks.sliding_window_view(x, (3, 3), axis=(1, 2))  # (N, S-2, S-2, C, 3, 3)
+        cols = win.transpose(0, 1, 2, 4, 5, 3).reshape(x.shape[0], x.shape[1] - 2, x.shape[2] - 2, -1)
+        x = cols @ wm + b
+        if i < len(convs) - 1:
+            np.maximum(x, 0, out=x)
+    return x[:, 1 + off[:, 0], 1 + off[:, 1], 0]
+
+
 class MaskedPolicyMixin:
     """Invalid-move masking for an SB3 actor-critic policy with a categorical action distribution: the
     public entry points that build a distribution (``forward``, ``evaluate_actions``, ``get_distribution``,
@@ -153,6 +225,7 @@ class MaskedPolicyMixin:
     to the observation, hence the mask set for the duration of the call (an unmasked call is an error)."""
 
     mask_view: str = "ego"
+    use_mask: bool = True
     _move_bias: torch.Tensor | None = None
 
     def invalid_bias(self, obs: torch.Tensor) -> torch.Tensor:
@@ -160,9 +233,38 @@ class MaskedPolicyMixin:
         blocked = blocked_moves(obs, int(self.action_space.n), self.mask_view)  # type: ignore[attr-defined]
         return torch.where(blocked, MASK_LOGIT, 0.0).to(torch.float32)
 
+    def move_bias(self, obs: torch.Tensor) -> torch.Tensor:
+        """What is added to the action net's logits: the invalid-move mask (when masking) and the learned
+        destination scores (when the policy has a :class:`DestinationScore` head)."""
+        n = int(self.action_space.n)  # type: ignore[attr-defined]
+        bias = self.invalid_bias(obs) if self.use_mask else torch.zeros(obs.shape[0], n)
+        if getattr(self, "dest", None) is not None:
+            bias = bias + self.dest(obs)
+        return bias
+
+    def _init_head(self, mask: bool, dest_layers: int, dest_width: int,
+                   dest_scale: tuple[float, ...] | None) -> None:
+        # plain attributes only: nn.Module refuses a submodule before its __init__, so the head itself is
+        # built in _build, before the optimizer takes the parameters
+        self.use_mask = bool(mask)
+        self.dest: DestinationScore | None = None  # not a class attribute: it would shadow the submodule
+        self._dest_args = (int(dest_layers), int(dest_width), None if dest_scale is None else tuple(dest_scale))
+
+    def _make_dest(self) -> None:
+        layers, width, scale = self._dest_args
+        if layers and self.dest is None:
+            if self.mask_view != "ego":
+                raise ValueError("the destination-score head needs the ego view")
+            self.dest = DestinationScore(self.observation_space.shape[0], int(self.action_space.n),  # type: ignore[attr-defined]
+                                         layers, width, scale)
+
+    def _head_parameters(self) -> dict[str, Any]:
+        layers, width, scale = self._dest_args
+        return {"mask": self.use_mask, "dest_layers": layers, "dest_width": width, "dest_scale": scale}
+
     @contextlib.contextmanager
     def _masking(self, obs: torch.Tensor) -> Iterator[None]:
-        self._move_bias = self.invalid_bias(obs)
+        self._move_bias = self.move_bias(obs)
         try:
             yield
         finally:
@@ -195,25 +297,38 @@ def _check_mask_view(mask_view: str) -> str:
 
 
 class MaskedActorCriticPolicy(MaskedPolicyMixin, ActorCriticPolicy):  # type: ignore[misc]  # *args wrappers
-    """SB3's ``ActorCriticPolicy`` with invalid-move masking; ``mask_view`` is the observation's view."""
+    """SB3's ``ActorCriticPolicy`` with invalid-move masking (``mask``) and/or a :class:`DestinationScore`
+    head (``dest_layers`` > 0); ``mask_view`` is the observation's view."""
 
-    def __init__(self, *args: Any, mask_view: str = "ego", **kwargs: Any):
-        super().__init__(*args, **kwargs)
+    def __init__(self, *args: Any, mask_view: str = "ego", mask: bool = True, dest_layers: int = 0,
+                 dest_width: int = 16, dest_scale: tuple[float, ...] | None = None, **kwargs: Any):
         self.mask_view = _check_mask_view(mask_view)
+        self._init_head(mask, dest_layers, dest_width, dest_scale)
+        super().__init__(*args, **kwargs)
+
+    def _build(self, lr_schedule: Any) -> None:
+        self._make_dest()
+        super()._build(lr_schedule)
 
     def _get_constructor_parameters(self) -> dict[str, Any]:
-        return {**super()._get_constructor_parameters(), "mask_view": self.mask_view}
+        return {**super()._get_constructor_parameters(), "mask_view": self.mask_view, **self._head_parameters()}
 
 
 class MaskedRecurrentActorCriticPolicy(MaskedPolicyMixin, RecurrentActorCriticPolicy):  # type: ignore[misc]
-    """sb3-contrib's ``RecurrentActorCriticPolicy`` with invalid-move masking."""
+    """sb3-contrib's ``RecurrentActorCriticPolicy`` with invalid-move masking and/or the destination head."""
 
-    def __init__(self, *args: Any, mask_view: str = "ego", **kwargs: Any):
-        super().__init__(*args, **kwargs)
+    def __init__(self, *args: Any, mask_view: str = "ego", mask: bool = True, dest_layers: int = 0,
+                 dest_width: int = 16, dest_scale: tuple[float, ...] | None = None, **kwargs: Any):
         self.mask_view = _check_mask_view(mask_view)
+        self._init_head(mask, dest_layers, dest_width, dest_scale)
+        super().__init__(*args, **kwargs)
+
+    def _build(self, lr_schedule: Any) -> None:
+        self._make_dest()
+        super()._build(lr_schedule)
 
     def _get_constructor_parameters(self) -> dict[str, Any]:
-        return {**super()._get_constructor_parameters(), "mask_view": self.mask_view}
+        return {**super()._get_constructor_parameters(), "mask_view": self.mask_view, **self._head_parameters()}
 
 
 # ---- decentralized: one actor-critic per UAV ---------------------------------------------------------------
@@ -328,7 +443,7 @@ def policy_logits(policy: ActorCriticPolicy, obs: torch.Tensor) -> torch.Tensor:
     feats = policy.pi_features_extractor(obs) if not policy.share_features_extractor else policy.features_extractor(obs)
     logits = policy.action_net(policy.mlp_extractor.forward_actor(feats))
     if isinstance(policy, MaskedPolicyMixin):
-        logits = logits + policy.invalid_bias(obs)
+        logits = logits + policy.move_bias(obs)
     return logits
 
 
@@ -411,8 +526,21 @@ class NumpyActor:
         self._canvas_taps: dict[tuple[int, ...], np.ndarray] = {}
         conv1 = next(m for m in fe.conv if isinstance(m, nn.Conv2d))
         self._stride1 = conv1.stride[0]
-        self.mask_view = policy.mask_view if isinstance(policy, MaskedPolicyMixin) else None
+        masked = isinstance(policy, MaskedPolicyMixin)
+        self.mask_view = policy.mask_view if masked and policy.use_mask else None
         self.n_actions = int(policy.action_space.n)  # type: ignore[attr-defined]
+        dest = getattr(policy, "dest", None) if masked else None
+        #: the destination-score head: its convolutions, crop radius, input scale and move offsets
+        self._dest = None if dest is None else (dest.numpy_weights(), dest.radius,
+                                                 None if dest.scale is None else dest.scale.reshape(1, -1, 1, 1).numpy(),
+                                                 move_offsets(self.n_actions)[0])
+
+    def _dest_scores(self, crop: np.ndarray) -> np.ndarray:
+        convs, _, scale, off = self._dest  # type: ignore[misc]
+        crop = crop.astype(np.float32)
+        if scale is not None:
+            crop = crop * scale
+        return numpy_destination_scores(crop, convs, off)
 
     def _mask(self, logits: np.ndarray, blocked: np.ndarray) -> np.ndarray:
         # added, not set, so the float32 result is the torch policy's to the bit for equal logits
@@ -446,6 +574,9 @@ class NumpyActor:
         out = self._forward(np.take(plan[0][0], plan[0][1]), plan, n, patch)
         if self.mask_view is not None:
             out = self._mask(out, blocked_moves(obs, self.n_actions, self.mask_view))
+        if self._dest is not None:
+            r, cy, cx = self._dest[1], obs.shape[2] // 2, obs.shape[3] // 2
+            out += self._dest_scores(obs[:, :, cy - r:cy + r + 1, cx - r:cx + r + 1])
         return out
 
     def from_canvas(self, canvas: np.ndarray, origin: np.ndarray) -> np.ndarray:
@@ -475,6 +606,14 @@ class NumpyActor:
             off, moves = move_offsets(self.n_actions)
             nb = (r + off[:, 0]) * Wp + (r + off[:, 1])
             out = self._mask(out, (np.take(canvas, origin.reshape(-1, 1) + nb) == 2) & moves)
+        if self._dest is not None:
+            key = (-2, *canvas.shape)
+            dtaps = self._canvas_taps.get(key)
+            if dtaps is None:
+                dtaps = self._canvas_taps[key] = self._patch_on_canvas(canvas.shape, self._dest[1])
+            side = 2 * self._dest[1] + 1
+            crop = np.take(canvas, origin.reshape(-1, 1) + dtaps).reshape(n, -1, side, side)
+            out += self._dest_scores(crop)
         return out
 
     def _canvas_offsets(self, y: np.ndarray, x: np.ndarray, k: np.ndarray, shape: tuple[int, ...]) -> np.ndarray:
@@ -496,10 +635,11 @@ class NumpyActor:
         y, x = np.where(off, 0, y), np.where(off, 0, x)
         return (k * (Hp * Wp) + y * Wp + x).astype(np.intp)
 
-    def _patch_on_canvas(self, shape: tuple[int, ...]) -> np.ndarray:
-        """The local patch's cells, (channel, dy, dx) order, as flat canvas offsets from a window's origin."""
+    def _patch_on_canvas(self, shape: tuple[int, ...], radius: int | None = None) -> np.ndarray:
+        """The local patch's cells (or those within ``radius`` of the centre), (channel, dy, dx) order, as
+        flat canvas offsets from a window's origin."""
         c, side, _ = self.obs_shape
-        r, p = side // 2, self.patch
+        r, p = side // 2, self.patch if radius is None else radius
         kc, dy, dx = np.meshgrid(np.arange(c), np.arange(-p, p + 1), np.arange(-p, p + 1), indexing="ij")
         return self._canvas_offsets((r + dy).reshape(-1), (r + dx).reshape(-1), kc.reshape(-1), shape)
 
