@@ -7,13 +7,16 @@ exit code 2, never as a traceback.
 from __future__ import annotations
 
 import argparse
+import errno
 import json
+import math
+import os
 import sys
 from collections.abc import Callable, Sequence
 from pathlib import Path
-from typing import Any
+from typing import Any, NoReturn
 
-from envs.config import EnvConfig
+from envs.config import I_MAX_LIMIT, EnvConfig
 from envs.maps import MapError, builtin_maps, load_map
 
 EXIT_USAGE = 2
@@ -23,6 +26,111 @@ class UsageError(Exception):
     """Bad input from the user: printed as one line, exit code 2."""
 
 
+class Parser(argparse.ArgumentParser):
+    """argparse with the one-line error of every other refusal (``uavbench: error: ...``, exit 2) instead of
+    a usage block; subparsers inherit it (argparse builds them with the parent's class)."""
+
+    def error(self, message: str) -> NoReturn:
+        cmd = self.prog.split(" ", 1)[1] if " " in self.prog else ""
+        print(f"uavbench: error: {cmd + ': ' if cmd else ''}{message}", file=sys.stderr)
+        raise SystemExit(EXIT_USAGE)
+
+
+# ---- typed option values (checked by argparse, before any work) -----------------------------------------
+SEED_MAX = 2**32 - 1  #: numpy's RandomState (the RL planners' private state) takes seeds below 2**32
+MAX_EPISODES = 100_000
+
+
+def int_in(lo: int, hi: int | None = None) -> Callable[[str], int]:
+    """argparse type: an integer in ``lo..hi``."""
+
+    def parse(value: str) -> int:
+        try:
+            n = int(value)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"expected an integer, got {value!r}") from None
+        if n < lo or (hi is not None and n > hi):
+            raise argparse.ArgumentTypeError(f"must be in {lo:,}..{hi:,}, got {n:,}" if hi is not None
+                                             else f"must be >= {lo:,}, got {n:,}")
+        return n
+
+    parse.__name__ = "int"
+    return parse
+
+
+def float_in(lo: float, hi: float, lo_open: bool = True) -> Callable[[str], float]:
+    """argparse type: a finite number in ``(lo, hi]`` (``[lo, hi]`` with ``lo_open=False``)."""
+
+    def parse(value: str) -> float:
+        try:
+            x = float(value)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"expected a number, got {value!r}") from None
+        low_ok = x > lo if lo_open else x >= lo
+        if not math.isfinite(x) or not low_ok or x > hi:
+            raise argparse.ArgumentTypeError(f"must be {'>' if lo_open else '>='} {lo:g} and <= {hi:g}, got {value}")
+        return x
+
+    parse.__name__ = "float"
+    return parse
+
+
+def dumps(obj: Any, **kw: Any) -> str:
+    """JSON for output (``--json``, records, train.json): strict, so a non-finite number is never written as
+    a bare ``NaN``; non-finite floats become ``null``."""
+    return json.dumps(finite(obj), allow_nan=False, **kw)
+
+
+def finite(obj: Any) -> Any:
+    """``obj`` with every non-finite float replaced by None (strict JSON parsers reject NaN / Infinity)."""
+    if isinstance(obj, float):
+        return obj if math.isfinite(obj) else None
+    if isinstance(obj, dict):
+        return {k: finite(v) for k, v in obj.items()}
+    if isinstance(obj, list | tuple):
+        return [finite(v) for v in obj]
+    if hasattr(obj, "item") and hasattr(obj, "dtype"):  # numpy scalars
+        return finite(obj.item())
+    return obj
+
+
+def check_out(path: str | Path, kind: str = "folder", what: str = "--out") -> Path:
+    """Refuse an output path that cannot be written, before any work: a ``folder`` that is an existing file,
+    a ``file`` that is an existing folder, a name too long for the filesystem, a parent that is a file or
+    cannot be written. Nothing is created."""
+    path = Path(path)
+    try:
+        return _check_out(path, kind, what)
+    except OSError as exc:  # a name too long to even look up, a folder that cannot be searched
+        raise UsageError(f"{path}: {what}: {exc.strerror or exc}") from None
+
+
+def _check_out(path: Path, kind: str, what: str) -> Path:
+    if kind == "folder" and path.exists() and not path.is_dir():
+        raise UsageError(f"{path}: {what} names an existing file, not a folder")
+    if kind == "file" and path.is_dir():
+        raise UsageError(f"{path}: {what} names a folder, expected a file")
+    probe = path if path.is_absolute() else Path.cwd() / path
+    anc = probe if kind == "folder" else probe.parent
+    parts = [] if kind == "folder" else [probe.name]
+    while not anc.exists():  # the first existing ancestor must be a writable folder
+        parts.append(anc.name)
+        anc = anc.parent
+    if not anc.is_dir():
+        raise UsageError(f"{path}: {what}: {anc} is a file, not a folder")
+    try:
+        name_max = os.pathconf(anc, "PC_NAME_MAX")
+    except (OSError, ValueError):
+        name_max = 255
+    for name in parts:
+        if len(os.fsencode(name)) > name_max:
+            raise UsageError(f"{path}: {what}: the name {name[:40]!r}... is longer than the filesystem allows "
+                             f"({name_max} bytes)")
+    if not os.access(anc, os.W_OK | os.X_OK):
+        raise UsageError(f"{path}: {what}: {anc} is not writable")
+    return path
+
+
 # ---- helpers ------------------------------------------------------------------------------------------
 def _env_config(args: argparse.Namespace) -> EnvConfig:
     kw: dict[str, Any] = {"map": args.map, "n_uavs": args.uavs, "actions": args.actions}
@@ -30,7 +138,7 @@ def _env_config(args: argparse.Namespace) -> EnvConfig:
         kw["view"] = args.view
     if getattr(args, "starts", None):
         kw["starts"] = args.starts
-    if getattr(args, "i_max", None):
+    if getattr(args, "i_max", None) is not None:  # 0 is refused by EnvConfig, not read as "the default"
         kw["i_max"] = args.i_max
     if getattr(args, "footprint", None):
         kw["footprint"] = tuple(args.footprint)
@@ -40,16 +148,33 @@ def _env_config(args: argparse.Namespace) -> EnvConfig:
     return cfg
 
 
+def _no_constant(name: str) -> Any:
+    raise ValueError(f"non-finite number {name}")
+
+
+def parse_json(text: str, what: str) -> Any:
+    """Strict JSON from the command line (NaN / Infinity refused); a one-line ``UsageError`` otherwise."""
+    try:
+        return json.loads(text, parse_constant=_no_constant)
+    except ValueError as exc:
+        raise UsageError(f"{what}: not valid JSON ({exc})") from None
+
+
 def _parse_settings(pairs: Sequence[str] | None) -> dict[str, Any]:
-    """``--set key=value`` planner settings; values are parsed as JSON literals when they can be."""
+    """``--set key=value`` planner settings; values are parsed as JSON literals when they can be (``NaN`` and
+    ``Infinity`` stay strings, which every number setting refuses)."""
     out: dict[str, Any] = {}
     for item in pairs or []:
         if "=" not in item:
             raise UsageError(f"--set {item!r}: expected key=value")
         k, v = item.split("=", 1)
+        if not k:
+            raise UsageError(f"--set {item!r}: empty setting name")
+        if k in out:
+            raise UsageError(f"--set {k} is given twice")
         try:
-            out[k] = json.loads(v)
-        except json.JSONDecodeError:
+            out[k] = json.loads(v, parse_constant=_no_constant)
+        except ValueError:
             out[k] = v
     return out
 
@@ -77,12 +202,13 @@ def _add_task_args(p: argparse.ArgumentParser, planner: bool = True) -> None:
     if planner:
         p.add_argument("--planner", required=True, help="registered planner name (see `uavbench planners`)")
     p.add_argument("--map", default="E1", help="built-in map name (E1, E2, E3) or path to a map file")
-    p.add_argument("--uavs", type=int, default=3, help="number of UAVs (default 3)")
+    p.add_argument("--uavs", type=int_in(1, 64), default=3, help="number of UAVs (default 3)")
     p.add_argument("--actions", type=int, choices=(4, 5, 8), default=4, help="action set (default 4)")
     p.add_argument("--reward", choices=("T1", "T2", "T3", "shaped"), help="reward function (default shaped)")
-    p.add_argument("--footprint", type=int, nargs=2, metavar=("ROWS", "COLS"), help="camera footprint")
-    p.add_argument("--i-max", type=int, help="step limit of an episode (default from map size and UAVs)")
-    p.add_argument("--seed", type=int, default=0, help="seed (same seed, same output)")
+    p.add_argument("--footprint", type=int_in(1, 64), nargs=2, metavar=("ROWS", "COLS"), help="camera footprint")
+    p.add_argument("--i-max", type=int_in(1, I_MAX_LIMIT),
+                   help="step limit of an episode (default from map size and UAVs)")
+    p.add_argument("--seed", type=int_in(0, SEED_MAX), default=0, help="seed (same seed, same output)")
     if planner:
         p.add_argument("--model", help="trained model to load (learning planners)")
         p.add_argument("--set", action="append", metavar="KEY=VALUE", help="planner setting (repeatable)")
@@ -123,11 +249,13 @@ def cmd_planners(args: argparse.Namespace) -> int:
 def cmd_evaluate(args: argparse.Namespace) -> int:
     from bench.evaluate import evaluate
 
+    if args.episodes > MAX_EPISODES:
+        raise UsageError(f"--episodes must be <= {MAX_EPISODES:,}, got {args.episodes:,}")
     planner = _build_planner(args)
     res = evaluate(planner, episodes=args.episodes, seed=args.seed)
     summary = res.summary()
     if args.json:
-        print(json.dumps(summary, sort_keys=True))
+        print(dumps(summary, sort_keys=True))
     else:
         for k, v in summary.items():
             print(f"{k:>22}  {v:.4g}" if isinstance(v, float) else f"{k:>22}  {v}")
@@ -140,6 +268,7 @@ def cmd_render(args: argparse.Namespace) -> int:
     out = Path(args.out)
     if out.suffix.lower() not in (".gif", ".png"):
         raise UsageError(f"{out}: --out must end in .gif or .png")
+    check_out(out, "file")
     planner = _build_planner(args)
     tr = render_rollout(planner, out, seed=args.seed, cell=args.cell)
     print(f"wrote {out} ({len(tr.positions) - 1} steps)")
@@ -151,15 +280,15 @@ def cmd_bench(args: argparse.Namespace) -> int:
         from bench.envbench import DEFAULT_REFERENCE, run_env_bench
 
         ref = Path(args.reference) if args.reference else (DEFAULT_REFERENCE if DEFAULT_REFERENCE.exists() else None)
-        if ref is not None and not ref.exists():
-            raise UsageError(f"{ref}: no such reference sketch")
+        if ref is not None and not ref.is_file():
+            raise UsageError(f"{ref}: no such reference sketch (not a regular file)")
         if args.no_reference:
             ref = None
         copies = tuple(args.copies)
         res = run_env_bench(copies=copies, uavs=tuple(args.uavs), seconds=args.seconds, map_name=args.map,
                             reference=ref)
         if args.json:
-            print(json.dumps(res, indent=1))
+            print(dumps(res, indent=1))
         if args.markdown:
             from bench.envbench import to_markdown
 
@@ -192,7 +321,7 @@ def cmd_models(args: argparse.Namespace) -> int:
 
 # ---- parser -------------------------------------------------------------------------------------------
 def build_parser() -> argparse.ArgumentParser:
-    p = argparse.ArgumentParser(prog="uavbench", description="Multi-UAV coverage: RL vs evolutionary planners")
+    p = Parser(prog="uavbench", description="Multi-UAV coverage: RL vs evolutionary planners")
     sub = p.add_subparsers(dest="command", required=True)
 
     m = sub.add_parser("maps", help="list, show or validate maps")
@@ -218,16 +347,16 @@ def build_parser() -> argparse.ArgumentParser:
     r = sub.add_parser("render", help="draw a rollout as a GIF animation or a PNG picture")
     _add_task_args(r)
     r.add_argument("--out", required=True, help="FILE.gif or FILE.png")
-    r.add_argument("--cell", type=int, default=32, help="pixels per cell")
+    r.add_argument("--cell", type=int_in(2, 256), default=32, help="pixels per cell")
     r.set_defaults(func=cmd_render)
 
     b = sub.add_parser("bench", help="speed benchmarks")
     b.add_argument("what", choices=("env",))
     b.add_argument("--json", action="store_true", help="print the result as JSON")
     b.add_argument("--markdown", action="store_true", help="print the result as a markdown table")
-    b.add_argument("--seconds", type=float, default=2.0, help="seconds per measured cell")
-    b.add_argument("--copies", type=int, nargs="+", default=[1, 16, 64, 256])
-    b.add_argument("--uavs", type=int, nargs="+", default=[3, 8])
+    b.add_argument("--seconds", type=float_in(0, 3600), default=2.0, help="seconds per measured cell")
+    b.add_argument("--copies", type=int_in(1, 4096), nargs="+", default=[1, 16, 64, 256])
+    b.add_argument("--uavs", type=int_in(1, 64), nargs="+", default=[3, 8])
     b.add_argument("--map", default="E1")
     b.add_argument("--reference", help="path to the reference sketch_env.py")
     b.add_argument("--no-reference", action="store_true", help="skip the reference sketch")
@@ -245,18 +374,35 @@ EXTRA_COMMANDS: list[Callable[[Any], None]] = []
 def main(argv: Sequence[str] | None = None) -> int:
     _load_extra_commands()
     parser = build_parser()
-    args = parser.parse_args(argv)
+    try:
+        args = parser.parse_args(argv)
+    except SystemExit as exc:  # --help (0) or a refused option (2, its line already printed)
+        return exc.code if isinstance(exc.code, int) else EXIT_USAGE
     try:
         return int(args.func(args) or 0)
     except (UsageError, MapError) as exc:
-        print(f"uavbench: error: {exc}", file=sys.stderr)
-        return EXIT_USAGE
+        return _error(str(exc))
     except ValueError as exc:  # config validation (EnvConfig, planner settings)
-        print(f"uavbench: error: {exc}", file=sys.stderr)
-        return EXIT_USAGE
+        return _error(str(exc))
+    except OSError as exc:  # an output or input path the system refuses (a file as folder, a read-only disk)
+        return _error(os_error_line(exc))
     except KeyboardInterrupt:
         print("uavbench: interrupted", file=sys.stderr)
         return 130
+
+
+def _error(msg: str) -> int:
+    lines = msg.strip().splitlines() or [""]
+    print(f"uavbench: error: {lines[0] if len(lines) == 1 else ' '.join(x.strip() for x in lines)}", file=sys.stderr)
+    return EXIT_USAGE
+
+
+def os_error_line(exc: OSError) -> str:
+    """One line for an ``OSError``: the file, then the system's reason."""
+    reason = exc.strerror or errno.errorcode.get(exc.errno or 0, "") or str(exc)
+    if exc.filename is not None:
+        return f"{exc.filename}: {reason}"
+    return reason
 
 
 def _load_extra_commands() -> None:

@@ -25,14 +25,21 @@ An experiment is a product of axes (BenchMARL's ``Benchmark(algorithms, tasks, s
 Cells: for every planner, ``train_maps x test_maps x uavs x actions x rewards x seeds x budgets``.
 Learners are trained once per (train map, uavs, actions, reward, seed, budget) and then transferred to
 every test map; non-learners have no train map and run per test map. Everything is checked before any
-work starts: an unknown key, a wrong type, a missing map or planner, a negative budget raise
-:class:`ExperimentError` (a ``ValueError`` whose message is one line), which the CLI turns into exit 2.
+work starts: an unknown key, a wrong type, a missing map or planner, a negative budget, a planner setting
+its planner refuses (checked by building the planner, exactly as ``--set`` is), an empty or repeated list
+entry, an experiment too large to run raise :class:`ExperimentError` (a ``ValueError`` whose message is one
+line), which the CLI turns into exit 2.
+
+A cell's config hash covers the *content* of its maps (:func:`envs.maps.map_digest`), not only their names:
+editing a map file reruns the cells that use it, and trains their learners again.
 """
 
 from __future__ import annotations
 
 import hashlib
 import json
+import os
+import re
 import sys
 import tomllib
 from dataclasses import asdict, dataclass, field
@@ -41,6 +48,17 @@ from typing import Any
 
 EXPERIMENTS_DIR = Path(__file__).parent / "experiments"
 DEFAULT_EXPERIMENT = "paper"
+MAX_FILE_BYTES = 1 << 20
+"""The largest experiment file read (the built-in ones are a few kB)."""
+MAX_CELLS = 100_000
+"""Larger experiments are refused outright: their cells, groups and records would not fit (issue 16)."""
+CONFIRM_CELLS = 5_000
+CONFIRM_AGENT_STEPS = 10**9
+"""``uavbench run`` asks for ``--yes`` above this many cells or learner agent-steps of training (the
+built-in experiments stay below: ``paper_full`` has 270 cells and ~3.9e7 agent-steps)."""
+NAME_MAX = 100
+SEED_MAX = 2**32 - 1
+MAX_EPISODES = 100_000
 
 
 class ExperimentError(ValueError):
@@ -121,6 +139,37 @@ class Experiment:
         return sorted(out, key=lambda c: (PLANNERS[c.planner].learns,
                                           seed_rank[c.seed] if PLANNERS[c.planner].learns else 0))
 
+    def n_cells(self) -> int:
+        """How many cells :meth:`cells` gives, counted without building them."""
+        from planners import PLANNERS
+
+        shared = len(self.uavs) * len(self.actions) * len(self.rewards) * len(self.seeds) * len(self.test_maps)
+        return sum(len(s.budgets) * (len(self.train_maps) if PLANNERS[s.name].learns else 1) * shared
+                   for s in self.planners)
+
+    def size(self) -> dict[str, int]:
+        """What a run costs before it starts: cells, trainings and the learners' agent-steps of training (a
+        default budget counts as 100,000, the learners' default)."""
+        from planners import PLANNERS
+
+        per = len(self.uavs) * len(self.actions) * len(self.rewards) * len(self.seeds)
+        trainings = steps = 0
+        for s in self.planners:
+            if PLANNERS[s.name].learns:
+                trainings += len(s.budgets) * len(self.train_maps) * per
+                steps += sum(100_000 if b is None else b for b in s.budgets) * len(self.train_maps) * per
+        return {"cells": self.n_cells(), "trainings": trainings, "agent_steps": steps}
+
+    def confirm_needed(self) -> str | None:
+        """Why this experiment is large enough to need ``--yes`` (None: it is not)."""
+        size = self.size()
+        if size["cells"] > CONFIRM_CELLS or size["agent_steps"] > CONFIRM_AGENT_STEPS:
+            hours = size["agent_steps"] / 700 / 3600  # PPO's measured throughput on one core (README)
+            return (f"{self.source or self.name}: {size['cells']:,} cells, {size['trainings']:,} trainings of "
+                    f"{size['agent_steps']:,} agent-steps in all (~{hours:,.0f} core-hours at 700 agent-steps/s); "
+                    f"above {CONFIRM_CELLS:,} cells or {CONFIRM_AGENT_STEPS:,} agent-steps, pass --yes to run it")
+        return None
+
     def budget_of(self, planner: str) -> tuple[int | None, ...]:
         for spec in self.planners:
             if spec.name == planner:
@@ -148,6 +197,12 @@ class Cell:
     def key(self) -> dict[str, Any]:
         k = asdict(self)
         del k["budget_unit"]  # documentation only: not part of what defines the run
+        # the maps' content, not only their names: an edited map file is another run (and another training)
+        k["test_map_sha"] = _map_sha(self.test_map)
+        k["train_map_sha"] = _map_sha(self.train_map) if self.train_map else None
+        extra = self.settings.get("train_maps")
+        if isinstance(extra, list) and extra:
+            k["train_maps_sha"] = [_map_sha(m, missing_ok=True) for m in extra]
         return k
 
     @property
@@ -159,7 +214,7 @@ class Cell:
     def train_key(self) -> dict[str, Any]:
         """What one training depends on: cells with equal ``train_key`` share one trained model."""
         k = self.key()
-        del k["test_map"], k["episodes"]
+        del k["test_map"], k["episodes"], k["test_map_sha"]
         return k
 
     @property
@@ -192,8 +247,35 @@ def _hash(obj: Any) -> str:
     return hashlib.sha256(json.dumps(obj, sort_keys=True, default=str).encode()).hexdigest()[:16]
 
 
+_SHA_CACHE: dict[tuple[Any, ...], str] = {}
+
+
+def _map_sha(ref: str, missing_ok: bool = False) -> str:
+    """The content digest of a map reference (cached per file state, so a run of many cells reads each map
+    once, and an edit is seen). ``missing_ok``: a reference that does not load (a generator range of
+    ``train_maps``, whose name fixes its content) hashes as its name."""
+    from envs.maps import GENERATORS, MapError, map_digest
+
+    if str(ref).split(":", 1)[0] in GENERATORS:
+        return f"ref:{ref}"  # generated from the reference alone: the name is the content
+    try:
+        st = os.stat(ref)
+        key: tuple[Any, ...] = (ref, st.st_mtime_ns, st.st_size, st.st_ino)
+    except (OSError, ValueError):
+        key = (ref,)  # a built-in name
+    if key not in _SHA_CACHE:
+        try:
+            _SHA_CACHE[key] = map_digest(ref)
+        except MapError:
+            if not missing_ok:
+                raise
+            return f"ref:{ref}"
+    return _SHA_CACHE[key]
+
+
 def _stem(map_ref: str | None) -> str:
-    return Path(map_ref).stem if map_ref else "-"
+    # a file name has at most 255 bytes: long map names are cut (the config hash at the end keeps it unique)
+    return Path(map_ref).stem[:40] if map_ref else "-"
 
 
 # ---- reading and checking -----------------------------------------------------------------------------
@@ -207,11 +289,13 @@ _ENV_FIELDS = {"footprint", "i_max", "view", "ego_radius", "starts", "reward", "
 def resolve(ref: str | Path | None) -> Path:
     """An experiment reference: a path, or a name in ``bench/experiments/`` (``quick`` -> ``quick.toml``)."""
     ref = str(ref) if ref is not None else DEFAULT_EXPERIMENT
+    if not ref or "\x00" in ref:
+        raise ExperimentError(f"{ref!r}: not an experiment name or path")
     p = Path(ref)
-    if p.exists():
+    if _exists(p):
         return p
     named = EXPERIMENTS_DIR / (ref if ref.endswith(".toml") else f"{ref}.toml")
-    if named.exists():
+    if "/" not in ref and _exists(named):
         return named
     known = ", ".join(sorted(q.stem for q in EXPERIMENTS_DIR.glob("*.toml")))
     raise ExperimentError(f"{ref}: no such experiment file (built-in: {known})")
@@ -219,12 +303,33 @@ def resolve(ref: str | Path | None) -> Path:
 
 def load_experiment(ref: str | Path | None = None) -> Experiment:
     """Read and check an experiment file (a path or a built-in name); raise :class:`ExperimentError`."""
+    from envs.maps import FileRefused, read_regular_file
+
     path = resolve(ref)
     try:
-        data = tomllib.loads(path.read_text())
+        raw = read_regular_file(path, MAX_FILE_BYTES, "experiment file (.toml)")
+    except FileRefused as exc:
+        raise ExperimentError(f"{path}: {exc}") from None
+    except OSError as exc:
+        raise ExperimentError(f"{path}: cannot read: {exc.strerror or exc}") from None
+    try:
+        text = raw.decode("utf-8")
+    except UnicodeDecodeError as exc:
+        raise ExperimentError(f"{path}: not UTF-8 text (bad byte at offset {exc.start})") from None
+    try:
+        data = tomllib.loads(text)
     except tomllib.TOMLDecodeError as exc:
         raise ExperimentError(f"{path}: not valid TOML: {exc}") from None
+    except RecursionError:
+        raise ExperimentError(f"{path}: not valid TOML: nested too deeply") from None
     return parse_experiment(data, source=str(path))
+
+
+def _exists(p: Path) -> bool:
+    try:
+        return p.exists()
+    except (OSError, ValueError):  # a name too long for the filesystem is no file
+        return False
 
 
 def parse_experiment(data: dict[str, Any], source: str = "<experiment>") -> Experiment:
@@ -239,16 +344,21 @@ def parse_experiment(data: dict[str, Any], source: str = "<experiment>") -> Expe
             raise fail(f"missing key {key!r}")
 
     name = data["name"]
-    if not name or any(c in name for c in "/\\ ") or name.startswith("."):
-        raise fail(f"name {name!r}: use letters, digits, - and _ only")
+    # the name is a folder name (OUT/runs/NAME): a path separator, a dot file or 300 characters are refused
+    if not re.fullmatch(r"[A-Za-z0-9_][A-Za-z0-9_.-]*", name) or len(name) > NAME_MAX:
+        raise fail(f"name {name[:60]!r}{'...' if len(name) > 60 else ''}: use letters, digits, '.', - and _ only, "
+                   f"at most {NAME_MAX} characters, not starting with '.' or '-'")
     lists: dict[str, tuple[Any, ...]] = {}
     for key, typ in (("train_maps", str), ("test_maps", str), ("uavs", int), ("actions", int),
                      ("rewards", str), ("seeds", int)):
         if key in data:
             lists[key] = _check_list(data[key], typ, key, fail)
+            if not lists[key]:
+                raise fail(f"{key} is empty")
+            _check_unique(lists[key], key, fail)
     episodes = data.get("episodes", 5)
-    if episodes < 1:
-        raise fail(f"episodes must be >= 1, got {episodes}")
+    if not 1 <= episodes <= MAX_EPISODES:
+        raise fail(f"episodes must be in 1..{MAX_EPISODES:,}, got {episodes}")
     for u in lists.get("uavs", ()):
         if not 1 <= u <= 64:
             raise fail(f"uavs: {u} is not in 1..64")
@@ -259,10 +369,9 @@ def parse_experiment(data: dict[str, Any], source: str = "<experiment>") -> Expe
         if r not in ("T1", "T2", "T3", "shaped"):
             raise fail(f"rewards: {r!r} is not one of T1, T2, T3, shaped")
     seeds = lists.get("seeds", (0,))
-    if len(set(seeds)) != len(seeds):
-        raise fail(f"seeds: repeated seed in {list(seeds)}")
-    if any(s < 0 for s in seeds):
-        raise fail(f"seeds must be >= 0, got {list(seeds)}")
+    bad = [s for s in seeds if not 0 <= s <= SEED_MAX]
+    if bad:
+        raise fail(f"seeds must be in 0..{SEED_MAX}, got {bad[0]}")
     env = data.get("env", {})
     _check_env(env, "[env]", fail)
 
@@ -305,14 +414,23 @@ def parse_experiment(data: dict[str, Any], source: str = "<experiment>") -> Expe
         budgets: tuple[int | None, ...] = (None,)
         if "budgets" in table:
             budgets = _check_list(table["budgets"], int, f"{where} budgets", fail)
+            if not budgets:
+                raise fail(f"{where} budgets is empty (leave the key out for the planner's default)")
+            _check_unique(budgets, f"{where} budgets", fail)
             for b in budgets:
-                if b is not None and b < 0:
-                    raise fail(f"{where} budgets: budget must be >= 0, got {b}")
+                try:
+                    cls.check_budget(b)
+                except ValueError as exc:
+                    raise fail(f"{where} budgets: {exc}") from None
         settings = table.get("settings", {})
         unknown = sorted(set(settings) - set(cls.defaults))
         if unknown:
             known = ", ".join(sorted(cls.defaults)) or "none"
             raise fail(f"{where} settings: unknown setting(s) {', '.join(unknown)} for {pname!r} (known: {known})")
+        try:
+            cls.check_settings(settings)
+        except ValueError as exc:
+            raise fail(f"{where} settings: {exc}") from None
         penv = table.get("env", {})
         _check_env(penv, f"{where} env", fail)
         specs.append(PlannerSpec(pname, budgets, dict(settings), dict(penv), table.get("budget_unit", "")))
@@ -331,14 +449,34 @@ def parse_experiment(data: dict[str, Any], source: str = "<experiment>") -> Expe
     for key in ("train_maps", "test_maps", "uavs", "actions", "rewards"):
         if not getattr(exp, key):
             raise fail(f"{key} is empty")
-    # every combination must make a valid EnvConfig (footprint, i_max, view, ...) before anything runs
+    n = exp.n_cells()
+    if n > MAX_CELLS:
+        raise fail(f"{n:,} cells, more than the {MAX_CELLS:,} one experiment may have (split it into several)")
+    # every combination must make a valid EnvConfig (footprint, i_max, view, ...) before anything runs, and the
+    # planner is built as ``--set`` builds it (no training, no plan): settings it refuses for every combination
+    # are refused here; a refusal of some combinations only (4 actions but not 8) gives skipped records
     for spec in exp.planners:
-        probe = Cell(spec.name, None, exp.test_maps[0], exp.uavs[0], exp.actions[0], exp.rewards[0], 0, None, 1,
-                     dict(spec.settings), {**exp.env, **spec.env})
-        try:
-            probe.env_config(exp.test_maps[0])
-        except (TypeError, ValueError) as exc:
-            raise fail(f"[planners.{spec.name}] env: {exc}") from None
+        cls = PLANNERS[spec.name]
+        task_map = exp.train_maps[0] if cls.learns else exp.test_maps[0]
+        refusal, built = None, False
+        for u in exp.uavs:
+            for a in exp.actions:
+                for r in exp.rewards:
+                    probe = Cell(spec.name, None, task_map, u, a, r, 0, None, 1, dict(spec.settings),
+                                 {**exp.env, **spec.env})
+                    try:
+                        cfg = probe.env_config(task_map)
+                    except (TypeError, ValueError) as exc:
+                        raise fail(f"[planners.{spec.name}] env: {exc}") from None
+                    try:
+                        cls(cfg, seed=0, **spec.settings)
+                        built = True
+                    except MapError:
+                        built = True  # more UAVs than the map's start cells: a skipped record, as before
+                    except (TypeError, ValueError) as exc:
+                        refusal = refusal or exc
+        if refusal is not None and not built:
+            raise fail(f"[planners.{spec.name}] settings: {refusal}")
     return exp
 
 
@@ -349,6 +487,14 @@ def _check_keys(table: dict[str, Any], schema: dict[str, type], where: str, fail
         typ = schema[key]
         if not _is(value, typ):
             raise fail(f"{key!r} in {where} must be {_typename(typ)}, got {type(value).__name__} {value!r}")
+
+
+def _check_unique(values: tuple[Any, ...], key: str, fail: Any) -> None:
+    seen: set[Any] = set()
+    for v in values:
+        if v in seen:  # counted twice and run once before: refuse, so the count is what runs
+            raise fail(f"{key}: {v!r} is listed twice")
+        seen.add(v)
 
 
 def _check_list(value: list[Any], typ: type, key: str, fail: Any) -> tuple[Any, ...]:
@@ -364,6 +510,9 @@ def _check_env(env: dict[str, Any], where: str, fail: Any) -> None:
             raise fail(f"{where}: {key!r} is an axis of the experiment; set it with the top-level lists")
         if key not in _ENV_FIELDS:
             raise fail(f"unknown key {key!r} in {where} (known: {', '.join(sorted(_ENV_FIELDS))})")
+        if key in ("reward", "energy") and not isinstance(env[key], dict):
+            raise fail(f"{where}: {key!r} must be a table ([env.{key}]) of its constants, got "
+                       f"{type(env[key]).__name__} {env[key]!r} (the reward kind is the top-level 'rewards' list)")
 
 
 def _is(value: Any, typ: type) -> bool:

@@ -251,9 +251,17 @@ def machine() -> dict[str, Any]:
 
 
 def cmd_bench_rl(args: argparse.Namespace) -> int:
-    from bench.cli import UsageError
+    from bench.cli import UsageError, check_out, parse_json
 
-    settings = json.loads(args.settings) if args.settings else {}
+    settings = parse_json(args.settings, "--settings") if args.settings else {}
+    if not isinstance(settings, dict):
+        raise UsageError(f"--settings must be a JSON object of ppo settings, got {args.settings!r}")
+    if settings:
+        from planners import PLANNERS
+
+        PLANNERS["ppo"].check_settings(settings)
+    if args.out:
+        check_out(args.out, "file")
     res: dict[str, Any] = {"machine_before": machine()}
     if args.what == "eval":
         import tempfile
@@ -284,25 +292,31 @@ def cmd_bench_rl(args: argparse.Namespace) -> int:
             line += f", sketch_ppo {thr['sketch_median']:.0f}: ratio {thr['ratio']:.2f}x"
         print(line)
     res["machine_after"] = machine()
+    from bench.atomic import write_text
+    from bench.cli import dumps
+
     if args.json:
-        print(json.dumps(res, indent=1, default=str))
+        print(dumps(res, indent=1, default=str))
     if args.out:
-        Path(args.out).write_text(json.dumps(res, indent=1, default=str) + "\n")
+        write_text(args.out, dumps(res, indent=1, default=str) + "\n")
     return 0
 
 
 def add_arguments(b: argparse.ArgumentParser) -> None:
+    from bench.cli import int_in
+
     b.add_argument("what", nargs="?", choices=("all", "throughput", "latency", "eval"), default="all",
                    help="all = throughput + latency; eval = the shipped models on E1-E3 and beyond")
     b.add_argument("--planners", nargs="+", default=["ppo", "a2c", "recurrent_ppo", "pg"], help="for eval")
     b.add_argument("--general", default="ppo", help="planner whose generalisation eval measures")
-    b.add_argument("--episodes", type=int, default=20, help="episodes per eval cell (default 20)")
-    b.add_argument("--seed", type=int, default=0)
-    b.add_argument("--sizes", type=int, nargs="+", default=[8, 12, 16, 20, 24], help="random map sides")
-    b.add_argument("--uav-counts", type=int, nargs="+", default=[3, 4, 5, 6, 7, 8])
-    b.add_argument("--timesteps", type=int, default=100_000, help="agent-steps per training run (default 1e5)")
-    b.add_argument("--threads", type=int, default=1, help="torch threads for both (default 1)")
-    b.add_argument("--repeats", type=int, default=2, help="alternating sketch/uavbench pairs (default 2)")
+    b.add_argument("--episodes", type=int_in(1, 100_000), default=20, help="episodes per eval cell (default 20)")
+    b.add_argument("--seed", type=int_in(0, 2**32 - 1), default=0)
+    b.add_argument("--sizes", type=int_in(4, 64), nargs="+", default=[8, 12, 16, 20, 24], help="random map sides")
+    b.add_argument("--uav-counts", type=int_in(1, 64), nargs="+", default=[3, 4, 5, 6, 7, 8])
+    b.add_argument("--timesteps", type=int_in(1, 10**10), default=100_000,
+                   help="agent-steps per training run (default 1e5)")
+    b.add_argument("--threads", type=int_in(1, 1024), default=1, help="torch threads for both (default 1)")
+    b.add_argument("--repeats", type=int_in(1, 1000), default=2, help="alternating sketch/uavbench pairs (default 2)")
     b.add_argument("--reference", help="path to sketch_ppo.py (default ../shared/reference/sketch_ppo.py)")
     b.add_argument("--no-reference", action="store_true", help="skip the sketch")
     b.add_argument("--settings", help="JSON dict of ppo settings for the uavbench run")
@@ -310,9 +324,11 @@ def add_arguments(b: argparse.ArgumentParser) -> None:
     b.add_argument("--model", help="model zip for the latency test and for eval's generalisation part "
                    "(default: the shipped one)")
     b.add_argument("--map", default="E1")
-    b.add_argument("--uavs", type=int, default=3)
-    b.add_argument("--calls", type=int, default=3000, help="decisions timed per round (default 3000)")
-    b.add_argument("--rounds", type=int, default=5, help="interleaved latency rounds, best median kept (default 5)")
+    b.add_argument("--uavs", type=int_in(1, 64), default=3)
+    b.add_argument("--calls", type=int_in(1, 10**8), default=3000,
+                   help="decisions timed per round (default 3000)")
+    b.add_argument("--rounds", type=int_in(1, 1000), default=5,
+                   help="interleaved latency rounds, best median kept (default 5)")
     b.add_argument("--json", action="store_true")
     b.add_argument("--out", help="also write the JSON record here")
 

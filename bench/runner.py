@@ -13,6 +13,14 @@ Work is grouped by training: a learner is built on the train map, ``fit(budget)`
 evaluated. A group whose records all exist (same config hash) is skipped, so a rerun after a kill resumes
 where it stopped and loses nothing finished.
 
+One run at a time per records folder: ``run_experiment`` holds an ``fcntl`` lock on
+``OUT/runs/NAME/.lock`` while it works, so a second ``uavbench run`` on the same folder refuses at once
+(one line, exit 2) instead of doing the same work and overwriting the first one's records.
+
+Records are read back through :func:`load_records`, which checks each one's shape: a file that is not a
+record (a JSON list, a record without ``config_hash`` or ``cell``, bare ``NaN``) is reported by path and
+skipped, never counted. Records are written as strict JSON (non-finite numbers become ``null``).
+
 Backends: ``local`` runs groups in ``jobs`` worker processes (``jobs=1``: in this process), each limited
 to ``threads`` torch/BLAS threads so workers do not fight over the cores; ``ray`` sends the same groups
 to a Ray cluster (``pip install uavbench[ray]``). Either way the driver writes the records.
@@ -20,8 +28,10 @@ to a Ray cluster (``pip install uavbench[ray]``). Either way the driver writes t
 
 from __future__ import annotations
 
+import contextlib
 import functools
 import json
+import math
 import os
 import platform
 import socket
@@ -29,7 +39,7 @@ import subprocess
 import sys
 import time
 import traceback
-from collections.abc import Callable, Iterable
+from collections.abc import Callable, Iterable, Iterator
 from concurrent.futures import FIRST_COMPLETED, Future, ProcessPoolExecutor, wait
 from dataclasses import dataclass, field
 from datetime import UTC, datetime
@@ -38,6 +48,7 @@ from pathlib import Path
 from typing import Any, TextIO
 
 from bench.atomic import write_text
+from bench.cli import dumps
 from bench.experiment import Cell, Experiment
 
 SCHEMA = 1
@@ -230,7 +241,38 @@ def _evaluate_cell(planner: Any, c: Cell, group: Group, fit_s: float, train_info
     rec["info"] = _jsonable({**train_info, **planner.info})
     if model_note:
         rec["manifest"]["model"] = model_note
+    if group.learns:
+        absolute = absolute_metric(planner, c)
+        if absolute is not None:
+            rec["absolute"] = absolute
     return rec
+
+
+#: marl-eval's absolute metric: ``UAVBENCH_ABSOLUTE=10 uavbench run ...`` re-evaluates every learner's final
+#: policy with 10x the cell's episodes into its record's ``absolute`` (workers inherit the environment).
+#: Unset or 0: skipped. It is not part of the config hash, so finished records are not rerun for it.
+ABSOLUTE_ENV = "UAVBENCH_ABSOLUTE"
+_EPISODE_KEYS = ("coverage", "full_coverage", "steps", "makespan_ratio", "energy", "collisions_obstacle",
+                 "collisions_uav", "nfz_entries", "episode_return")
+
+
+def absolute_metric(planner: Any, c: Cell) -> dict[str, Any] | None:
+    """The final policy evaluated on ``$UAVBENCH_ABSOLUTE`` x the cell's episodes (episode seeds from the
+    cell's seed, as the record's own), after the record's timings were taken; None when unset."""
+    from bench.evaluate import evaluate
+
+    raw = os.environ.get(ABSOLUTE_ENV, "").strip()
+    if not raw.isdigit():
+        if raw:
+            raise ValueError(f"{ABSOLUTE_ENV}={raw!r}: must be a whole number of times the episodes (e.g. 10)")
+        return None
+    factor = int(raw)
+    if factor == 0:
+        return None
+    res = evaluate(planner, episodes=factor * c.episodes, seed=c.seed)
+    summary = res.summary()
+    return {"factor": factor, "metrics": {k: summary[k] for k in _metric_keys(summary)},
+            "episodes": [{k: getattr(e, k) for k in _EPISODE_KEYS} for e in res.episodes]}
 
 
 def _metric_keys(summary: dict[str, Any]) -> list[str]:
@@ -268,18 +310,27 @@ def _skipped(c: Cell, group: Group, reason: str, started: str) -> dict[str, Any]
 
 
 def _try_load(planner: Any, path: Path | None) -> float | None:
-    """Load a cached model; return its recorded training time, or None when there is none."""
+    """Load a cached model; return its recorded training time, or None when there is none (or it does not
+    read back as one: the model is then trained again)."""
+    from envs.maps import FileRefused, read_regular_file
+
     if path is None:
         return None
     meta = path.with_suffix(".json")
     if not meta.exists():
         return None
-    info = json.loads(meta.read_text())
+    try:
+        info = json.loads(read_regular_file(meta, 1 << 24, "model cache record"), parse_constant=_refuse_constant)
+    except (OSError, FileRefused, ValueError):
+        return None
+    if not isinstance(info, dict) or not isinstance(info.get("file"), str) or not _is_number(info.get("fit_s")):
+        return None
     try:
         planner.load(info["file"])
     except (NotImplementedError, OSError, ValueError, KeyError):
         return None
-    planner.info.update(info.get("info", {}))
+    if isinstance(info.get("info"), dict):
+        planner.info.update(info["info"])
     return float(info["fit_s"])
 
 
@@ -292,8 +343,8 @@ def _try_save(planner: Any, path: Path | None, fit_s: float) -> str | None:
     except NotImplementedError:
         return None
     saved = Path(saved) if saved else path
-    write_text(path.with_suffix(".json"), json.dumps({"file": str(saved), "fit_s": fit_s,
-                                                         "info": _jsonable(dict(planner.info))}))
+    write_text(path.with_suffix(".json"), dumps({"file": str(saved), "fit_s": fit_s,
+                                                 "info": _jsonable(dict(planner.info))}))
     return f"saved to {saved}"
 
 
@@ -309,7 +360,7 @@ def _now() -> str:
 def write_record(records_dir: Path, rec: dict[str, Any]) -> Path:
     records_dir.mkdir(parents=True, exist_ok=True)
     path = records_dir / f"{rec['id']}.json"
-    write_text(path, json.dumps(rec, indent=1, sort_keys=True) + "\n")
+    write_text(path, dumps(rec, indent=1, sort_keys=True) + "\n")  # strict JSON: no bare NaN
     return path
 
 
@@ -318,19 +369,119 @@ def records_path(out: str | Path, experiment: str) -> Path:
     return Path(out) / "runs" / experiment / "records"
 
 
-def load_records(records_dir: Path) -> list[dict[str, Any]]:
-    """Every finished record in a folder (half-written temporary files are ignored)."""
+MAX_RECORD_BYTES = 64 << 20
+STATUSES = ("ok", "skipped", "failed")
+#: what the runner, the reports and the studies read from a record's ``cell``: key -> accepted types
+_CELL: dict[str, tuple[type, ...]] = {
+    "planner": (str,), "train_map": (str, type(None)), "test_map": (str,), "uavs": (int,), "actions": (int,),
+    "reward": (str,), "seed": (int,), "budget": (int, type(None)), "episodes": (int,), "label": (str,),
+    "learns": (bool,), "offline": (bool,), "budget_unit": (str,)}
+
+
+def _refuse_constant(name: str) -> Any:
+    raise ValueError(f"bare {name} (not strict JSON)")
+
+
+def _is_number(v: Any) -> bool:
+    return isinstance(v, int | float) and not isinstance(v, bool) and math.isfinite(v)
+
+
+def check_record(rec: Any) -> str | None:
+    """Why ``rec`` is not a record the reports can count (None: it is one)."""
+    if not isinstance(rec, dict):
+        return f"holds a JSON {type(rec).__name__}, not a record object"
+    for key in ("id", "config_hash", "status"):
+        if not isinstance(rec.get(key), str) or not rec.get(key):
+            return f"no {key!r} (or not a string)"
+    if rec["status"] not in STATUSES:
+        return f"status {rec['status']!r} is not one of {', '.join(STATUSES)}"
+    cell = rec.get("cell")
+    if not isinstance(cell, dict):
+        return "no 'cell' object"
+    for key, types in _CELL.items():
+        v = cell.get(key)
+        if key not in cell or not isinstance(v, types) or (isinstance(v, bool) and bool not in types):
+            return f"cell {key!r} is missing or not {' or '.join(t.__name__ for t in types)}"
+    if "settings" in cell and not isinstance(cell["settings"], dict):
+        return "cell 'settings' is not an object"
+    man = rec.get("manifest")
+    if not isinstance(man, dict) or not isinstance(man.get("git"), dict):
+        return "no 'manifest' object with a 'git' object"
+    if rec["status"] == "ok":
+        m = rec.get("metrics")
+        if not isinstance(m, dict) or not m:
+            return "status ok but no 'metrics' object"
+        bad = sorted(k for k, v in m.items() if not _is_number(v))
+        if bad:
+            return f"metric {bad[0]!r} is not a finite number ({m[bad[0]]!r})"
+        mach = man.get("machine")
+        if not isinstance(mach, dict) or "cpu" not in mach or "cores" not in mach:
+            return "status ok but no manifest 'machine' (cpu, cores)"
+        if not isinstance(man.get("packages"), dict):
+            return "status ok but no manifest 'packages'"
+    if "info" in rec and not isinstance(rec["info"], dict):
+        return "'info' is not an object"
+    return None
+
+
+def load_records(records_dir: Path, stream: TextIO | None = None) -> list[dict[str, Any]]:
+    """Every finished record in a folder (half-written temporary files are ignored). A file that is not a
+    record (not strict JSON, a list, a record without ``config_hash`` or ``cell``, not a regular file) is
+    reported on ``stream`` (stderr) by path and skipped: it is never counted, and its cell is run again."""
+    from envs.maps import FileRefused, read_regular_file
+
     out = []
     for p in sorted(Path(records_dir).glob("*.json")):
         try:
-            out.append(json.loads(p.read_text()))
-        except json.JSONDecodeError:  # cannot happen with atomic writes; tolerate files edited by hand
+            rec = json.loads(read_regular_file(p, MAX_RECORD_BYTES, "record file").decode("utf-8"),
+                             parse_constant=_refuse_constant)
+            why = check_record(rec)
+        except (FileRefused, UnicodeDecodeError, ValueError, RecursionError) as exc:
+            why = f"not a JSON record ({str(exc).splitlines()[0][:120]})"
+        except OSError as exc:
+            why = f"cannot read ({exc.strerror or exc})"
+        if why is not None:
+            print(f"uavbench: warning: {p}: {why}; skipped", file=stream or sys.stderr)
             continue
+        out.append(rec)
     return out
 
 
-def finished_hashes(records_dir: Path) -> set[str]:
-    return {r["config_hash"] for r in load_records(records_dir) if r.get("status") in ("ok", "skipped")}
+class RunLocked(ValueError):
+    """Another ``uavbench run`` holds the records folder (one line: the CLI exits 2)."""
+
+
+@contextlib.contextmanager
+def run_lock(folder: Path) -> Iterator[Path]:
+    """Hold an exclusive lock on ``folder/.lock`` (``fcntl.flock``, released when the process ends, even by
+    SIGKILL), or raise :class:`RunLocked` at once if another process holds it."""
+    try:
+        import fcntl
+    except ImportError:  # not POSIX: no lock (the records stay atomic)
+        yield folder
+        return
+    path = folder / ".lock"
+    try:
+        folder.mkdir(parents=True, exist_ok=True)
+        fd = os.open(path, os.O_RDWR | os.O_CREAT | getattr(os, "O_CLOEXEC", 0), 0o644)
+    except OSError as exc:
+        raise ValueError(f"{folder}: cannot create the records folder ({exc.strerror or exc})") from None
+    try:
+        try:
+            fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except OSError:
+            holder = os.pread(fd, 32, 0).decode("ascii", "replace").strip() or "?"
+            raise RunLocked(f"{folder}: another uavbench run (pid {holder}) is working on these records; wait "
+                            f"for it to finish, or use another --out") from None
+        os.ftruncate(fd, 0)
+        os.pwrite(fd, f"{os.getpid()}\n".encode(), 0)
+        yield path
+    finally:
+        os.close(fd)  # releases the lock
+
+
+def finished_hashes(records_dir: Path, stream: TextIO | None = None) -> set[str]:
+    return {r["config_hash"] for r in load_records(records_dir, stream) if r.get("status") in ("ok", "skipped")}
 
 
 # ---- progress -----------------------------------------------------------------------------------------
@@ -408,8 +559,18 @@ def run_experiment(exp: Experiment, out: str | Path = "results", jobs: int = 1, 
         raise ValueError(f"--jobs must be >= 1, got {jobs}")
     if backend not in ("local", "ray"):
         raise ValueError(f"--backend must be local or ray, got {backend!r}")
+    if threads is not None and not 1 <= threads <= 1024:
+        raise ValueError(f"--threads must be in 1..1024, got {threads}")
     stream = stream or sys.stderr
     out = Path(out)
+    if out.exists() and not out.is_dir():
+        raise ValueError(f"{out}: --out names an existing file, not a folder")
+    with run_lock(out / "runs" / exp.name):
+        return _run_locked(exp, out, jobs, backend, address, threads, stream, ray_init)
+
+
+def _run_locked(exp: Experiment, out: Path, jobs: int, backend: str, address: str | None, threads: int | None,
+                stream: TextIO, ray_init: dict[str, Any] | None) -> RunSummary:
     records_dir = records_path(out, exp.name)
     models_dir = out / "runs" / exp.name / "models"
     cores = os.cpu_count() or 1
@@ -417,7 +578,7 @@ def run_experiment(exp: Experiment, out: str | Path = "results", jobs: int = 1, 
     t0 = time.perf_counter()
 
     cells = exp.cells()
-    done = finished_hashes(records_dir)
+    done = finished_hashes(records_dir, stream)
     todo = [c for c in cells if c.config_hash not in done]
     groups = make_groups(exp, todo)
     print(f"uavbench run {exp.name}: {len(cells)} cells, {len(cells) - len(todo)} already done, "
@@ -532,5 +693,5 @@ def _one_line(exc: BaseException) -> str:
     return f"{type(exc).__name__}: {msg[-1] if msg else ''}"
 
 
-__all__ = ["Group", "Progress", "RunSummary", "load_records", "make_groups", "run_experiment",
-           "run_group", "write_record"]
+__all__ = ["Group", "Progress", "RunLocked", "RunSummary", "check_record", "load_records", "make_groups",
+           "run_experiment", "run_group", "run_lock", "write_record"]

@@ -14,6 +14,10 @@ def cmd_run(args: argparse.Namespace) -> int:
     from bench.runner import run_experiment
 
     exp = load_experiment(args.experiment)
+    cli.check_out(args.out)
+    big = exp.confirm_needed()
+    if big and not args.yes:
+        raise cli.UsageError(big)
     summary = run_experiment(exp, out=args.out, jobs=args.jobs, backend=args.backend, address=args.address,
                              threads=args.threads)
     return 0 if summary.ok else 1
@@ -22,6 +26,7 @@ def cmd_run(args: argparse.Namespace) -> int:
 def cmd_report(args: argparse.Namespace) -> int:
     from bench.report import write_report
 
+    cli.check_out(args.out)
     paths = write_report(args.experiment or "paper", out=args.out, records=args.records)
     for p in paths:
         print(f"wrote {p}")
@@ -35,18 +40,15 @@ def cmd_check(args: argparse.Namespace) -> int:
                      write_baseline=args.write_baseline)
 
 
-def _jobs(value: str) -> int:
-    n = int(value)
-    if n < 1:
-        raise argparse.ArgumentTypeError(f"must be >= 1, got {n}")
-    return n
+_jobs = cli.int_in(1, 256)
+_threads = cli.int_in(1, 1024)
 
 
 def add_run_args(parser: argparse.ArgumentParser, out_help: str) -> None:
     """The runner's options, shared by ``uavbench run`` and ``uavbench studies``."""
     parser.add_argument("--out", default="results", help=out_help)
     parser.add_argument("--jobs", type=_jobs, default=min(2, os.cpu_count() or 1), help="parallel workers")
-    parser.add_argument("--threads", type=_jobs, help="torch threads per worker (default: cores / jobs)")
+    parser.add_argument("--threads", type=_threads, help="torch threads per worker (default: cores / jobs)")
     parser.add_argument("--backend", choices=("local", "ray"), default="local")
     parser.add_argument("--address", help="Ray cluster address (default: start a local Ray instance)")
 
@@ -56,6 +58,8 @@ def register(sub: Any) -> None:
     r.add_argument("experiment", nargs="?", default="paper",
                    help="experiment file or built-in name (paper, quick; default paper)")
     add_run_args(r, "output folder (records in OUT/runs/NAME/records/)")
+    r.add_argument("--yes", action="store_true", help="run an experiment above the size that asks first "
+                   "(5,000 cells or 1e9 agent-steps of training)")
     r.set_defaults(func=cmd_run)
 
     p = sub.add_parser("report", help="tables, figures and REPORT.md from an experiment's records")

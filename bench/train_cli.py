@@ -7,7 +7,9 @@ Output folder (``--out``, default ``runs/<planner>__<map>__<U>uav__<mode>__s<see
                      moment leaves the previous complete checkpoint)
     model.zip        the final model, once ``--timesteps`` are reached
     tb/              TensorBoard logs (``tensorboard --logdir OUT/tb``); ``time/agent_steps_per_s``
-    train.json       the command, settings, timestep counter, wall time and agent-steps/s
+    train.json       the command, settings, timestep counter, wall time and agent-steps/s of the last leg,
+                     and ``legs``: one such entry per leg (the first run and every ``--resume``), written
+                     atomically
 
 ``--max-minutes M`` stops after M minutes of training wall time (the model is saved as if finished);
 SIGTERM or Ctrl-C saves a checkpoint and exits 130. ``--resume`` loads ``checkpoint.zip`` and trains on
@@ -20,6 +22,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import math
 import shlex
 import signal
 import sys
@@ -30,6 +33,7 @@ from typing import Any
 import numpy as np
 
 from bench import cli
+from bench.atomic import write_text
 from bench.cli import UsageError
 
 RL_PLANNERS = ("ppo", "a2c", "recurrent_ppo", "pg")
@@ -127,7 +131,10 @@ def cmd_train(args: argparse.Namespace) -> int:
     params["mode"] = args.mode
     if args.threads is not None:
         params["threads"] = args.threads
+    if args.max_minutes is not None and not (math.isfinite(args.max_minutes) and args.max_minutes > 0):
+        raise UsageError(f"--max-minutes must be > 0, got {args.max_minutes}")
     out = Path(args.out) if args.out else _default_out(args)
+    cli.check_out(out)  # before any work: a file, a read-only folder or a name too long is refused now
     ckpt, final = out / "checkpoint.zip", out / "model.zip"
     from planners.rl.sb3_planners import make_rl_planner
 
@@ -138,9 +145,12 @@ def cmd_train(args: argparse.Namespace) -> int:
 
     if ckpt.exists() and not args.resume:
         raise UsageError(f"{ckpt} exists: pass --resume to continue it, or another --out")
+    cls.check_budget(args.timesteps)
+    legs: list[dict[str, Any]] = []
     if args.resume and ckpt.exists():
         from planners.rl.sb3_planners import read_meta
 
+        legs = _earlier_legs(out / "train.json")
         meta = read_meta(ckpt)
         want = planner.train_config().to_dict()
         for key in ("map", "n_uavs", "actions", "reward", "footprint"):
@@ -167,8 +177,6 @@ def cmd_train(args: argparse.Namespace) -> int:
     validation = recipe.validation if recipe else _validation_from_args(args)
     out.mkdir(parents=True, exist_ok=True)
     if recipe is not None:
-        from bench.atomic import write_text
-
         write_text(out / "recipe.toml", recipe.text)
 
     start = planner.num_timesteps
@@ -207,7 +215,8 @@ def cmd_train(args: argparse.Namespace) -> int:
         vlog = json.loads((out / "validation.json").read_text())
         record["validation_best"] = vlog.get("best")
         record["validation_s"] = round(sum(p.get("seconds", 0.0) for p in vlog.get("points", [])), 2)
-    (out / "train.json").write_text(json.dumps(record, indent=1, sort_keys=True) + "\n")
+    # the last leg at the top (what the docs and older readers use), every leg of the training in ``legs``
+    write_text(out / "train.json", cli.dumps({**record, "legs": [*legs, record]}, indent=1, sort_keys=True) + "\n")
     if interrupted:
         print(f"interrupted at {planner.num_timesteps} agent-steps; checkpoint {ckpt} (--resume continues)",
               file=sys.stderr)
@@ -218,6 +227,26 @@ def cmd_train(args: argparse.Namespace) -> int:
     print(f"trained {args.planner} to {planner.num_timesteps} agent-steps in {wall:.1f} s "
           f"({sps:.0f} agent-steps/s); model {final}")
     return 0
+
+
+def _earlier_legs(path: Path) -> list[dict[str, Any]]:
+    """The legs recorded in an earlier ``train.json`` (a file of the one-leg format is one leg); a file that
+    does not read back is reported and its legs are lost, the training goes on."""
+    from envs.maps import FileRefused, read_regular_file
+
+    if not path.exists():
+        return []
+    try:
+        prev = json.loads(read_regular_file(path, 64 << 20, "train.json"))
+    except (OSError, FileRefused, ValueError) as exc:
+        print(f"uavbench: warning: {path}: not readable ({exc}); its earlier legs are not kept", file=sys.stderr)
+        return []
+    if not isinstance(prev, dict):
+        return []
+    legs = prev.get("legs")
+    if isinstance(legs, list):
+        return [leg for leg in legs if isinstance(leg, dict)]
+    return [prev]
 
 
 #: what a recipe sets, and the parser's defaults it replaces (a flag given explicitly must agree with it)
@@ -278,18 +307,20 @@ def register(sub: Any) -> None:
     t.add_argument("--planner", help=f"learning planner ({', '.join(RL_PLANNERS)})")
     t.add_argument("--recipe", help="a training recipe (built-in name, `uavbench recipes`, or a TOML path): "
                                     "planner, task, budget, settings, validation maps")
-    t.add_argument("--timesteps", type=int, help="total agent-steps (default 1e6, or the recipe's)")
+    t.add_argument("--timesteps", type=cli.int_in(1, 10**10), help="total agent-steps (default 1e6, or the recipe's)")
     t.add_argument("--val-maps", nargs="+", metavar="MAP",
                    help="validation maps (e.g. maze:16:16:9001-9004): OUT/best.zip keeps the best checkpoint")
-    t.add_argument("--val-every", type=int, default=250_000, help="agent-steps between validations")
-    t.add_argument("--val-episodes", type=int, default=2, help="episodes per validation map")
+    t.add_argument("--val-every", type=cli.int_in(1), default=250_000, help="agent-steps between validations")
+    t.add_argument("--val-episodes", type=cli.int_in(1, 10_000), default=2, help="episodes per validation map")
     t.add_argument("--mode", choices=("centralized", "decentralized"), default="centralized",
                    help="one shared actor-critic (default) or one per UAV")
     t.add_argument("--out", help="output folder (default runs/<planner>__<map>__<U>uav__<mode>__s<seed>)")
     t.add_argument("--resume", action="store_true", help="continue from OUT/checkpoint.zip")
-    t.add_argument("--checkpoint-every", type=int, default=50_000, help="agent-steps between checkpoints")
-    t.add_argument("--max-minutes", type=float, help="stop after this much wall time (saves the model)")
-    t.add_argument("--threads", type=int, help="torch threads (default: the planner's, 1)")
+    t.add_argument("--checkpoint-every", type=cli.int_in(0), default=50_000,
+                   help="agent-steps between checkpoints (0: only at the end)")
+    t.add_argument("--max-minutes", type=cli.float_in(0, 10**7),
+                   help="stop after this much wall time, > 0 (saves the model)")
+    t.add_argument("--threads", type=cli.int_in(1, 1024), help="torch threads (default: the planner's, 1)")
     t.add_argument("--no-progress", action="store_true", help="no progress bar")
     t.add_argument("--set", action="append", metavar="KEY=VALUE", help="planner setting (repeatable)")
     t.set_defaults(func=cmd_train)

@@ -59,9 +59,26 @@ def sample(trial: Any, space: dict[str, tuple[Any, ...]]) -> dict[str, Any]:
 
 
 def open_storage(path: str | Path) -> Any:
+    """The study's storage; a path that is a folder, a FIFO or a device is refused before Optuna opens it
+    (a journal file is appended to, a FIFO would block the open)."""
+    import os
+    import stat
+
     import optuna
 
     p = Path(path)
+    try:
+        st = os.stat(p)
+    except FileNotFoundError:
+        st = None
+    except OSError as exc:
+        raise ValueError(f"{p}: --storage: {exc.strerror or exc}") from None
+    if st is not None and not stat.S_ISREG(st.st_mode):
+        kind = "a folder" if stat.S_ISDIR(st.st_mode) else "not a regular file (a device, FIFO or socket)"
+        raise ValueError(f"{p}: --storage is {kind}; give a journal file (.log) or an SQLite file (.db)")
+    from bench.cli import check_out
+
+    check_out(p, "file", "--storage")
     p.parent.mkdir(parents=True, exist_ok=True)
     if p.suffix in (".db", ".sqlite", ".sqlite3"):
         return optuna.storages.RDBStorage(f"sqlite:///{p.resolve()}")
@@ -109,12 +126,21 @@ def run_tune(planner: str, trials: int, storage: str | Path, study_name: str | N
         raise ValueError("--trials, --timesteps and --episodes must be >= 1")
     optuna.logging.set_verbosity(optuna.logging.WARNING)
     name = study_name or f"{planner}_{map_name}_{uavs}uav"
-    st = open_storage(storage)
-    study = optuna.create_study(study_name=name, storage=st, direction="maximize", load_if_exists=True,
-                                sampler=optuna.samplers.TPESampler(seed=seed))
-    for t in study.get_trials(deepcopy=False, states=(TrialState.RUNNING,)):
-        st.set_trial_state_values(t._trial_id, TrialState.FAIL)  # left running by a killed process
-    done = len(study.get_trials(deepcopy=False, states=(TrialState.COMPLETE,)))
+    cls = PLANNERS[planner]
+    cls.check_settings(fixed or {})
+    cls.check_budget(timesteps)
+    try:
+        st = open_storage(storage)
+        study = optuna.create_study(study_name=name, storage=st, direction="maximize", load_if_exists=True,
+                                    sampler=optuna.samplers.TPESampler(seed=seed))
+        for t in study.get_trials(deepcopy=False, states=(TrialState.RUNNING,)):
+            st.set_trial_state_values(t._trial_id, TrialState.FAIL)  # left running by a killed process
+        done = len(study.get_trials(deepcopy=False, states=(TrialState.COMPLETE,)))
+    except ValueError:
+        raise
+    except Exception as exc:  # noqa: BLE001 - a file that is not a study: Optuna and SQLAlchemy raise many types
+        first = (str(exc).strip().splitlines() or [type(exc).__name__])[0][:200]
+        raise ValueError(f"{storage}: not an Optuna study storage ({type(exc).__name__}: {first})") from None
     todo = max(0, trials - done)
     print(f"study {name}: {done} trials finished, running {todo} more", file=sys.stderr, flush=True)
     if todo:
@@ -140,26 +166,30 @@ def write_defaults(study: Any, path: str | Path, planner: str) -> Path:
 
 
 def register(sub: Any) -> None:
+    from bench.cli import int_in
+
     t = sub.add_parser("tune", help="search a learner's hyper-parameters with Optuna (resumable)")
     t.add_argument("--planner", default="ppo", help=f"planner to tune ({', '.join(SPACES)})")
-    t.add_argument("--trials", type=int, default=20, help="finished trials wanted in the study")
+    t.add_argument("--trials", type=int_in(1, 100_000), default=20, help="finished trials wanted in the study")
     t.add_argument("--storage", default="results/tuning/ppo.log",
                    help="journal file (.log/.jsonl) or SQLite (.db); a rerun resumes from it")
     t.add_argument("--study-name", help="default PLANNER_MAP_NuAV")
     t.add_argument("--map", default="E1")
-    t.add_argument("--uavs", type=int, default=3)
-    t.add_argument("--timesteps", type=int, default=50_000, help="training agent-steps per trial")
+    t.add_argument("--uavs", type=int_in(1, 64), default=3)
+    t.add_argument("--timesteps", type=int_in(1, 10**10), default=50_000, help="training agent-steps per trial")
     t.add_argument("--eval-maps", nargs="+", help="maps scored after training (default: the training map)")
-    t.add_argument("--episodes", type=int, default=3)
-    t.add_argument("--seed", type=int, default=0)
+    t.add_argument("--episodes", type=int_in(1, 100_000), default=3)
+    t.add_argument("--seed", type=int_in(0, 2**32 - 1), default=0)
     t.add_argument("--set", action="append", metavar="KEY=VALUE", help="fixed planner setting (repeatable)")
     t.add_argument("--write-defaults", metavar="FILE", help="write the best settings as JSON to FILE")
     t.set_defaults(func=cmd_tune)
 
 
 def cmd_tune(args: argparse.Namespace) -> int:
-    from bench.cli import _parse_settings
+    from bench.cli import _parse_settings, check_out
 
+    if args.write_defaults:
+        check_out(args.write_defaults, "file", "--write-defaults")
     study = run_tune(args.planner, args.trials, args.storage, args.study_name, args.map, args.uavs,
                      args.timesteps, args.eval_maps, args.episodes, args.seed, _parse_settings(args.set))
     best = study.best_trial

@@ -18,7 +18,9 @@ the one missing dense term; it is what the RL planners train on unless told othe
 from __future__ import annotations
 
 import math
-from dataclasses import asdict, dataclass, field, replace
+import numbers
+import re
+from dataclasses import asdict, dataclass, field, fields, replace
 from typing import Any
 
 REWARD_KINDS = ("T1", "T2", "T3", "shaped")
@@ -27,6 +29,25 @@ VIEWS = ("full", "ego")
 START_RULES = ("map", "random", "mixed")
 FRONTIER_CAP = 63
 """The largest value of the ``frontier`` channel (distances at or beyond it, and unreachable cells)."""
+I_MAX_LIMIT = 100_000
+"""The largest step limit of an episode (a 64x64 map with one UAV needs about 12,000 steps)."""
+MAX_UAVS = 64
+
+
+def _is_int(v: Any) -> bool:
+    return isinstance(v, numbers.Integral) and not isinstance(v, bool)
+
+
+def _check_finite(obj: Any, what: str) -> None:
+    """Every field of a constants dataclass must be a finite real number (NaN would poison every return)."""
+    for f in fields(obj):
+        v = getattr(obj, f.name)
+        if f.name == "kind":
+            continue
+        if isinstance(v, bool) or not isinstance(v, numbers.Real):
+            raise ValueError(f"{what}.{f.name} must be a number, got {type(v).__name__} {v!r}")
+        if not math.isfinite(v):
+            raise ValueError(f"{what}.{f.name} must be a finite number, got {v!r}")
 
 
 @dataclass(frozen=True)
@@ -61,6 +82,7 @@ class RewardConfig:
     def __post_init__(self) -> None:
         if self.kind not in REWARD_KINDS:
             raise ValueError(f"reward kind {self.kind!r} not one of {', '.join(REWARD_KINDS)}")
+        _check_finite(self, "reward")
 
     @property
     def uses_energy1(self) -> bool:
@@ -94,6 +116,12 @@ class EnergyConfig:
     """Extra for a 180-degree reversal (135 degrees costs the mean of ``turn90`` and this)."""
     hover: float = 0.2
     """A step without moving: hover, a blocked move, a UAV collision or an idle (finished) UAV."""
+
+    def __post_init__(self) -> None:
+        _check_finite(self, "energy")
+        for f in fields(self):
+            if getattr(self, f.name) < 0:
+                raise ValueError(f"energy.{f.name} must be >= 0, got {getattr(self, f.name)!r}")
 
     def turn_costs(self) -> tuple[float, float, float, float, float]:
         """Extra energy for a turn of 0, 45, 90, 135, 180 degrees."""
@@ -131,25 +159,41 @@ class EnvConfig:
     other, with even odds (training that also sees the UAVs packed on the map's start cells)."""
 
     def __post_init__(self) -> None:
-        if self.actions not in ACTION_SETS:
-            raise ValueError(f"actions must be one of 4, 5, 8, got {self.actions}")
-        if not 1 <= self.n_uavs <= 64:
-            raise ValueError(f"n_uavs must be in 1..64, got {self.n_uavs}")
+        # types first: a TOML file or a model record can hold anything (2.5, "3", nan, true)
+        if not isinstance(self.map, str) or not self.map:
+            raise ValueError(f"map must be a map name or path, got {self.map!r}")
+        if not _is_int(self.actions) or self.actions not in ACTION_SETS:
+            raise ValueError(f"actions must be one of 4, 5, 8, got {self.actions!r}")
+        if not _is_int(self.n_uavs) or not 1 <= self.n_uavs <= MAX_UAVS:
+            raise ValueError(f"n_uavs must be an integer in 1..{MAX_UAVS}, got {self.n_uavs!r}")
         if self.view not in VIEWS:
             raise ValueError(f"view must be one of {', '.join(VIEWS)}, got {self.view!r}")
         if self.starts not in START_RULES:
             raise ValueError(f"starts must be one of {', '.join(START_RULES)}, got {self.starts!r}")
+        if not isinstance(self.footprint, tuple | list) or len(self.footprint) != 2 \
+                or not all(_is_int(v) for v in self.footprint):
+            raise ValueError(f"footprint must be two integers (rows, cols), got {self.footprint!r}")
         fh, fw = self.footprint
-        if fh < 1 or fw < 1:
-            raise ValueError(f"footprint sides must be >= 1, got {self.footprint}")
-        if self.i_max is not None and self.i_max < 1:
-            raise ValueError(f"i_max must be >= 1, got {self.i_max}")
-        if self.ego_radius < 1:
-            raise ValueError(f"ego_radius must be >= 1, got {self.ego_radius}")
-        if isinstance(self.reward, dict):  # allow EnvConfig(reward={"kind": "T1"}) from TOML
-            object.__setattr__(self, "reward", RewardConfig(**self.reward))
-        if isinstance(self.energy, dict):
-            object.__setattr__(self, "energy", EnergyConfig(**self.energy))
+        if not (1 <= fh <= 64 and 1 <= fw <= 64):
+            raise ValueError(f"footprint sides must be in 1..64, got {tuple(self.footprint)}")
+        if self.i_max is not None and (not _is_int(self.i_max) or not 1 <= self.i_max <= I_MAX_LIMIT):
+            raise ValueError(f"i_max must be an integer in 1..{I_MAX_LIMIT:,}, got {self.i_max!r}")
+        if not _is_int(self.ego_radius) or not 1 <= self.ego_radius <= 64:
+            raise ValueError(f"ego_radius must be an integer in 1..64, got {self.ego_radius!r}")
+        if not isinstance(self.frontier, bool):
+            raise ValueError(f"frontier must be true or false, got {self.frontier!r}")
+        for name, cls in (("reward", RewardConfig), ("energy", EnergyConfig)):
+            v = getattr(self, name)
+            if isinstance(v, dict):  # allow EnvConfig(reward={"kind": "T1"}) from TOML
+                try:
+                    v = cls(**v)
+                except TypeError as exc:
+                    known = ", ".join(f.name for f in fields(cls))
+                    why = re.sub(r"^\S*__init__\(\) ", "", str(exc))
+                    raise ValueError(f"{name}: {why} (known: {known})") from None
+                object.__setattr__(self, name, v)
+            elif not isinstance(v, cls):
+                raise ValueError(f"{name} must be a table of {cls.__name__} fields, got {type(v).__name__} {v!r}")
         object.__setattr__(self, "footprint", (int(fh), int(fw)))
 
     def replace(self, **changes: Any) -> EnvConfig:

@@ -16,6 +16,9 @@ there is one, and the reason, so the CLI can print it as one line.
 
 from __future__ import annotations
 
+import errno
+import os
+import stat
 from collections import deque
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -211,28 +214,93 @@ def builtin_maps() -> list[str]:
     return sorted(p.stem for p in BUILTIN_DIR.glob("*.txt"))
 
 
+def max_map_bytes() -> int:
+    """The most bytes a map file may hold: the largest map with CRLF line ends, a BOM and room for trailing
+    blank lines and spaces. Anything longer is refused unread (``/dev/zero`` would otherwise fill memory)."""
+    return 4 * MAX_SIDE * (MAX_SIDE + 2) + 4096
+
+
+class FileRefused(ValueError):
+    """A path that is not a small regular file; ``str(err)`` is the reason (without the path)."""
+
+
+def read_regular_file(path: str | Path, limit: int, what: str = "file") -> bytes:
+    """The bytes of a regular file of at most ``limit`` bytes. A folder, FIFO, device or socket is refused
+    without blocking (opened non-blocking, checked with ``fstat``), and at most ``limit + 1`` bytes are read,
+    so a file that grows while read is refused too. Raises :class:`FileRefused` (or ``FileNotFoundError``)."""
+    a = f"an {what}" if what[:1] in "aeiou" else f"a {what}"
+    try:
+        fd = os.open(path, os.O_RDONLY | os.O_NONBLOCK | getattr(os, "O_CLOEXEC", 0))
+    except FileNotFoundError:
+        raise
+    except OSError as exc:
+        if exc.errno == errno.EISDIR:
+            raise FileRefused(f"is a directory, expected {a}") from None
+        raise FileRefused(f"cannot read: {exc.strerror or exc}") from None
+    try:
+        st = os.fstat(fd)
+        if stat.S_ISDIR(st.st_mode):
+            raise FileRefused(f"is a directory, expected {a}")
+        if not stat.S_ISREG(st.st_mode):
+            raise FileRefused(f"not a regular file (a device, FIFO or socket), expected {a}")
+        if st.st_size > limit:
+            raise FileRefused(f"{st.st_size:,} bytes, larger than any {what} ({limit:,} bytes at most)")
+        chunks, n = [], 0
+        while n <= limit:
+            try:
+                b = os.read(fd, min(1 << 16, limit + 1 - n))
+            except OSError as exc:
+                raise FileRefused(f"cannot read: {exc.strerror or exc}") from None
+            if not b:
+                break
+            chunks.append(b)
+            n += len(b)
+        if n > limit:
+            raise FileRefused(f"more than {limit:,} bytes, larger than any {what}")
+        return b"".join(chunks)
+    finally:
+        os.close(fd)
+
+
 def load_map(map_ref: str | Path | GridMap) -> GridMap:
     """Load a map by built-in name (``"E1"``), by generator reference (``"maze:24:24:7"``, see
-    :func:`generated_map`) or by path; a :class:`GridMap` is returned as is."""
+    :func:`generated_map`) or by path; a :class:`GridMap` is returned as is. A path must be a regular file of
+    at most :func:`max_map_bytes` (a folder, FIFO or device is refused without reading it)."""
     if isinstance(map_ref, GridMap):
         return map_ref
     ref = str(map_ref)
+    if not ref or "\x00" in ref:
+        raise MapError(repr(ref), "not a map name or path")
     if ref.split(":", 1)[0] in GENERATORS:
         return generated_map(ref)
     builtin = BUILTIN_DIR / f"{ref}.txt"
-    if "/" not in ref and "\\" not in ref and not ref.endswith(".txt") and builtin.exists():
-        return parse_map(builtin.read_bytes(), source=f"builtin:{ref}", name=ref)
+    if "/" not in ref and "\\" not in ref and not ref.endswith(".txt") and _exists(builtin):
+        return parse_map(read_regular_file(builtin, max_map_bytes(), "map file"), source=f"builtin:{ref}", name=ref)
     path = Path(ref)
-    if not path.exists():
-        known = ", ".join(builtin_maps())
-        raise MapError(ref, f"no such map file or built-in map (built-in: {known})")
-    if path.is_dir():
-        raise MapError(ref, "is a directory, expected a map file")
     try:
-        data = path.read_bytes()
-    except OSError as exc:
-        raise MapError(ref, f"cannot read: {exc.strerror}") from None
+        data = read_regular_file(path, max_map_bytes(), "map file")
+    except FileNotFoundError:
+        known = ", ".join(builtin_maps())
+        raise MapError(ref, f"no such map file or built-in map (built-in: {known})") from None
+    except FileRefused as exc:
+        raise MapError(ref, str(exc)) from None
     return parse_map(data, source=ref, name=path.stem)
+
+
+def _exists(path: Path) -> bool:
+    try:
+        return path.exists()
+    except OSError:  # a name too long for the filesystem, say: not a built-in map
+        return False
+
+
+def map_digest(map_ref: str | Path | GridMap) -> str:
+    """A short hash of a map's content (its validated grid, not its path or file name): records and model
+    caches key on it, so editing a map file reruns what used it."""
+    import hashlib
+
+    gm = load_map(map_ref)
+    return hashlib.sha256(gm.to_text().encode()).hexdigest()[:16]
 
 
 def check_starts(gm: GridMap, n_uavs: int) -> None:

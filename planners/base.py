@@ -11,6 +11,8 @@ can do instead of checking its class.
 
 from __future__ import annotations
 
+import math
+import numbers
 import time
 from abc import ABC, abstractmethod
 from dataclasses import dataclass, field
@@ -45,6 +47,77 @@ class Timings:
         return 1e3 * self.decision_s_total / self.n_decisions if self.n_decisions else 0.0
 
 
+@dataclass(frozen=True)
+class Setting:
+    """The range of one planner setting (:attr:`Planner.ranges`); its type is its default's, or ``kind``.
+
+    Numbers must lie in ``lo..hi`` (``lo`` excluded with ``lo_open``: a step size must be > 0); a string one
+    of ``choices``; a list ``length[0]..length[1]`` long, each item checked against ``items``."""
+
+    lo: float | None = None
+    hi: float | None = None
+    lo_open: bool = False
+    choices: tuple[Any, ...] = ()
+    items: Setting | None = None
+    length: tuple[int, int] | None = None
+    kind: type | None = None
+    optional: bool = False  #: None is allowed (``strides=None``: the planner's own choice)
+
+
+def _kind_of(default: Any) -> type | None:
+    if isinstance(default, bool):
+        return bool
+    if isinstance(default, numbers.Integral):
+        return int
+    if isinstance(default, numbers.Real):
+        return float
+    if isinstance(default, str):
+        return str
+    if isinstance(default, list | tuple):
+        return list
+    return None
+
+
+def check_setting(key: str, value: Any, default: Any, spec: Setting | None) -> str | None:
+    """Why ``value`` is refused for the setting ``key`` (None: accepted). The type comes from the default
+    (an integer setting takes integers, a float one any finite number, a switch true or false, ...)."""
+    kind = spec.kind if spec is not None and spec.kind is not None else _kind_of(default)
+    if value is None:
+        return None if default is None or (spec is not None and spec.optional) else f"{key} must not be empty (null)"
+    if kind is bool and not isinstance(value, bool):
+        return f"{key} must be true or false, got {value!r}"
+    if kind is int and (isinstance(value, bool) or not isinstance(value, numbers.Integral)):
+        return f"{key} must be an integer, got {type(value).__name__} {value!r}"
+    if kind is float:
+        if isinstance(value, bool) or not isinstance(value, numbers.Real):
+            return f"{key} must be a number, got {type(value).__name__} {value!r}"
+        if not math.isfinite(value):
+            return f"{key} must be a finite number, got {value!r}"
+    if kind is str and not isinstance(value, str):
+        return f"{key} must be a string, got {type(value).__name__} {value!r}"
+    if kind is list and not isinstance(value, list | tuple):
+        return f"{key} must be a list, got {type(value).__name__} {value!r}"
+    if spec is None:
+        return None
+    if spec.choices and value not in spec.choices:
+        return f"{key} must be one of {', '.join(repr(c) for c in spec.choices)}, got {value!r}"
+    if kind in (int, float):
+        lo_bad = spec.lo is not None and (value <= spec.lo if spec.lo_open else value < spec.lo)
+        if lo_bad or (spec.hi is not None and value > spec.hi):
+            lo = "" if spec.lo is None else f"{'>' if spec.lo_open else '>='} {spec.lo:g}"
+            hi = "" if spec.hi is None else f"<= {spec.hi:g}" if kind is float else f"<= {int(spec.hi):,}"
+            return f"{key} must be {' and '.join(x for x in (lo, hi) if x)}, got {value!r}"
+    if kind is list:
+        if spec.length is not None and not spec.length[0] <= len(value) <= spec.length[1]:
+            return f"{key} must hold {spec.length[0]}..{spec.length[1]} items, got {len(value)}"
+        if spec.items is not None:
+            for i, v in enumerate(value):
+                why = check_setting(f"{key}[{i}]", v, None, spec.items)
+                if why:
+                    return why
+    return None
+
+
 class Planner(ABC):
     """Base class. Subclasses set the flags and implement ``_act`` (and ``_fit``/``_reset`` if needed).
 
@@ -62,31 +135,60 @@ class Planner(ABC):
     offline: ClassVar[bool] = False
     #: default settings; ``params`` passed to the constructor override them
     defaults: ClassVar[dict[str, Any]] = {}
+    #: ranges of the settings (the type of each is its default's); checked before any work
+    ranges: ClassVar[dict[str, Setting]] = {}
+    #: the largest ``fit`` budget (None: no limit); a larger one is refused before any work
+    max_budget: ClassVar[int | None] = None
 
     def __init__(self, config: EnvConfig, seed: int = 0, **params: Any):
-        unknown = sorted(set(params) - set(self.defaults))
-        if unknown:
-            known = ", ".join(sorted(self.defaults)) or "none"
-            raise ValueError(f"planner {self.name!r}: unknown setting(s) {', '.join(unknown)} (known: {known})")
-        # a switch given as a word ("maybe", "yes") would otherwise be read as True by bool()
-        wrong = sorted(k for k, v in params.items() if isinstance(self.defaults[k], bool) and not isinstance(v, bool))
-        if wrong:
-            raise ValueError(f"planner {self.name!r}: setting(s) {', '.join(wrong)} must be true or false, got "
-                             + ", ".join(repr(params[k]) for k in wrong))
+        self.check_settings(params)
         self.config = config
         self.seed = seed
+        self.given: dict[str, Any] = dict(params)  #: the settings given explicitly (not defaults)
         self.params: dict[str, Any] = {**self.defaults, **params}
         self.scenario = Scenario(config)
         self.rng = np.random.default_rng(seed)
         self.timings = Timings()
         self.info: dict[str, Any] = {}
 
+    @classmethod
+    def check_settings(cls, params: dict[str, Any]) -> None:
+        """Refuse unknown settings and values of the wrong type or outside their range (``ValueError``, one
+        line): the same check for ``--set``, experiment files and stored models."""
+        unknown = sorted(set(params) - set(cls.defaults))
+        if unknown:
+            known = ", ".join(sorted(cls.defaults)) or "none"
+            raise ValueError(f"planner {cls.name!r}: unknown setting(s) {', '.join(unknown)} (known: {known})")
+        # a switch given as a word ("maybe", "yes") would otherwise be read as True by bool()
+        wrong = sorted(k for k, v in params.items() if isinstance(cls.defaults[k], bool) and not isinstance(v, bool))
+        if wrong:
+            raise ValueError(f"planner {cls.name!r}: setting(s) {', '.join(wrong)} must be true or false, got "
+                             + ", ".join(repr(params[k]) for k in wrong))
+        for key, value in params.items():
+            why = check_setting(key, value, cls.defaults[key], cls.ranges.get(key))
+            if why:
+                raise ValueError(f"planner {cls.name!r}: {why}")
+
+    @classmethod
+    def check_budget(cls, budget: Any) -> None:
+        """Refuse a budget that is not a non-negative integer or is above :attr:`max_budget`."""
+        if budget is None:
+            return
+        if isinstance(budget, bool) or not isinstance(budget, numbers.Integral):
+            raise ValueError(f"planner {cls.name!r}: budget must be an integer, got {budget!r}")
+        budget = int(budget)
+        if budget < 0:
+            raise ValueError(f"budget must be >= 0, got {budget}")
+        if cls.max_budget is not None and budget > cls.max_budget:
+            unit = getattr(cls, "budget_unit", None) or ("agent-steps" if cls.learns else "planner units")
+            raise ValueError(f"planner {cls.name!r}: budget {budget:,} is above the largest it takes "
+                             f"({cls.max_budget:,} {unit})")
+
     # ---- public template methods ----------------------------------------------------------------
     def fit(self, budget: int | None = None) -> Planner:
         """Train (learners) or prepare; ``budget`` is in agent-steps for learners, the planner's own
         unit otherwise. Timed into ``timings.fit_s``."""
-        if budget is not None and budget < 0:
-            raise ValueError(f"budget must be >= 0, got {budget}")
+        self.check_budget(budget)
         t0 = time.perf_counter()
         self._fit(budget)
         self.timings.fit_s += time.perf_counter() - t0

@@ -40,7 +40,7 @@ from typing import Any
 import numpy as np
 from deap import base, tools
 
-from planners.base import OfflinePlanner
+from planners.base import OfflinePlanner, Setting
 from planners.tours import TourModel, cx_ordered, mut_tail_exchange, mutate_batch, schedule
 
 
@@ -83,11 +83,25 @@ def _check_params(name: str, p: dict[str, Any]) -> None:
             bad(f"{key} must be >= 0, got {p[key]}")
 
 
+#: the most generations a plan may take (``fit(budget)`` included): about a minute per thousand on E1
+MAX_GENERATIONS = 100_000
+_PROB = Setting(0.0, 1.0)
+_WEIGHT = Setting(0.0, 1e9)
+
+
 class GAPlanner(OfflinePlanner):
     """Genetic algorithm (DEAP) over per-UAV cell tours; weighted single objective."""
 
     name = "ga"
     label = "GA (DEAP, tours)"
+    max_budget = MAX_GENERATIONS
+    #: the population is held as (population + offspring) x tour-length integers: bounded so it fits memory
+    ranges = {"population": Setting(4, 4096), "offspring": Setting(1, 16384),
+              "generations": Setting(0, MAX_GENERATIONS), "cx_prob": _PROB, "tail_prob": _PROB, "guided": _PROB,
+              "mut_moves": Setting(1, 1000), "tournament": Setting(1, 4096), "n_seeds": Setting(1, 4096),
+              "normalise_every": Setting(1, MAX_GENERATIONS),
+              "n_insertion": Setting(0, 4096), "final_check": Setting(1, 4096),
+              **{k: _WEIGHT for k in ("w_coverage", "w_time", "w_balance", "w_energy", "w_collision")}}
     defaults = {
         "population": 32,  # genomes kept per generation
         "generations": 60,  # generations (fit(budget) overrides)

@@ -39,7 +39,7 @@ from typing import Any
 
 import numpy as np
 
-from planners.base import OfflinePlanner
+from planners.base import OfflinePlanner, Setting
 from planners.tours import TourModel, cx_ordered, mut_tail_exchange, mutate_batch, schedule
 
 
@@ -60,6 +60,14 @@ class MOEADPlanner(OfflinePlanner):
 
     name = "moead"
     label = "MOEA/D (pymoo, tours)"
+    max_budget = 100_000
+    #: n_partitions p gives (p + 1)(p + 2) / 2 subproblems (the population); 30: 496, every one evaluated per
+    #: generation and the archive's non-dominated sort is quadratic in its size, so larger is refused
+    ranges = {"n_partitions": Setting(1, 30), "generations": Setting(0, 100_000), "n_neighbors": Setting(2, 496),
+              "prob_neighbor_mating": Setting(0.0, 1.0), "cx_prob": Setting(0.0, 1.0), "tail_prob": Setting(0.0, 1.0),
+              "mut_moves": Setting(1, 1000), "guided": Setting(0.0, 1.0), "n_seeds": Setting(1, 496),
+              "final_check": Setting(1, 4096),
+              "hv_ref": Setting(items=Setting(0.0, 1e9, lo_open=True, kind=float), length=(3, 3))}
     defaults = {
         "n_partitions": 8,  # Das-Dennis partitions of the 3 objectives: 45 subproblems (= population)
         "generations": 250,  # generations (fit(budget) overrides)

@@ -69,7 +69,7 @@ from stable_baselines3.common.callbacks import BaseCallback, CallbackList
 
 from envs.config import EnvConfig
 from envs.sim import CoverageSim, Scenario
-from planners.base import Planner
+from planners.base import Planner, Setting
 from planners.rl import persistence
 from planners.rl.networks import (
     CoverageCNN,
@@ -170,6 +170,28 @@ COMMON: dict[str, Any] = {
     "max_grad_norm": 0.5,
 }
 
+#: the type of every setting is its default's; these are their ranges, checked before any work (issue 16): an
+#: absurd size (n_copies=1e8) or a zero step would otherwise reach SB3 or numpy as a traceback or a huge allocation
+RANGES: dict[str, Setting] = {
+    "mode": Setting(choices=MODES), "view": Setting(choices=("ego", "full")), "ego_radius": Setting(1, 64),
+    "train_starts": Setting(choices=("map", "random", "mixed")), "train_maps": Setting(items=Setting(kind=str)),
+    "n_copies": Setting(1, 4096), "threads": Setting(1, 1024), "features_dim": Setting(1, 4096),
+    "channels": Setting(items=Setting(1, 1024, kind=int), length=(1, 8)),
+    "strides": Setting(items=Setting(1, 8, kind=int), length=(1, 8), optional=True),
+    "reward_scale": Setting(0, 1e6, lo_open=True), "inference": Setting(choices=("numpy", "torch")),
+    "patch": Setting(0, 32), "curve_every": Setting(0, 10**12), "episode_maps": Setting(kind=object),
+    "episode_share": Setting(0, 1, lo_open=True),
+    "net_arch": Setting(items=Setting(1, 4096, kind=int), length=(0, 8)),
+    "learning_rate": Setting(0, 1, lo_open=True), "gamma": Setting(0, 1), "ent_coef": Setting(0, 100),
+    "vf_coef": Setting(0, 100), "max_grad_norm": Setting(0, 1e6, lo_open=True), "n_steps": Setting(1, 100_000),
+    "batch_size": Setting(2, 10**7), "n_epochs": Setting(1, 1000), "gae_lambda": Setting(0, 1),
+    "clip_range": Setting(0, 10, lo_open=True), "lstm": Setting(choices=("actor", "both")),
+    "lstm_hidden_size": Setting(1, 4096),
+}
+#: the most agent-steps one rollout may hold (n_copies x UAVs x n_steps): SB3 keeps every observation of a
+#: rollout as float32, ~10 kB each for the 5-channel ego window, so this is ~2.8 GB at most
+MAX_ROLLOUT = 2**18
+
 
 class TrainingCurve(BaseCallback):
     """The learning curve of a training, appended to ``curve`` after every rollout: the agent-step counter
@@ -227,10 +249,18 @@ class SB3Planner(Planner):
     defaults: ClassVar[dict[str, Any]] = dict(COMMON)
     #: algorithm hyper-parameter names passed through to the SB3 constructor
     algo_keys: ClassVar[tuple[str, ...]] = ()
+    ranges: ClassVar[dict[str, Setting]] = RANGES
+    max_budget: ClassVar[int | None] = 10**10
+    #: settings that change only how a loaded model acts: when given, they win over the model's stored ones
+    acting_keys: ClassVar[tuple[str, ...]] = ("deterministic", "inference", "threads")
 
     def __init__(self, config: EnvConfig, seed: int = 0, **params: Any):
         super().__init__(config, seed, **params)
         p = self.params
+        rollout = int(p["n_copies"]) * config.n_uavs * int(p["n_steps"])
+        if rollout > MAX_ROLLOUT:
+            raise ValueError(f"planner {self.name!r}: n_copies x UAVs x n_steps = {rollout:,} agent-steps per rollout, "
+                             f"more than {MAX_ROLLOUT:,} (its observations would not fit in memory)")
         if p["mode"] not in MODES:
             raise ValueError(f"planner {self.name!r}: mode must be one of {', '.join(MODES)}, got {p['mode']!r}")
         if int(p["patch"]) and p["view"] != "ego":
@@ -494,6 +524,9 @@ class SB3Planner(Planner):
         except ValueError as exc:
             raise ModelFileError(f"{path}: stored settings are refused ({exc})") from None
         self.params = probe.params
+        for key in self.acting_keys:  # e.g. --set deterministic=true at evaluate overrides the stored setting
+            if key in self.given:
+                self.params[key] = self.given[key]
         self.config = self._observation_config(self.config)
         self.scenario = Scenario(self.config)
         self.trained_on = meta["config"]
