@@ -5,10 +5,19 @@ agents             ``uav_0`` ... ``uav_{n-1}`` (fixed; all leave together when t
 actions            ``Discrete(4|5|8)``: N, E, S, W (+ HOVER) (+ NE, SE, SW, NW)
 observation        ``Box(0, 2, (4, h, w), uint8)``: obstacles/NFZ (2/1), self, other UAVs, covered
                    cells; ``view="full"`` is the whole map, ``view="ego"`` a window centred on the UAV;
-                   ``frontier=True`` adds a fifth channel, moves to the nearest uncovered cell (high 63)
+                   ``frontier=True`` adds a fifth channel, moves to the nearest uncovered cell (high 63).
+                   Opt-in for stock models of other libraries: ``obs_dtype="float32"`` (same values) and
+                   ``channels_last=True`` (``(h, w, C)``); the defaults are what the shipped models read
+state              ``state()`` / ``state_space``: the whole map with every UAV in channel 1 (same dtype
+                   and layout as the observations)
 rewards            per UAV, the reward kind of the config (``T1``, ``T2``, ``T3`` or ``shaped``)
 termination        every coverable cell covered; truncation at ``i_max`` steps
-infos              ``{}`` during the episode; at its end each agent's info holds ``"metrics"``
+infos              from ``reset`` on, every step: ``coverage`` (team, float), ``collisions`` and
+                   ``nfz_entries`` (this UAV's counts so far, int); clients that build their info specs
+                   from the reset infos (TorchRL, BenchMARL) see them. At the episode's end each agent's
+                   info also holds ``"metrics"`` (the full :class:`~envs.metrics.EpisodeMetrics` dict),
+                   unless ``metrics_info=False``: TorchRL writes every step-info key into its spec and
+                   refuses a key that was not there at reset
 =================  ====================================================================================
 
 ``from envs import parallel_env; env = parallel_env(map="E1", n_uavs=3, actions=4)``.
@@ -25,11 +34,20 @@ from pettingzoo import ParallelEnv
 from envs.config import EnvConfig
 from envs.sim import ACTION_NAMES, CoverageSim, Scenario
 
+OBS_DTYPES: dict[str, Any] = {"uint8": np.uint8, "float32": np.float32}
+
 
 class CoverageParallelEnv(ParallelEnv):
     metadata = {"name": "uav_coverage_v0", "render_modes": ["rgb_array", "ansi"], "render_fps": 4}
 
-    def __init__(self, map: str = "E1", n_uavs: int = 3, render_mode: str | None = None, **kwargs: Any):
+    def __init__(self, map: str = "E1", n_uavs: int = 3, render_mode: str | None = None,
+                 obs_dtype: str = "uint8", channels_last: bool = False, metrics_info: bool = True, **kwargs: Any):
+        if obs_dtype not in OBS_DTYPES:
+            raise ValueError(f"obs_dtype must be one of {', '.join(OBS_DTYPES)}, got {obs_dtype!r}")
+        for flag, v in (("channels_last", channels_last), ("metrics_info", metrics_info)):
+            if not isinstance(v, bool):
+                raise ValueError(f"{flag} must be true or false, got {v!r}")
+        self.metrics_info = metrics_info
         if isinstance(kwargs.get("reward"), str):
             kind = kwargs.pop("reward")
             cfg = EnvConfig(map=map, n_uavs=n_uavs, **kwargs).replace(reward=kind)
@@ -39,12 +57,26 @@ class CoverageParallelEnv(ParallelEnv):
         self.scenario = Scenario(cfg)
         self.sim = CoverageSim(self.scenario, 1, seed=None)
         self.render_mode = render_mode
+        self.obs_dtype = OBS_DTYPES[obs_dtype]
+        self.channels_last = channels_last
         self.possible_agents = [f"uav_{i}" for i in range(n_uavs)]
         self.agents: list[str] = []
-        shape = self.sim.observation_shape()
-        self._obs_space = gymnasium.spaces.Box(0, self.scenario.observation_high, shape, np.uint8)
+        high = self.scenario.observation_high
+        self._obs_space = gymnasium.spaces.Box(0, high, self._layout(self.sim.observation_shape()), self.obs_dtype)
+        self.state_space = gymnasium.spaces.Box(0, high, self._layout(self.sim.observation_shape("full")),
+                                                self.obs_dtype)
         self._act_space = gymnasium.spaces.Discrete(cfg.actions)
         self.action_names = ACTION_NAMES[cfg.actions]
+
+    def _layout(self, shape: tuple[int, int, int]) -> tuple[int, int, int]:
+        c, h, w = shape
+        return (h, w, c) if self.channels_last else (c, h, w)
+
+    def _convert(self, img: np.ndarray) -> np.ndarray:
+        """(..., C, h, w) uint8 to the configured dtype and layout (a no-op for the defaults)."""
+        if self.channels_last:
+            img = np.moveaxis(img, -3, -1)
+        return np.ascontiguousarray(img, dtype=self.obs_dtype)
 
     def observation_space(self, agent: str) -> gymnasium.spaces.Box:
         return self._obs_space
@@ -53,8 +85,15 @@ class CoverageParallelEnv(ParallelEnv):
         return self._act_space
 
     def _obs_dict(self) -> dict[str, np.ndarray]:
-        obs = self.sim.observe()[0]
+        obs = self._convert(self.sim.observe()[0])
         return {a: obs[i] for i, a in enumerate(self.possible_agents)}
+
+    def _infos(self) -> dict[str, dict[str, Any]]:
+        """Flat numbers, the same keys and types every step from reset on."""
+        sim = self.sim
+        coverage = float(sim.n_covered[0] / self.scenario.n_coverable)
+        return {ag: {"coverage": coverage, "collisions": int(sim.c_obstacle[0, i] + sim.c_uav[0, i]),
+                     "nfz_entries": int(sim.c_nfz[0, i])} for i, ag in enumerate(self.possible_agents)}
 
     def reset(self, seed: int | None = None, options: dict | None = None):  # type: ignore[override]
         if seed is not None:
@@ -62,7 +101,7 @@ class CoverageParallelEnv(ParallelEnv):
             self._act_space.seed(seed)
         self.sim.reset(seed=seed)
         self.agents = list(self.possible_agents)
-        return self._obs_dict(), {a: {} for a in self.agents}
+        return self._obs_dict(), self._infos()
 
     def step(self, actions: dict[str, int]):  # type: ignore[override]
         if not self.agents:
@@ -73,11 +112,12 @@ class CoverageParallelEnv(ParallelEnv):
         rew = {ag: float(res.reward[0, i]) for i, ag in enumerate(self.possible_agents)}
         term = {ag: bool(res.terminated[0]) for ag in self.possible_agents}
         trunc = {ag: bool(res.truncated[0]) for ag in self.possible_agents}
-        infos: dict[str, dict[str, Any]] = {ag: {} for ag in self.possible_agents}
-        if res.done[0]:
+        infos = self._infos()
+        if res.done[0] and self.metrics_info:
             m = self.sim.episode_metrics(0).to_dict()
             for ag in self.possible_agents:
                 infos[ag]["metrics"] = m
+        if res.done[0]:
             self.agents = []
         return obs, rew, term, trunc, infos
 
@@ -87,7 +127,7 @@ class CoverageParallelEnv(ParallelEnv):
         st = obs[0].copy()
         st[1] = obs[:, 1].max(0)
         st[2] = 0
-        return st
+        return self._convert(st)
 
     def render(self) -> np.ndarray | str | None:
         if self.render_mode is None:
