@@ -304,8 +304,8 @@ def test_json_output_and_records_are_strict(tmp_path: Path, capsys: pytest.Captu
     from bench.cli import dumps
     from bench.runner import write_record
 
-    assert dumps({"a": math.nan, "b": [math.inf, 1.0], "c": np.float64("nan")}) == \
-        '{"a": null, "b": [null, 1.0], "c": null}'
+    assert dumps({"a": math.nan, "b": [math.inf, 1.0], "c": np.float64("nan"), "d": np.array([np.inf, 2.0])}) == \
+        '{"a": null, "b": [null, 1.0], "c": null, "d": [null, 2.0]}'
     rec = {**_good_record(0), "info": {"x": math.nan}}
     _strict(write_record(tmp_path, rec).read_text())
     assert main(["evaluate", "--planner", "greedy", "--episodes", "1", "--json"]) == 0
