@@ -8,7 +8,7 @@ from envs import EnvConfig
 from planners import PLANNERS, make_planner
 
 TINY_BUDGET = 64  # agent-steps for learners; the planner's own unit (e.g. generations) otherwise
-TIMING_KEYS = {"decision_ms", "plan_s", "fit_s"}
+TIMING_KEYS = {"decision_ms", "warmup_ms", "plan_s", "fit_s"}
 
 
 def tiny(name, cfg, seed=0):

@@ -37,6 +37,9 @@ Settings common to all (``--set key=value`` on the CLI):
 ``curve_every``   agent-steps at least between two points of the learning curve (shorter rollouts pooled)
 ``patch``         radius of the local patch round the UAV fed to the linear layer beside the CNN (0: none;
                   ego view only; :class:`planners.rl.networks.CoverageCNN`)
+``dest_head``     layers of a learned score of each move's destination cell, added to its logit (0: none;
+                  not in the paper): shared 3x3 convolutions over the crop round the UAV, the same weights
+                  for every direction (:class:`planners.rl.networks.DestinationScore`); ego view
 ``mask``          invalid-move masking (not in the paper; off by default): moves off the map or into an
                   obstacle get logit :data:`~planners.rl.networks.MASK_LOGIT` while training (sampling,
                   log-prob, entropy) and acting, read from the observation's obstacle channel, so a masked
@@ -165,7 +168,7 @@ COMMON: dict[str, Any] = {
     "mode": "centralized", "view": "ego", "ego_radius": 11, "train_starts": "random", "train_maps": [],
     "n_copies": 32, "threads": 1, "deterministic": False, "features_dim": 128, "channels": [16, 32, 32],
     "strides": None, "reward_scale": 0.1, "inference": "numpy", "frontier": False,
-    "patch": 0, "curve_every": 4096, "mask": False, "episode_maps": [], "episode_share": 0.75,
+    "patch": 0, "curve_every": 4096, "mask": False, "dest_head": 0, "episode_maps": [], "episode_share": 0.75,
     "net_arch": [64], "learning_rate": 5e-4, "gamma": 0.99, "ent_coef": 0.01, "vf_coef": 0.5,
     "max_grad_norm": 0.5,
 }
@@ -180,7 +183,7 @@ RANGES: dict[str, Setting] = {
     "strides": Setting(items=Setting(1, 8, kind=int), length=(1, 8), optional=True),
     "reward_scale": Setting(0, 1e6, lo_open=True), "inference": Setting(choices=("numpy", "torch")),
     "patch": Setting(0, 32), "curve_every": Setting(0, 10**12), "episode_maps": Setting(kind=object),
-    "episode_share": Setting(0, 1, lo_open=True),
+    "episode_share": Setting(0, 1, lo_open=True), "dest_head": Setting(0, 8),
     "net_arch": Setting(items=Setting(1, 4096, kind=int), length=(0, 8)),
     "learning_rate": Setting(0, 1, lo_open=True), "gamma": Setting(0, 1), "ent_coef": Setting(0, 100),
     "vf_coef": Setting(0, 100), "max_grad_norm": Setting(0, 1e6, lo_open=True), "n_steps": Setting(1, 100_000),
@@ -263,6 +266,9 @@ class SB3Planner(Planner):
                              f"more than {MAX_ROLLOUT:,} (its observations would not fit in memory)")
         if p["mode"] not in MODES:
             raise ValueError(f"planner {self.name!r}: mode must be one of {', '.join(MODES)}, got {p['mode']!r}")
+        if int(p["dest_head"]) and (p["view"] != "ego" or p["mode"] == "decentralized"):
+            raise ValueError(f"planner {self.name!r}: dest_head (a learned score of each move's destination) "
+                             f"needs view='ego' and mode='centralized'")
         if int(p["patch"]) and p["view"] != "ego":
             raise ValueError(f"planner {self.name!r}: patch (a patch round the UAV) needs view='ego'")
         if p["mode"] == "decentralized" and self.recurrent:
@@ -300,6 +306,9 @@ class SB3Planner(Planner):
             kw["n_agents"] = self.config.n_uavs
         if self.params["mask"]:  # the masked policy classes (and the decentralized one) take the view
             kw["mask_view"] = self.params["view"]
+        if int(self.params["dest_head"]):
+            kw.update(mask_view=self.params["view"], mask=bool(self.params["mask"]),
+                      dest_layers=int(self.params["dest_head"]), dest_scale=self.input_scale())
         return kw
 
     def input_scale(self) -> tuple[float, ...] | None:
@@ -316,7 +325,8 @@ class SB3Planner(Planner):
 
         if self.decentralized:
             return DecentralizedPolicy  # masks in its per-UAV policies (policy_kwargs' mask_view)
-        return MaskedActorCriticPolicy if self.params["mask"] else ActorCriticPolicy
+        masked = self.params["mask"] or int(self.params["dest_head"])
+        return MaskedActorCriticPolicy if masked else ActorCriticPolicy
 
     def algo_class(self) -> Any:
         raise NotImplementedError
@@ -676,7 +686,8 @@ class RecurrentPPOPlanner(SB3Planner):
     def policy_class(self) -> Any:
         from sb3_contrib.common.recurrent.policies import RecurrentActorCriticPolicy
 
-        return MaskedRecurrentActorCriticPolicy if self.params["mask"] else RecurrentActorCriticPolicy
+        masked = self.params["mask"] or int(self.params["dest_head"])
+        return MaskedRecurrentActorCriticPolicy if masked else RecurrentActorCriticPolicy
 
     def policy_kwargs(self) -> dict[str, Any]:
         kw = super().policy_kwargs()
@@ -700,5 +711,5 @@ class RecurrentPPOPlanner(SB3Planner):
         out, state = pol.lstm_actor(feats.unsqueeze(0), state)
         logits = pol.action_net(pol.mlp_extractor.forward_actor(out.squeeze(0)))
         if isinstance(pol, MaskedRecurrentActorCriticPolicy):
-            logits = logits + pol.invalid_bias(x)
+            logits = logits + pol.move_bias(x)
         return logits, state

@@ -1,0 +1,76 @@
+"""The destination-score head (``dest_head``): one learned score per move's destination, shared by every
+direction, added to the logits; the numpy actor and the torch policy agree; it saves and loads."""
+
+import numpy as np
+import pytest
+import torch
+
+from envs.config import EnvConfig
+from envs.sim import CoverageSim
+from planners import make_planner
+from planners.rl.networks import DestinationScore, move_offsets
+
+
+def _tiny(name, actions=4, **kw):
+    p = make_planner(name, EnvConfig(map="E3", actions=actions), seed=0, n_copies=2, n_steps=8, dest_head=2,
+                     frontier=True, patch=2, deterministic=True, **kw)
+    p.fit(96)
+    return p
+
+
+def test_the_score_is_one_convolution_read_at_every_destination():
+    torch.manual_seed(0)
+    head = DestinationScore(5, 8, layers=1)
+    obs = torch.rand(2, 5, 9, 9)
+    got = head(obs)
+    full = head.net(obs[:, :, 2:7, 2:7])[:, 0]  # the 3x3 score grid round the centre (4, 4)
+    off, _ = move_offsets(8)
+    want = torch.stack([full[:, 1 + dy, 1 + dx] for dy, dx in off], 1)
+    assert torch.allclose(got, want)
+    # the same weights judge every direction: a marker on the north destination scores north as the same
+    # marker on the east destination scores east
+    x, y = torch.zeros(1, 5, 9, 9), torch.zeros(1, 5, 9, 9)
+    x[0, 3, 3, 4] = 1
+    y[0, 3, 4, 5] = 1
+    assert off[0].tolist() == [-1, 0] and off[1].tolist() == [0, 1]
+    assert torch.allclose(head(x)[0, 0], head(y)[0, 1])
+    assert not torch.allclose(head(x)[0, 0], head(torch.zeros(1, 5, 9, 9))[0, 0])
+
+
+@pytest.mark.parametrize("name, actions", [("ppo", 4), ("a2c", 8), ("pg", 4)])
+@pytest.mark.parametrize("mask", [True, False])
+def test_numpy_and_canvas_logits_equal_torch(name, actions, mask):
+    p = _tiny(name, actions, mask=mask)
+    assert p.model.policy.dest is not None
+    assert any(n.startswith("dest.") for n, _ in p.model.policy.named_parameters())
+    sim = CoverageSim(p.config, 4, seed=1)
+    sim.reset()
+    obs = sim.observe()
+    flat = obs.reshape(-1, *obs.shape[2:])
+    lt = p.logits(flat)[0].detach().numpy()
+    na = p._numpy_actor()
+    np.testing.assert_allclose(na(flat), lt, atol=1e-5)
+    np.testing.assert_allclose(na.from_canvas(*sim.ego_canvas(p.config.ego_radius, np.float32)), lt, atol=1e-5)
+
+
+def test_the_head_is_trained_and_reloads(tmp_path):
+    p = make_planner("ppo", EnvConfig(map="E1"), seed=0, n_copies=2, n_steps=8, dest_head=2, mask=True)
+    before = {k: v.clone() for k, v in p.build().policy.state_dict().items() if k.startswith("dest.")}
+    p.learn(96)
+    after = p.model.policy.state_dict()
+    assert before and any(not torch.equal(before[k], after[k]) for k in before)
+    q = make_planner("ppo", EnvConfig(map="E1")).load(p.save(tmp_path / "m.zip"))
+    assert q.params["dest_head"] == 2 and all(torch.equal(after[k], q.model.policy.state_dict()[k]) for k in after)
+    r = make_planner("recurrent_ppo", EnvConfig(map="E1"), seed=0, n_copies=2, n_steps=8, dest_head=1, mask=True)
+    r.fit(96)
+    r2 = make_planner("recurrent_ppo", EnvConfig(map="E1")).load(r.save(tmp_path / "r.zip"))
+    sim = CoverageSim(r2.config, 2, seed=0)
+    sim.reset()
+    obs = sim.observe().reshape(-1, *sim.observe().shape[2:])
+    assert torch.allclose(r.logits(obs)[0], r2.logits(obs)[0])
+
+
+@pytest.mark.parametrize("bad", [{"view": "full"}, {"mode": "decentralized"}])
+def test_the_head_needs_the_centralized_ego_view(bad):
+    with pytest.raises(ValueError, match="dest_head"):
+        make_planner("ppo", EnvConfig(map="E1"), dest_head=2, **bad)
