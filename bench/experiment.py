@@ -22,6 +22,10 @@ An experiment is a product of axes (BenchMARL's ``Benchmark(algorithms, tasks, s
     settings = { n_copies = 8 }               # planner settings (checked against its defaults)
     env      = { starts = "random" }          # optional EnvConfig overrides for this planner
 
+    [planners.ppo_paper]                      # a variant: a registered planner under another name,
+    planner  = "ppo"                          # one more row with its own settings and label
+    label    = "PPO (paper's observation)"
+
 Cells: for every planner, ``train_maps x test_maps x uavs x actions x rewards x seeds x budgets``.
 Learners are trained once per (train map, uavs, actions, reward, seed, budget) and then transferred to
 every test map; non-learners have no train map and run per test map. Everything is checked before any
@@ -80,6 +84,11 @@ class PlannerSpec:
     """EnvConfig overrides for this planner only (on top of the experiment's ``[env]``)."""
     budget_unit: str = ""
     """What the budget counts, for the tables (when the planner class does not say it itself)."""
+    variant: str = ""
+    """The table's own name when it runs a registered planner under another name (``[planners.ppo_paper]``
+    with ``planner = "ppo"``): one more row of the same planner with other settings; empty otherwise."""
+    label: str = ""
+    """The row's label in the tables (default: the planner's label)."""
 
 
 @dataclass(frozen=True)
@@ -132,7 +141,7 @@ class Experiment:
                                     for test in self.test_maps:
                                         out.append(Cell(spec.name, train, test, u, a, r, s, budget, self.episodes,
                                                         dict(spec.settings), {**self.env, **spec.env},
-                                                        spec.budget_unit))
+                                                        spec.budget_unit, spec.variant, spec.label))
         # non-learners first (seconds each), then the learners seed by seed: any prefix of a run, e.g.
         # what finished before a kill, is then a balanced subset (every planner, the first k seeds)
         seed_rank = {s: i for i, s in enumerate(self.seeds)}
@@ -172,7 +181,7 @@ class Experiment:
 
     def budget_of(self, planner: str) -> tuple[int | None, ...]:
         for spec in self.planners:
-            if spec.name == planner:
+            if (spec.variant or spec.name) == planner:
                 return spec.budgets
         return ()
 
@@ -193,10 +202,14 @@ class Cell:
     settings: dict[str, Any] = field(default_factory=dict)
     env: dict[str, Any] = field(default_factory=dict)
     budget_unit: str = ""
+    variant: str = ""
+    label: str = ""
 
     def key(self) -> dict[str, Any]:
         k = asdict(self)
-        del k["budget_unit"]  # documentation only: not part of what defines the run
+        del k["budget_unit"], k["label"]  # documentation only: not part of what defines the run
+        if not self.variant:
+            del k["variant"]  # the hash of a plain planner's run stays what it was before variants
         # the maps' content, not only their names: an edited map file is another run (and another training)
         k["test_map_sha"] = _map_sha(self.test_map)
         k["train_map_sha"] = _map_sha(self.train_map) if self.train_map else None
@@ -282,7 +295,8 @@ def _stem(map_ref: str | None) -> str:
 _TOP: dict[str, type] = {
     "name": str, "description": str, "episodes": int, "train_maps": list, "test_maps": list, "uavs": list,
     "actions": list, "rewards": list, "seeds": list, "skip_unregistered": bool, "env": dict, "planners": dict}
-_PLANNER: dict[str, type] = {"budgets": list, "settings": dict, "env": dict, "budget_unit": str}
+_PLANNER: dict[str, type] = {"budgets": list, "settings": dict, "env": dict, "budget_unit": str, "planner": str,
+                             "label": str}
 _ENV_FIELDS = {"footprint", "i_max", "view", "ego_radius", "starts", "reward", "energy"}
 
 
@@ -399,6 +413,12 @@ def parse_experiment(data: dict[str, Any], source: str = "<experiment>") -> Expe
         if not isinstance(table, dict):
             raise fail(f"{where} must be a table, got {type(table).__name__}")
         _check_keys(table, _PLANNER, where, fail)
+        variant = pname if table.get("planner", pname) != pname else ""
+        if variant and not re.fullmatch(r"[A-Za-z0-9_][A-Za-z0-9_.+-]*", variant):
+            raise fail(f"{where}: a variant's name uses letters, digits, '.', '+', - and _ only")
+        pname = table.get("planner", pname)
+        if variant and variant in PLANNERS:
+            raise fail(f"{where}: a variant may not take a registered planner's name")
         if pname not in PLANNERS:
             if skip:
                 skipped.append(pname)
@@ -433,7 +453,8 @@ def parse_experiment(data: dict[str, Any], source: str = "<experiment>") -> Expe
             raise fail(f"{where} settings: {exc}") from None
         penv = table.get("env", {})
         _check_env(penv, f"{where} env", fail)
-        specs.append(PlannerSpec(pname, budgets, dict(settings), dict(penv), table.get("budget_unit", "")))
+        specs.append(PlannerSpec(pname, budgets, dict(settings), dict(penv), table.get("budget_unit", ""), variant,
+                                 table.get("label", "")))
     if skipped:
         msg = (f"{source}: skipping planner(s) not available yet: {', '.join(skipped)} "
                f"(registered: {', '.join(PLANNERS)})")
@@ -467,7 +488,7 @@ def parse_experiment(data: dict[str, Any], source: str = "<experiment>") -> Expe
                     try:
                         cfg = probe.env_config(task_map)
                     except (TypeError, ValueError) as exc:
-                        raise fail(f"[planners.{spec.name}] env: {exc}") from None
+                        raise fail(f"[planners.{spec.variant or spec.name}] env: {exc}") from None
                     try:
                         cls(cfg, seed=0, **spec.settings)
                         built = True
@@ -476,7 +497,7 @@ def parse_experiment(data: dict[str, Any], source: str = "<experiment>") -> Expe
                     except (TypeError, ValueError) as exc:
                         refusal = refusal or exc
         if refusal is not None and not built:
-            raise fail(f"[planners.{spec.name}] settings: {refusal}")
+            raise fail(f"[planners.{spec.variant or spec.name}] settings: {refusal}")
     return exp
 
 

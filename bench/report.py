@@ -76,6 +76,7 @@ class Row:
     budget_unit: str
     seeds: list[int] = field(default_factory=list)
     values: dict[str, list[float]] = field(default_factory=dict)
+    variant: str = ""  #: an experiment's second row of one planner (``[planners.NAME] planner = ...``)
 
     def stat(self, metric: str) -> tuple[float, float]:
         return mean_ci(self.values.get(metric, []))
@@ -104,11 +105,13 @@ def aggregate(records: list[dict[str, Any]]) -> list[Row]:
         if r.get("status") != "ok":
             continue
         c = r["cell"]
-        key = (c["planner"], c["train_map"], c["test_map"], c["uavs"], c["actions"], c["reward"], c["budget"])
+        key = (c["planner"], c.get("variant", ""), c["train_map"], c["test_map"], c["uavs"], c["actions"],
+               c["reward"], c["budget"])
         row = rows.get(key)
         if row is None:
             row = rows[key] = Row(c["planner"], c["label"], c["learns"], c["offline"], c["train_map"], c["test_map"],
-                                  c["uavs"], c["actions"], c["reward"], c["budget"], c["budget_unit"])
+                                  c["uavs"], c["actions"], c["reward"], c["budget"], c["budget_unit"],
+                                  variant=c.get("variant", ""))
         row.seeds.append(c["seed"])
         for m in METRICS:
             if m in r["metrics"]:
@@ -124,7 +127,7 @@ def _order(rows: list[Row], planner_order: Sequence[str]) -> list[Row]:
 
     def key(r: Row) -> tuple[Any, ...]:
         kind = 0 if r.learns else (1 if r.offline else 2)
-        return (kind, rank.get(r.planner, len(rank)), r.planner, r.setting, r.budget or 0, r.train_map or "",
+        return (kind, rank.get(r.planner, len(rank)), r.planner, r.variant, r.setting, r.budget or 0, r.train_map or "",
                 r.test_map)
 
     return sorted(rows, key=key)
@@ -200,7 +203,7 @@ def table3(rows: list[Row], ctx: Context) -> Table:
     keyed: dict[tuple[Any, ...], dict[str, Row]] = {}
     for r in rows:
         if r.test_map in maps and (not r.learns or r.train_map in train[:1]):
-            keyed.setdefault((r.planner, r.setting, r.budget), {})[r.test_map] = r
+            keyed.setdefault((r.planner, r.variant, r.setting, r.budget), {})[r.test_map] = r
     header = ["Planner", "Trained on", "Budget"]
     csv_header = ["planner", "label", "train_map", "uavs", "actions", "reward", "budget", "budget_unit", "n_seeds"]
     for m in maps:
@@ -208,7 +211,7 @@ def table3(rows: list[Row], ctx: Context) -> Table:
         csv_header += [f"{m}_coverage_pct_mean", f"{m}_coverage_pct_ci95", f"{m}_paper"]
     header.append("Seeds")
     md, cs = [], []
-    for (planner, _setting, _budget), per in keyed.items():
+    for (planner, _variant, _setting, _budget), per in keyed.items():
         first = next(iter(per.values()))
         line = [first.label + _setting_label(first, ctx.vary_setting), first.train_map or "— (plans per map)",
                 first.budget_text()]

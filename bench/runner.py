@@ -288,7 +288,7 @@ def _base_record(c: Cell, group: Group, status: str, started: str) -> dict[str, 
     return {
         "schema": SCHEMA, "id": c.run_id, "experiment": group.experiment, "status": status,
         "config_hash": c.config_hash, "train_hash": c.train_hash if group.learns else None,
-        "cell": {**c.key(), "label": cls.label or c.planner, "learns": cls.learns, "offline": cls.offline,
+        "cell": {**c.key(), "label": c.label or cls.label or c.planner, "learns": cls.learns, "offline": cls.offline,
                  "recurrent": cls.recurrent,
                  "budget_unit": budget_unit(cls, c)},
         "manifest": {"config_hash": c.config_hash, "seed": c.seed, "budget": c.budget, "started": started,
@@ -365,8 +365,13 @@ def write_record(records_dir: Path, rec: dict[str, Any]) -> Path:
 
 
 def records_path(out: str | Path, experiment: str) -> Path:
-    """Where the records of ``experiment`` live under ``out``."""
-    return Path(out) / "runs" / experiment / "records"
+    """Where the records of ``experiment`` (a name, or an experiment file's path) live under ``out``."""
+    name = str(experiment)
+    if name.endswith(".toml") or "/" in name:  # a file: its records are under the name it declares
+        from bench.experiment import load_experiment
+
+        name = load_experiment(name).name
+    return Path(out) / "runs" / name / "records"
 
 
 MAX_RECORD_BYTES = 64 << 20

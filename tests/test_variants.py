@@ -1,0 +1,57 @@
+"""Planner variants in an experiment: one registered planner in two rows with their own settings and labels."""
+
+import json
+
+import pytest
+
+from bench.cli import main
+from bench.experiment import ExperimentError, load_experiment
+
+EXP = """
+name = "variants"
+test_maps = ["E1", "E2"]
+seeds = [0]
+episodes = 1
+[planners.ppo]
+budgets = [96]
+settings = { n_copies = 2, n_steps = 8 }
+[planners.ppo_masked]
+planner = "ppo"
+label = "PPO (masked)"
+budgets = [96]
+settings = { n_copies = 2, n_steps = 8, mask = true }
+[planners.greedy]
+"""
+
+
+def test_a_variant_is_its_own_row_with_its_own_training(tmp_path):
+    path = tmp_path / "variants.toml"
+    path.write_text(EXP)
+    exp = load_experiment(str(path))
+    cells = exp.cells()
+    assert {c.variant for c in cells if c.planner == "ppo"} == {"", "ppo_masked"}
+    assert len({c.train_hash for c in cells if c.planner == "ppo"}) == 2
+    plain = next(c for c in cells if c.planner == "greedy")
+    assert "variant" not in plain.key()  # plain planners keep their hashes
+    out = tmp_path / "out"
+    assert main(["run", str(path), "--out", str(out), "--jobs", "1"]) == 0
+    assert main(["report", str(path), "--out", str(out)]) == 0
+    table3 = (out / "tables" / "table3.md").read_text()
+    assert "PPO (masked)" in table3 and "| PPO |" in table3
+    recs = [json.loads(p.read_text()) for p in (out / "runs" / "variants").rglob("*.json")
+            if not p.name.startswith(".")]
+    masked = [r for r in recs if r.get("cell", {}).get("variant") == "ppo_masked"]
+    assert masked and all(r["metrics"]["collisions_obstacle"] == 0 for r in masked)
+
+
+@pytest.mark.parametrize("table, reason", [
+    ('[planners.x]\nplanner = "nope"', "unknown planner"),
+    ('[planners.greedy2]\nplanner = "ppo"\nsettings = { bogus = 1 }', "unknown setting"),
+    ('[planners.random]\nplanner = "ppo"', "registered planner's name"),
+    ('[planners."a b"]\nplanner = "ppo"', "variant's name"),
+])
+def test_a_bad_variant_is_refused(tmp_path, table, reason):
+    path = tmp_path / "bad.toml"
+    path.write_text('name = "bad"\ntest_maps = ["E1"]\n' + table)
+    with pytest.raises(ExperimentError, match=reason):
+        load_experiment(str(path))
