@@ -1,36 +1,41 @@
 """``uavbench check``: run a small experiment (``quick.toml``) and compare it with a stored baseline.
 
-For every planner x (train ->) test map of the baseline, each quality metric must stay inside its band:
+For every planner x (train ->) test map of the baseline, each quality metric's 95% interval over the
+seeds of this run must overlap the baseline's (intervals, not points):
 
-    mean_baseline ± max(floor, 4 * sd_seeds * sqrt(2 / n))
+    mean ± max(floor / 2, t_{0.975, n-1} * sd / sqrt(n))
 
-``sd_seeds`` is the seed-to-seed standard deviation of the baseline run and ``n`` its number of seeds, so
-the band is four standard deviations of the difference between two means of ``n`` seeds: a rerun that
-draws other random numbers stays inside, a planner that got worse does not. ``floor`` keeps deterministic
-planners (``sd = 0``) from failing on float noise. Timings are not checked (they depend on the machine).
+for the baseline (its mean, seed-to-seed ``sd`` and ``n`` seeds) and for the run alike (Student t,
+:func:`bench.stats.t_interval`). A rerun that draws other random numbers overlaps; a planner that got
+worse (or better: the baseline is then out of date) lies wholly below or above. ``floor`` keeps
+deterministic planners (``sd = 0``) from failing on float noise: two such intervals overlap while the
+means differ by at most ``floor``. Timings are not checked (they depend on the machine).
 
-A failure names the metric, the planner and the map, and the exit code is 1. ``--write-baseline`` runs the
-experiment and writes the baseline instead.
+A failure names the metric, the planner and the map with both intervals, and the exit code is 1.
+``--write-baseline`` runs the experiment and writes the baseline instead.
 """
 
 from __future__ import annotations
 
 import json
-import math
 import sys
 import tempfile
 import time
 from pathlib import Path
 from typing import Any, TextIO
 
+import numpy as np
+
+from bench.atomic import write_text
 from bench.experiment import load_experiment
 from bench.report import Row, aggregate
 from bench.runner import git_commit, load_records, machine, package_versions, records_path, run_experiment
+from bench.stats import t_half_width, t_interval
 
-#: checked metrics and the smallest half-width of their band (absolute, in the metric's unit)
+#: checked metrics and the smallest difference of means that may fail them (absolute, in the metric's unit)
 FLOORS: dict[str, float] = {"coverage": 0.01, "full_coverage_rate": 0.05, "steps": 1.0, "makespan_ratio": 0.02,
                             "collisions_obstacle": 0.5, "collisions_uav": 0.5, "nfz_entries": 0.5, "energy": 2.0}
-Z = 4.0
+RULE = "intervals overlap: mean ± max(floor / 2, t_{0.975, n-1} * sd / sqrt(n)), baseline and run alike"
 
 
 def _row_key(r: Row | dict[str, Any]) -> tuple[Any, ...]:
@@ -39,13 +44,21 @@ def _row_key(r: Row | dict[str, Any]) -> tuple[Any, ...]:
             get("budget"))
 
 
+def interval(mean: float, sd: float, n: int, floor: float) -> tuple[float, float]:
+    """The check's 95% interval of a mean over ``n`` seeds: Student t, at least ``floor / 2`` wide each side."""
+    half = floor / 2
+    if n > 1:
+        half = max(half, t_half_width(sd, n))
+    return mean - half, mean + half
+
+
 def band(values: list[float], floor: float) -> tuple[float, float, float, float]:
-    """(mean, sd, lo, hi) of the band for one metric from its per-seed values."""
+    """(mean, sd, lo, hi) for one metric from its per-seed values: ``lo``, ``hi`` bound its interval."""
     n = len(values)
-    mean = sum(values) / n
-    sd = math.sqrt(sum((v - mean) ** 2 for v in values) / (n - 1)) if n > 1 else 0.0
-    half = max(floor, Z * sd * math.sqrt(2 / n))
-    return mean, sd, mean - half, mean + half
+    m, _ = t_interval(values)
+    sd = float(np.std(values, ddof=1)) if n > 1 else 0.0
+    lo, hi = interval(m, sd, n, floor)
+    return m, sd, lo, hi
 
 
 def make_baseline(rows: list[Row], experiment: str, source: str) -> dict[str, Any]:
@@ -59,13 +72,17 @@ def make_baseline(rows: list[Row], experiment: str, source: str) -> dict[str, An
         cells.append({"planner": r.planner, "label": r.label, "train_map": r.train_map, "test_map": r.test_map,
                       "uavs": r.uavs, "actions": r.actions, "reward": r.reward, "budget": r.budget,
                       "seeds": sorted(r.seeds), "metrics": metrics})
-    return {"experiment": experiment, "source": source, "rule": f"mean ± max(floor, {Z:g} * sd * sqrt(2/n))",
+    return {"experiment": experiment, "source": source, "rule": RULE,
             "floors": FLOORS, "created": time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime()),
             "git": git_commit(), "machine": machine(), "packages": package_versions(), "cells": cells}
 
 
 def compare(rows: list[Row], baseline: dict[str, Any]) -> tuple[list[str], list[str]]:
-    """Failures (one line each: metric, planner, map, value, band) and notes (cells not in the baseline)."""
+    """Failures (one line each: metric, planner, map, both intervals) and notes (cells not in the baseline).
+
+    The baseline's interval is rebuilt from its mean, sd and seeds, so baselines written under the older
+    band rule (``mean ± max(floor, 4 sd sqrt(2/n))``) are read the same way."""
+    floors = {**FLOORS, **baseline.get("floors", {})}
     by_key = {_row_key(r): r for r in rows}
     failures, notes = [], []
     seen = set()
@@ -78,23 +95,25 @@ def compare(rows: list[Row], baseline: dict[str, Any]) -> tuple[list[str], list[
         if row is None:
             failures.append(f"{where}: no result (the planner or the cell is missing from this run)")
             continue
+        n_base = len(cell.get("seeds", [])) or 1
         for metric, b in cell["metrics"].items():
-            mean, _ = _mean(row.values.get(metric, []))
-            if math.isnan(mean):
+            floor = floors.get(metric, 0.0)
+            values = row.values.get(metric, [])
+            if not values:
                 failures.append(f"{metric} of {where}: not measured")
-            elif not b["lo"] <= mean <= b["hi"]:
-                side = "below" if mean < b["lo"] else "above"
-                failures.append(f"{metric} of {where}: {mean:.4g} is {side} its band [{b['lo']:.4g}, {b['hi']:.4g}] "
-                                f"(baseline {b['mean']:.4g}, seed sd {b['sd']:.3g})")
+                continue
+            mean, sd, lo, hi = band(values, floor)
+            b_lo, b_hi = interval(b["mean"], b["sd"], n_base, floor)
+            if hi < b_lo or lo > b_hi:
+                side = "below" if hi < b_lo else "above"
+                failures.append(f"{metric} of {where}: {mean:.4g} [{lo:.4g}, {hi:.4g}] over {len(values)} seeds "
+                                f"lies {side} the baseline's {b['mean']:.4g} [{b_lo:.4g}, {b_hi:.4g}] "
+                                f"over {n_base} (95% t intervals, seed sd {sd:.3g} and {b['sd']:.3g})")
     for key, row in by_key.items():
         if key not in seen:
             notes.append(f"{row.planner} on {row.test_map}: not in the baseline (new planner or cell); "
                          "refresh it with --write-baseline")
     return failures, notes
-
-
-def _mean(values: list[float]) -> tuple[float, int]:
-    return (sum(values) / len(values), len(values)) if values else (math.nan, 0)
 
 
 def run_check(baseline: str | Path, experiment: str = "quick", out: str | Path | None = None, jobs: int = 1,
@@ -118,7 +137,7 @@ def run_check(baseline: str | Path, experiment: str = "quick", out: str | Path |
     wall = time.perf_counter() - t0
     if write_baseline:
         baseline.parent.mkdir(parents=True, exist_ok=True)
-        baseline.write_text(json.dumps(make_baseline(rows, exp.name, exp.source), indent=1, sort_keys=True) + "\n")
+        write_text(baseline, json.dumps(make_baseline(rows, exp.name, exp.source), indent=1, sort_keys=True) + "\n")
         print(f"uavbench check: wrote {baseline} from {len(records)} records of {exp.name} ({wall:.0f}s)",
               file=stream)
         return 0
@@ -130,6 +149,6 @@ def run_check(baseline: str | Path, experiment: str = "quick", out: str | Path |
         print(f"FAIL: {f}", file=stream)
     n_metrics = sum(len(c["metrics"]) for c in base["cells"])
     verdict = "FAILED" if failures else "passed"
-    print(f"uavbench check {verdict}: {len(failures)} of {n_metrics} metric bands left, {len(base['cells'])} "
+    print(f"uavbench check {verdict}: {len(failures)} of {n_metrics} metric intervals apart, {len(base['cells'])} "
           f"cells of {exp.name} against {baseline} ({wall:.0f}s)", file=stream)
     return 1 if failures else 0

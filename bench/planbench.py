@@ -24,7 +24,6 @@ from __future__ import annotations
 
 import argparse
 import json
-import math
 import os
 import platform
 import statistics
@@ -35,6 +34,7 @@ from pathlib import Path
 from typing import Any
 
 from bench.evaluate import evaluate
+from bench.stats import t_interval
 from envs.config import EnvConfig
 from envs.maps import random_map
 from planners import PLANNERS
@@ -44,17 +44,10 @@ SCALING_PLANNERS = ("ga", "moead", "boustrophedon")
 #: the targets of issue 4 (plan time in seconds, makespan ratio)
 TARGETS = {"ga": {"plan_s": 0.5}, "moead": {"plan_s": 5.0}, "makespan_ratio": 1.15}
 
-_T95 = {1: 12.706, 2: 4.303, 3: 3.182, 4: 2.776, 5: 2.571, 6: 2.447, 7: 2.365, 8: 2.306, 9: 2.262}
-
 
 def ci95(values: list[float]) -> tuple[float, float]:
     """Mean and half width of the 95% confidence interval (Student t) of ``values``."""
-    n = len(values)
-    mean = statistics.fmean(values)
-    if n < 2:
-        return mean, float("nan")
-    t = _T95.get(n - 1, 1.96)
-    return mean, t * statistics.stdev(values) / math.sqrt(n)
+    return t_interval(values)
 
 
 def machine() -> dict[str, Any]:

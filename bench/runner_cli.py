@@ -27,7 +27,7 @@ def cmd_report(args: argparse.Namespace) -> int:
     from bench.report import write_report
 
     cli.check_out(args.out)
-    paths = write_report(args.experiment or "paper", out=args.out, records=args.records)
+    paths = write_report(args.experiment or "paper", out=args.out, records=args.records, stats=args.stats)
     for p in paths:
         print(f"wrote {p}")
     return 0
@@ -65,7 +65,10 @@ def register(sub: Any) -> None:
     p = sub.add_parser("report", help="tables, figures and REPORT.md from an experiment's records")
     p.add_argument("experiment", nargs="?", default="paper", help="experiment name (default paper)")
     p.add_argument("--out", default="results", help="folder holding records/ (writes tables/, figures/, REPORT.md)")
-    p.add_argument("--records", help="read records from this folder instead of OUT/runs/NAME/records/")
+    p.add_argument("--records", help="read records from this folder (or a runs.csv) instead of "
+                   "OUT/runs/NAME/records/ (without it and without records there: OUT/tables/runs.csv)")
+    p.add_argument("--stats", choices=("t", "rliable"), default="t",
+                   help="intervals of the per-task tables: Student t (default) or bootstrap percentile")
     p.set_defaults(func=cmd_report)
 
     c = sub.add_parser("check", help="run quick.toml and compare with a baseline (non-zero exit on regression)")
@@ -79,3 +82,5 @@ def register(sub: Any) -> None:
 
 
 cli.EXTRA_COMMANDS.append(register)
+
+import bench.export  # noqa: E402,F401 - registers ``uavbench export`` after the commands above
