@@ -46,8 +46,9 @@ class ValidationSet:
 
 def score(planner: Any, vs: ValidationSet) -> dict[str, Any]:
     """Coverage, full-coverage rate and obstacle collisions of ``planner``'s current policy on every
-    validation map and UAV count (means over episodes), and their mean over tasks (``coverage`` is the
-    selection score; ties broken by the full-coverage rate)."""
+    validation map and UAV count (means over episodes), their means over tasks, and the selection score
+    ``score`` = (coverage + full-coverage rate) / 2: a policy that leaves the last cells of every map is not
+    the best one, however close its coverage."""
     from bench.evaluate import evaluate
 
     rows = []
@@ -61,7 +62,12 @@ def score(planner: Any, vs: ValidationSet) -> dict[str, Any]:
                          "collisions_obstacle": s["collisions_obstacle"]})
     mean = {k: float(np.mean([r[k] for r in rows])) for k in ("coverage", "full_coverage_rate",
                                                               "collisions_obstacle")}
+    mean["score"] = (mean["coverage"] + mean["full_coverage_rate"]) / 2
     return {**mean, "tasks": rows, "seconds": round(time.perf_counter() - t0, 3)}
+
+
+def _key(point: dict[str, Any]) -> tuple[float, float]:
+    return (point.get("score", point["coverage"]), point["coverage"])
 
 
 def make_callback(planner: Any, vs: ValidationSet, best_path: Path, log_path: Path) -> Any:
@@ -81,8 +87,7 @@ def make_callback(planner: Any, vs: ValidationSet, best_path: Path, log_path: Pa
                 except (OSError, ValueError):
                     pass
             self.last = self.log["points"][-1]["timesteps"] if self.log["points"] else 0
-            self.best = max(((p["coverage"], p["full_coverage_rate"]) for p in self.log["points"]),
-                            default=(-1.0, -1.0))
+            self.best = max((_key(p) for p in self.log["points"]), default=(-1.0, -1.0))
 
         def _on_step(self) -> bool:
             return True
@@ -95,17 +100,18 @@ def make_callback(planner: Any, vs: ValidationSet, best_path: Path, log_path: Pa
         def evaluate_now(self) -> None:
             self.last = self.num_timesteps
             s = score(planner, vs)
-            key = (s["coverage"], s["full_coverage_rate"])
+            key = _key(s)
             s = {"timesteps": int(self.num_timesteps), **s, "best": key > self.best}
             if key > self.best:
                 self.best = key
                 planner.save(best_path)
             self.log["points"].append(s)
-            self.log["best"] = max(self.log["points"], key=lambda p: (p["coverage"], p["full_coverage_rate"]))
+            self.log["best"] = max(self.log["points"], key=_key)
             self.log["best"] = {k: v for k, v in self.log["best"].items() if k != "tasks"}
             write_text(log_path, json.dumps(self.log, indent=1, allow_nan=False) + "\n")
             if self.logger is not None:
                 self.logger.record("validation/coverage", s["coverage"])
+                self.logger.record("validation/score", s["score"])
                 self.logger.record("validation/full_coverage_rate", s["full_coverage_rate"])
 
     return ValidationCallback()

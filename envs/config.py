@@ -153,6 +153,10 @@ class EnvConfig:
     action set) to the nearest uncovered coverable cell, capped at ``FRONTIER_CAP`` (obstacles, no-fly and
     off-map cells read the cap). Not in the paper: it is a function of channels 0 and 3, a geodesic distance
     that a small CNN does not learn to compute on maze-like maps (docs/rl.md)."""
+    frontier_nfz: bool = False
+    """With ``frontier``: the distances may pass through no-fly cells, which a UAV can fly at a penalty
+    (without it, a region reached only across a no-fly cell reads the cap everywhere, and a policy that
+    follows the channel never goes there)."""
     starts: str = "map"
     """``map``: the map's S cells (seeded random cells when it has none); ``random``: seeded random
     distinct coverable cells every episode (augmentation for training); ``mixed``: each episode one or the
@@ -182,6 +186,8 @@ class EnvConfig:
             raise ValueError(f"ego_radius must be an integer in 1..64, got {self.ego_radius!r}")
         if not isinstance(self.frontier, bool):
             raise ValueError(f"frontier must be true or false, got {self.frontier!r}")
+        if not isinstance(self.frontier_nfz, bool):
+            raise ValueError(f"frontier_nfz must be true or false, got {self.frontier_nfz!r}")
         for name, cls in (("reward", RewardConfig), ("energy", EnergyConfig)):
             v = getattr(self, name)
             if isinstance(v, dict):  # allow EnvConfig(reward={"kind": "T1"}) from TOML

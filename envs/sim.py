@@ -134,11 +134,13 @@ class Scenario:
         self.footprint_area = len(offs)
 
     def _build_frontier_table(self) -> None:
-        """NBRS[cell] = the coverable cells one move away from a coverable ``cell`` (-1 padded): the graph of
-        the ``frontier`` channel's distances."""
+        """NBRS[cell] = the coverable cells (with ``frontier_nfz``, the passable cells) one move away from such
+        a ``cell`` (-1 padded): the graph of the ``frontier`` channel's distances."""
         moves = [a for a in range(self.n_actions) if self.action_moves[a]]
         nb = self.next_cell[:, moves]
-        ok = ~self.blocked[:, moves] & self.coverable[nb] & self.coverable[:, None]
+        #: the cells the frontier distances run through (and are given for; the others read the cap)
+        self.frontier_cells = self.coverable | (self.map.nfz.reshape(-1) if self.config.frontier_nfz else False)
+        ok = ~self.blocked[:, moves] & self.frontier_cells[nb] & self.frontier_cells[:, None]
         self.frontier_nbrs = np.where(ok, nb, -1).astype(np.int64)
 
     @property
@@ -498,9 +500,10 @@ class CoverageSim:
         return obs.reshape(B, U, C, sc.H, sc.W)
 
     def frontier_distance(self) -> np.ndarray:
-        """(B, HW) uint8: every cell's distance in moves, through coverable cells, to the nearest uncovered
-        coverable cell of its copy, capped at ``FRONTIER_CAP`` (also for obstacles, no-fly cells, and all
-        cells once everything is covered). The ``frontier`` observation channel."""
+        """(B, HW) uint8: every cell's distance in moves, through coverable cells (and no-fly cells, with
+        ``frontier_nfz``), to the nearest uncovered coverable cell of its copy, capped at ``FRONTIER_CAP``
+        (also for obstacles, no-fly cells without ``frontier_nfz``, and all cells once everything is
+        covered). The ``frontier`` observation channel."""
         sc = self.sc
         out = np.empty((self.B, sc.HW), np.uint8)
         if self.backend == "numba":
@@ -514,7 +517,7 @@ class CoverageSim:
         pad = np.full((self.B, 1), FRONTIER_CAP, np.int64)
         for _ in range(FRONTIER_CAP):
             nd = np.minimum(d, np.concatenate([d, pad], 1)[:, nb].min(2) + 1)
-            nd = np.where(sc.coverable, np.minimum(nd, FRONTIER_CAP), FRONTIER_CAP)
+            nd = np.where(sc.frontier_cells, np.minimum(nd, FRONTIER_CAP), FRONTIER_CAP)
             if np.array_equal(nd, d):
                 break
             d = nd

@@ -34,6 +34,8 @@ Settings common to all (``--set key=value`` on the CLI):
                   same logits; torch's per-op overhead dominates a 3-UAV decision); ``torch``: SB3's net
 ``frontier``      add the observation channel of moves to the nearest uncovered cell (not in the paper;
                   :attr:`envs.config.EnvConfig.frontier`)
+``frontier_nfz``  with ``frontier``: its distances may pass through no-fly cells (not in the paper;
+                  :attr:`envs.config.EnvConfig.frontier_nfz`)
 ``curve_every``   agent-steps at least between two points of the learning curve (shorter rollouts pooled)
 ``patch``         radius of the local patch round the UAV fed to the linear layer beside the CNN (0: none;
                   ego view only; :class:`planners.rl.networks.CoverageCNN`)
@@ -168,7 +170,7 @@ COMMON: dict[str, Any] = {
     "mode": "centralized", "view": "ego", "ego_radius": 11, "train_starts": "random", "train_maps": [],
     "n_copies": 32, "threads": 1, "deterministic": False, "features_dim": 128, "channels": [16, 32, 32],
     "strides": None, "reward_scale": 0.1, "inference": "numpy", "frontier": False,
-    "patch": 0, "curve_every": 4096, "mask": False, "dest_head": 0, "episode_maps": [], "episode_share": 0.75,
+    "patch": 0, "curve_every": 4096, "mask": False, "dest_head": 0, "frontier_nfz": False, "episode_maps": [], "episode_share": 0.75,
     "net_arch": [64], "learning_rate": 5e-4, "gamma": 0.99, "ent_coef": 0.01, "vf_coef": 0.5,
     "max_grad_norm": 0.5,
 }
@@ -284,7 +286,8 @@ class SB3Planner(Planner):
     # ---- settings -----------------------------------------------------------------------------------------
     def _observation_config(self, config: EnvConfig) -> EnvConfig:
         p = self.params
-        return config.replace(view=p["view"], ego_radius=int(p["ego_radius"]), frontier=bool(p["frontier"]))
+        return config.replace(view=p["view"], ego_radius=int(p["ego_radius"]), frontier=bool(p["frontier"]),
+                              frontier_nfz=bool(p["frontier_nfz"]))
 
     @property
     def decentralized(self) -> bool:
