@@ -238,8 +238,9 @@ class MaskedPolicyMixin:
         destination scores (when the policy has a :class:`DestinationScore` head)."""
         n = int(self.action_space.n)  # type: ignore[attr-defined]
         bias = self.invalid_bias(obs) if self.use_mask else torch.zeros(obs.shape[0], n)
-        if getattr(self, "dest", None) is not None:
-            bias = bias + self.dest(obs)
+        dest = getattr(self, "dest", None)
+        if dest is not None:
+            bias = bias + dest(obs)
         return bias
 
     def _init_head(self, mask: bool, dest_layers: int, dest_width: int,
@@ -527,13 +528,16 @@ class NumpyActor:
         conv1 = next(m for m in fe.conv if isinstance(m, nn.Conv2d))
         self._stride1 = conv1.stride[0]
         masked = isinstance(policy, MaskedPolicyMixin)
-        self.mask_view = policy.mask_view if masked and policy.use_mask else None
+        self.mask_view: str | None = None
+        if isinstance(policy, MaskedPolicyMixin) and policy.use_mask:
+            self.mask_view = str(policy.mask_view)
         self.n_actions = int(policy.action_space.n)  # type: ignore[attr-defined]
         dest = getattr(policy, "dest", None) if masked else None
         #: the destination-score head: its convolutions, crop radius, input scale and move offsets
-        self._dest = None if dest is None else (dest.numpy_weights(), dest.radius,
-                                                 None if dest.scale is None else dest.scale.reshape(1, -1, 1, 1).numpy(),
-                                                 move_offsets(self.n_actions)[0])
+        self._dest = None
+        if dest is not None:
+            dscale = None if dest.scale is None else dest.scale.reshape(1, -1, 1, 1).numpy()
+            self._dest = (dest.numpy_weights(), dest.radius, dscale, move_offsets(self.n_actions)[0])
 
     def _dest_scores(self, crop: np.ndarray) -> np.ndarray:
         convs, _, scale, off = self._dest  # type: ignore[misc]

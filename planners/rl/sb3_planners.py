@@ -58,12 +58,10 @@ the same seed gives the same parameters.
 from __future__ import annotations
 
 import contextlib
-import json
 import os
 import platform
 import random
 import time
-import zipfile
 from collections.abc import Iterator
 from pathlib import Path
 from typing import Any, ClassVar
@@ -170,7 +168,8 @@ COMMON: dict[str, Any] = {
     "mode": "centralized", "view": "ego", "ego_radius": 11, "train_starts": "random", "train_maps": [],
     "n_copies": 32, "threads": 1, "deterministic": False, "features_dim": 128, "channels": [16, 32, 32],
     "strides": None, "reward_scale": 0.1, "inference": "numpy", "frontier": False,
-    "patch": 0, "curve_every": 4096, "mask": False, "dest_head": 0, "frontier_nfz": False, "episode_maps": [], "episode_share": 0.75,
+    "patch": 0, "curve_every": 4096, "mask": False, "dest_head": 0, "frontier_nfz": False, "episode_maps": [],
+    "episode_share": 0.75,
     "net_arch": [64], "learning_rate": 5e-4, "gamma": 0.99, "ent_coef": 0.01, "vf_coef": 0.5,
     "max_grad_norm": 0.5,
 }
@@ -363,7 +362,7 @@ class SB3Planner(Planner):
         if specs and share < 1 and n > 1:
             n_gen = min(n_gen, n - 1)  # a share below 1 keeps the task map in training
         maps = expand_train_maps(list(self.params["train_maps"]))
-        envs = []
+        envs: list[Any] = []
         if n - n_gen > 0:
             envs.append(MultiMapVecEnv([cfg] + [task_for_map(cfg, m) for m in maps], n - n_gen, seed=seed, **kw)
                         if maps else CoverageVecEnv(cfg, n - n_gen, seed=seed, **kw))

@@ -288,5 +288,5 @@ class EpisodeMapsVecEnv(ConcatVecEnv):
         U = self.n_uavs
         for i in np.flatnonzero(done[::U]):  # copy i ended its episode: the next one flies a new map
             env = self.envs[i] = self._fresh(int(i))
-            obs[i * U:(i + 1) * U] = env._flat_obs()
+            obs[i * U:(i + 1) * U] = env._flat_obs()  # type: ignore[index]
         return obs, rew, done, infos
