@@ -213,6 +213,12 @@ class Cell:
         # the maps' content, not only their names: an edited map file is another run (and another training)
         k["test_map_sha"] = _map_sha(self.test_map)
         k["train_map_sha"] = _map_sha(self.train_map) if self.train_map else None
+        model = self.settings.get("pretrained")
+        if isinstance(model, str) and model:  # a replaced model file is another run
+            from planners.rl.sb3_planners import pretrained_path
+
+            path = pretrained_path(model)
+            k["pretrained_sha"] = hashlib.sha256(path.read_bytes()).hexdigest()[:16] if path.is_file() else None
         extra = self.settings.get("train_maps")
         if isinstance(extra, list) and extra:
             k["train_maps_sha"] = [_map_sha(m, missing_ok=True) for m in extra]

@@ -55,3 +55,27 @@ def test_a_bad_variant_is_refused(tmp_path, table, reason):
     path.write_text('name = "bad"\ntest_maps = ["E1"]\n' + table)
     with pytest.raises(ExperimentError, match=reason):
         load_experiment(str(path))
+
+
+def test_a_pretrained_model_is_a_row_beside_the_trainings(tmp_path):
+    from envs.config import EnvConfig
+    from planners import make_planner
+
+    p = make_planner("ppo", EnvConfig(map="E1"), seed=0, n_copies=2, n_steps=8, mask=True)
+    p.fit(96)
+    model = p.save(tmp_path / "m.zip")
+    path = tmp_path / "shipped.toml"
+    path.write_text(f'name = "shipped"\ntest_maps = ["E1", "E2"]\nseeds = [0]\nepisodes = 1\n'
+                    f'[planners.ppo_shipped]\nplanner = "ppo"\nlabel = "PPO (shipped)"\n'
+                    f'settings = {{ pretrained = "{model}" }}\n')
+    exp = load_experiment(str(path))
+    h0 = exp.cells()[0].config_hash
+    out = tmp_path / "out"
+    assert main(["run", str(path), "--out", str(out), "--jobs", "1"]) == 0
+    recs = [json.loads(f.read_text()) for f in (out / "runs" / "shipped").rglob("*.json") if not f.name.startswith(".")]
+    recs = [r for r in recs if r.get("status") == "ok"]
+    assert len(recs) == 2 and all(r["metrics"]["collisions_obstacle"] == 0 for r in recs)
+    assert all(r["info"]["model_timesteps"] == p.num_timesteps for r in recs)  # loaded, not trained
+    p.learn(48)
+    p.save(model)  # another model in the same file: another run
+    assert load_experiment(str(path)).cells()[0].config_hash != h0

@@ -36,6 +36,8 @@ Settings common to all (``--set key=value`` on the CLI):
                   :attr:`envs.config.EnvConfig.frontier`)
 ``frontier_nfz``  with ``frontier``: its distances may pass through no-fly cells (not in the paper;
                   :attr:`envs.config.EnvConfig.frontier_nfz`)
+``pretrained``    a model file to load instead of training (``fit`` loads it; its settings replace these):
+                  a shipped model as one more row of an experiment, beside the ones trained in the run
 ``curve_every``   agent-steps at least between two points of the learning curve (shorter rollouts pooled)
 ``patch``         radius of the local patch round the UAV fed to the linear layer beside the CNN (0: none;
                   ego view only; :class:`planners.rl.networks.CoverageCNN`)
@@ -129,6 +131,14 @@ def _seed_states(seed: int) -> tuple[torch.Tensor, Any, Any]:
     return g.get_state(), rs.get_state(), r.getstate()
 
 
+def pretrained_path(ref: str) -> Path:
+    """A ``pretrained`` model: the path as given, else relative to the repository (``results/models/...``)."""
+    path = Path(ref)
+    if not path.is_absolute() and not path.exists() and (MODEL_DIR.parents[1] / path).exists():
+        return MODEL_DIR.parents[1] / path
+    return path
+
+
 def expand_train_maps(refs: list[str]) -> list[str]:
     """``random:H:W:A-B`` and ``maze:H:W:A-B`` stand for the maps of seeds A to B (many generated maps, for
     training that generalises, without a list of hundreds); other references are kept as they are."""
@@ -169,7 +179,7 @@ COMMON: dict[str, Any] = {
     "n_copies": 32, "threads": 1, "deterministic": False, "features_dim": 128, "channels": [16, 32, 32],
     "strides": None, "reward_scale": 0.1, "inference": "numpy", "frontier": False,
     "patch": 0, "curve_every": 4096, "mask": False, "dest_head": 0, "frontier_nfz": False, "episode_maps": [],
-    "episode_share": 0.75,
+    "episode_share": 0.75, "pretrained": "",
     "net_arch": [64], "learning_rate": 5e-4, "gamma": 0.99, "ent_coef": 0.01, "vf_coef": 0.5,
     "max_grad_norm": 0.5,
 }
@@ -179,6 +189,7 @@ COMMON: dict[str, Any] = {
 RANGES: dict[str, Setting] = {
     "mode": Setting(choices=MODES), "view": Setting(choices=("ego", "full")), "ego_radius": Setting(1, 64),
     "train_starts": Setting(choices=("map", "random", "mixed")), "train_maps": Setting(items=Setting(kind=str)),
+    "pretrained": Setting(kind=str),
     "n_copies": Setting(1, 4096), "threads": Setting(1, 1024), "features_dim": Setting(1, 4096),
     "channels": Setting(items=Setting(1, 1024, kind=int), length=(1, 8)),
     "strides": Setting(items=Setting(1, 8, kind=int), length=(1, 8), optional=True),
@@ -399,6 +410,11 @@ class SB3Planner(Planner):
                              reset_num_timesteps=False, tb_log_name=tb_log_name or self.name)
 
     def _fit(self, budget: int | None) -> None:
+        ref = self.params["pretrained"]
+        if ref:  # a trained model stands in the table beside the trainings of the run
+            self.load(pretrained_path(ref))
+            self.info["pretrained"] = ref
+            return
         budget = budget if budget is not None else 100_000
         if self.model is None:
             self._shrink_for_budget(budget)
