@@ -76,6 +76,8 @@ def test_a_pretrained_model_is_a_row_beside_the_trainings(tmp_path):
     recs = [r for r in recs if r.get("status") == "ok"]
     assert len(recs) == 2 and all(r["metrics"]["collisions_obstacle"] == 0 for r in recs)
     assert all(r["info"]["model_timesteps"] == p.num_timesteps for r in recs)  # loaded, not trained
+    wall = p.info["curve"]["wall_s"][-1]
+    assert all(r["metrics"]["fit_s"] == pytest.approx(wall) for r in recs)  # what the model cost to train
     p.learn(48)
     p.save(model)  # another model in the same file: another run
     assert load_experiment(str(path)).cells()[0].config_hash != h0

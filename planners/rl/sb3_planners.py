@@ -409,6 +409,15 @@ class SB3Planner(Planner):
             self.model.learn(int(timesteps), callback=callback, progress_bar=progress_bar,
                              reset_num_timesteps=False, tb_log_name=tb_log_name or self.name)
 
+    def fit(self, budget: int | None = None) -> SB3Planner:
+        """Train; or, with ``pretrained``, load the model and report the training time its learning curve
+        recorded as ``timings.fit_s`` (not the load's), so tables show what the model cost to train."""
+        super().fit(budget)
+        wall = self.info.get("curve", {}).get("wall_s") if self.info.get("pretrained") else None
+        if wall:
+            self.timings.fit_s = float(wall[-1])
+        return self
+
     def _fit(self, budget: int | None) -> None:
         ref = self.params["pretrained"]
         if ref:  # a trained model stands in the table beside the trainings of the run
