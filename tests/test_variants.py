@@ -61,7 +61,7 @@ def test_a_pretrained_model_is_a_row_beside_the_trainings(tmp_path):
     from envs.config import EnvConfig
     from planners import make_planner
 
-    p = make_planner("ppo", EnvConfig(map="E1"), seed=0, n_copies=2, n_steps=8, mask=True)
+    p = make_planner("ppo", EnvConfig(map="E1"), seed=0, n_copies=2, n_steps=8, mask=True, curve_every=1)
     p.fit(96)
     model = p.save(tmp_path / "m.zip")
     path = tmp_path / "shipped.toml"
