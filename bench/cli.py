@@ -17,7 +17,18 @@ from pathlib import Path
 from typing import Any, NoReturn
 
 from envs.config import I_MAX_LIMIT, EnvConfig
-from envs.maps import MapError, builtin_maps, load_map
+from envs.maps import (
+    N_STARTS,
+    POCKET_RULES,
+    GridMap,
+    MapError,
+    builtin_maps,
+    check_actions,
+    is_movingai,
+    load_map,
+    movingai_map,
+    read_map_file,
+)
 
 EXIT_USAGE = 2
 
@@ -216,6 +227,7 @@ def _add_task_args(p: argparse.ArgumentParser, planner: bool = True) -> None:
 
 # ---- commands -----------------------------------------------------------------------------------------
 def cmd_maps(args: argparse.Namespace) -> int:
+    _check_maps_options(args)
     if args.action == "list":
         for name in builtin_maps():
             gm = load_map(name)
@@ -223,16 +235,71 @@ def cmd_maps(args: argparse.Namespace) -> int:
         return 0
     if not args.maps:
         raise UsageError(f"maps {args.action}: give at least one MAP")
+    if args.action == "import":
+        return _maps_import(args)
+    bad = 0
     for ref in args.maps:
-        gm = load_map(ref)
-        h, w = gm.shape
-        summary = (f"{gm.name}: {h}x{w}, {gm.n_coverable} coverable, {int(gm.obstacle.sum())} obstacle, "
-                   f"{int(gm.nfz.sum())} no-fly, {len(gm.starts)} start cells")
+        try:
+            gm = load_map(ref, pockets=args.pockets)
+            if args.action == "validate":
+                check_actions(gm, args.actions)
+        except MapError as exc:
+            if args.action != "validate":
+                raise
+            _error(str(exc))  # every bad file gets its line; the exit code says whether any was bad
+            bad += 1
+            continue
         if args.action == "validate":
-            print(f"OK {ref}: {summary}")
+            print(f"OK {ref}: {_map_summary(gm)}")
         else:
-            print(summary)
+            print(_map_summary(gm))
             print(gm.to_text(), end="")
+    return EXIT_USAGE if bad else 0
+
+
+_IMPORT_ONLY = ("crop", "starts", "n_starts", "out")
+
+
+def _check_maps_options(args: argparse.Namespace) -> None:
+    given = [k for k in _IMPORT_ONLY if getattr(args, k) is not None]
+    if args.action != "import" and given:
+        raise UsageError(f"maps {args.action}: --{given[0].replace('_', '-')} applies to maps import only")
+    if args.action == "list" and (args.maps or args.pockets != "error"):
+        raise UsageError("maps list takes no MAP and no --pockets")
+    if args.action != "validate" and args.actions is not None:
+        raise UsageError(f"maps {args.action}: --actions applies to maps validate only")
+    if args.action == "validate" and args.actions is None:
+        args.actions = 4
+
+
+def _map_summary(gm: GridMap) -> str:
+    h, w = gm.shape
+    out = (f"{gm.name}: {h}x{w}, {gm.n_coverable} coverable, {int(gm.obstacle.sum())} obstacle, "
+           f"{int(gm.nfz.sum())} no-fly, {len(gm.starts)} start cells")
+    if gm.dropped:
+        out += f", {gm.dropped} unreachable cell(s) made obstacles"
+    return out
+
+
+def _maps_import(args: argparse.Namespace) -> int:
+    """``maps import FILE.map``: a Moving AI map as a text map, on stdout or atomically in ``--out``."""
+    from bench.atomic import write_text
+
+    if len(args.maps) != 1:
+        raise UsageError(f"maps import takes one FILE.map, got {len(args.maps)}")
+    src = args.maps[0]
+    out = check_out(args.out, "file") if args.out else None
+    data = read_map_file(src)
+    if not is_movingai(data[:64].decode("utf-8", "replace")):
+        raise MapError(src, "not a Moving AI map (its first line must be 'type octile')", line=1)
+    gm = movingai_map(data, src, crop=args.crop, starts=args.starts or "corner",
+                      n_starts=args.n_starts or N_STARTS, pockets=args.pockets)
+    if out is None:  # the map alone on stdout, so `maps import X.map > x.txt` works; the summary aside
+        print(gm.to_text(), end="")
+        print(f"uavbench: imported {src}: {_map_summary(gm)}", file=sys.stderr)
+    else:
+        write_text(out, gm.to_text())
+        print(f"wrote {out}: {_map_summary(gm)}")
     return 0
 
 
@@ -253,13 +320,53 @@ def cmd_evaluate(args: argparse.Namespace) -> int:
         raise UsageError(f"--episodes must be <= {MAX_EPISODES:,}, got {args.episodes:,}")
     planner = _build_planner(args)
     res = evaluate(planner, episodes=args.episodes, seed=args.seed)
-    summary = res.summary()
+    summary = brief_summary(res.summary())
     if args.json:
         print(dumps(summary, sort_keys=True))
     else:
         for k, v in summary.items():
             print(f"{k:>22}  {v:.4g}" if isinstance(v, float) else f"{k:>22}  {v}")
     return 0
+
+
+#: planner info left out of ``evaluate``'s summary: a loaded model's training curve (100+ KB; it stays in the
+#: model file). Any other list or table longer than ``BULKY_CHARS`` of JSON is left out too.
+BULKY_INFO = ("curve",)
+BULKY_CHARS = 1000
+
+
+def brief_summary(summary: dict[str, Any]) -> dict[str, Any]:
+    """``evaluate``'s summary without bulky info (named in ``omitted``), with a short model description."""
+    out = {k: v for k, v in summary.items() if k not in BULKY_INFO}
+    omitted = [k for k in BULKY_INFO if k in summary]
+    for k, v in summary.items():
+        if k in out and isinstance(v, dict | list | tuple) and len(dumps(v)) > BULKY_CHARS:
+            del out[k]
+            omitted.append(k)
+    if omitted:
+        out["omitted"] = sorted(omitted)
+    if isinstance(summary.get("model"), str):
+        out.update(_model_brief(summary["model"]))
+    return out
+
+
+def _model_brief(path: str) -> dict[str, Any]:
+    """What a model was trained on, in a few words (empty when the file cannot be read again)."""
+    from planners.rl import persistence
+
+    try:
+        meta = persistence.read_meta(path)
+    except (OSError, ValueError):
+        return {}
+    cfg, params = meta["config"], meta["params"]
+    out: dict[str, Any] = {"model_trained_on": f"{cfg.get('map')}, {cfg.get('n_uavs')} UAVs, "
+                                               f"{cfg.get('actions')} actions"}
+    if isinstance(params.get("train_maps"), list) and len(dumps(params["train_maps"])) <= BULKY_CHARS:
+        out["model_train_maps"] = params["train_maps"]
+    curve = meta.get("curve")
+    if isinstance(curve, dict):
+        out["model_curve_points"] = max((len(v) for v in curve.values() if isinstance(v, list)), default=0)
+    return out
 
 
 def cmd_render(args: argparse.Namespace) -> int:
@@ -324,9 +431,19 @@ def build_parser() -> argparse.ArgumentParser:
     p = Parser(prog="uavbench", description="Multi-UAV coverage: RL vs evolutionary planners")
     sub = p.add_subparsers(dest="command", required=True)
 
-    m = sub.add_parser("maps", help="list, show or validate maps")
-    m.add_argument("action", choices=("list", "show", "validate"))
-    m.add_argument("maps", nargs="*", metavar="MAP", help="built-in name or path")
+    m = sub.add_parser("maps", help="list, show, validate or import maps")
+    m.add_argument("action", choices=("list", "show", "validate", "import"))
+    m.add_argument("maps", nargs="*", metavar="MAP", help="built-in name or path (import: one Moving AI FILE.map)")
+    m.add_argument("--pockets", choices=POCKET_RULES, default="error",
+                   help="cells no UAV can reach: refuse the map (error, the default) or make them obstacles")
+    m.add_argument("--actions", type=int, choices=(4, 5, 8),
+                   help="validate: the action set the map must suit (default 4; 8 accepts diagonal-only regions)")
+    m.add_argument("--crop", type=int_in(0, 1 << 20), nargs=4, metavar=("R0", "C0", "H", "W"),
+                   help="import: rows R0..R0+H-1 and columns C0..C0+W-1 (0-based)")
+    m.add_argument("--starts", metavar="corner|random|SCEN",
+                   help="import: start cells: corner (default), random (none: seeded random starts) or a .scen file")
+    m.add_argument("--n-starts", type=int_in(1, 64), help=f"import: start cells to place (default {N_STARTS})")
+    m.add_argument("--out", help="import: write the text map here (default: print it)")
     m.set_defaults(func=cmd_maps)
 
     mo = sub.add_parser("models", help="inspect model files, or rewrite old ones without pickled objects")

@@ -70,7 +70,7 @@ class Scenario:
     def __init__(self, config: EnvConfig, grid: GridMap | None = None):
         self.config = config
         self.map = grid if grid is not None else load_map(config.map)
-        check_starts(self.map, config.n_uavs)
+        check_starts(self.map, config.n_uavs, config.actions)
         self.H, self.W = self.map.shape
         self.HW = self.H * self.W
         self.U = config.n_uavs
