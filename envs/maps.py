@@ -38,7 +38,7 @@ from typing import Any
 
 import numpy as np
 
-MIN_SIDE, MAX_SIDE = 4, 64
+MIN_SIDE, MAX_SIDE = 4, 256
 FREE, OBSTACLE, NFZ, START = ".", "#", "N", "S"
 ALLOWED = {FREE, OBSTACLE, NFZ, START}
 BUILTIN_DIR = Path(__file__).parent / "maps"

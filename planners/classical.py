@@ -24,7 +24,7 @@ from typing import Any, ClassVar
 import numpy as np
 
 from planners.base import OfflinePlanner
-from planners.tours import BIG, TourModel, schedule
+from planners.tours import BIG, TourModel, check_size, schedule
 
 
 def grow_partition(tm: TourModel) -> np.ndarray:
@@ -54,16 +54,16 @@ def grow_partition(tm: TourModel) -> np.ndarray:
                 seen[u][n] = True
                 k = int(tm.target_of[n])
                 if k >= 0:
-                    heapq.heappush(heaps[u], (int(tm.D[tm.starts[u], n]), k))
+                    heapq.heappush(heaps[u], (int(dist[u, k]), k))
                 elif crossable[n]:
                     stack.append(n)
 
+    dist = tm.node_dist(np.arange(N, N + U)[:, None], np.arange(N)[None, :])  # (U, N) start -> target
     for u in range(U):
         seen[u][tm.starts[u]] = True
         expand(u, int(tm.starts[u]))
     sizes = np.zeros(U, np.int64)
     left = N
-    dist = tm.D[tm.starts][:, tm.targets]
     while left:
         u = min(range(U), key=lambda v: (sizes[v], v))
         h = heaps[u]
@@ -89,7 +89,7 @@ def boustrophedon(tm: TourModel, cells: np.ndarray, start: int) -> list[int]:
     best_len = BIG * 10
     for order in lawnmower_orders(tm, cells):
         o = np.asarray(order)
-        length = int(tm.D[start, o[0]] + tm.D[o[:-1], o[1:]].sum())
+        length = int(tm.dist(start, o[0]) + tm.dist(o[:-1], o[1:]).sum())
         if length < best_len:
             best_len, best = length, order
     return best
@@ -103,7 +103,7 @@ def split_path(tm: TourModel, order: list[int], uav_order: list[int]) -> list[li
     if not order:
         return [[] for _ in range(U)]
     cells = np.asarray(order)
-    step = np.concatenate([[0], tm.D[cells[:-1], cells[1:]]])
+    step = np.concatenate([[0], tm.dist(cells[:-1], cells[1:])])
 
     def fill(M: int) -> list[list[int]] | None:
         pieces: list[list[int]] = [[] for _ in range(U)]
@@ -112,7 +112,7 @@ def split_path(tm: TourModel, order: list[int], uav_order: list[int]) -> list[li
             u = uav_order[k]
             if i == len(cells):
                 break
-            t = int(tm.D[tm.starts[u], cells[i]])
+            t = int(tm.dist(tm.starts[u], cells[i]))
             if t > M:
                 return None
             pieces[u].append(int(cells[i]))
@@ -123,7 +123,9 @@ def split_path(tm: TourModel, order: list[int], uav_order: list[int]) -> list[li
                 i += 1
         return pieces if i == len(cells) else None
 
-    lo, hi = 1, int(step.sum() + tm.D[tm.starts].max(initial=0)) + 1
+    # an upper bound that is surely feasible: BIG when some cell is unreachable, as the old table gave
+    reach = tm.dist(tm.starts[:, None], np.arange(tm.sc.HW)[None, :])
+    lo, hi = 1, int(step.sum() + reach.max(initial=0)) + 1
     best = fill(hi)
     while lo < hi:
         mid = (lo + hi) // 2
@@ -158,6 +160,10 @@ class BoustrophedonPlanner(OfflinePlanner):
     name = "boustrophedon"
     label = "Boustrophedon split/partition (classical)"
     defaults: ClassVar[dict[str, Any]] = {}  # no settings: a fixed set of constructions, the shortest is flown
+
+    def __init__(self, config: Any, seed: int = 0, **params: Any):
+        super().__init__(config, seed, **params)
+        check_size(self.scenario, self.name)  # refuse a map too large for the tour tables before any work
 
     def candidates(self, tm: TourModel) -> list[tuple[str, list[list[int]]]]:
         """Every construction tried: (name, per-UAV target orders)."""

@@ -41,7 +41,7 @@ import numpy as np
 from deap import base, tools
 
 from planners.base import OfflinePlanner, Setting
-from planners.tours import TourModel, cx_ordered, mut_tail_exchange, mutate_batch, schedule
+from planners.tours import TourModel, check_size, cx_ordered, mut_tail_exchange, mutate_batch, schedule
 
 
 def _check_params(name: str, p: dict[str, Any]) -> None:
@@ -126,6 +126,7 @@ class GAPlanner(OfflinePlanner):
     def __init__(self, config: Any, seed: int = 0, **params: Any):
         super().__init__(config, seed, **params)
         _check_params(self.name, self.params)
+        check_size(self.scenario, self.name)  # refuse a map too large for the tour tables before any work
         self._models: dict[tuple[int, ...], TourModel] = {}
         self.logbook: tools.Logbook | None = None
 

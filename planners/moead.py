@@ -40,7 +40,7 @@ from typing import Any
 import numpy as np
 
 from planners.base import OfflinePlanner, Setting
-from planners.tours import TourModel, cx_ordered, mut_tail_exchange, mutate_batch, schedule
+from planners.tours import TourModel, check_size, cx_ordered, mut_tail_exchange, mutate_batch, schedule
 
 
 def non_dominated(F: np.ndarray) -> np.ndarray:
@@ -86,6 +86,7 @@ class MOEADPlanner(OfflinePlanner):
     def __init__(self, config: Any, seed: int = 0, **params: Any):
         super().__init__(config, seed, **params)
         self._check()
+        check_size(self.scenario, self.name)  # refuse a map too large for the tour tables before any work
         self.front: dict[str, np.ndarray] = {}
 
     def _check(self) -> None:

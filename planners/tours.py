@@ -7,7 +7,7 @@ one permutation of ``N + U - 1`` integers: ``0..N-1`` are targets, ``N..N+U-2`` 
 covers every cell, so coverage can only be lost to the step limit ``i_max``.
 
 ==================  ==========================================================================================
-:class:`TourModel`  all-pairs shortest paths (avoiding no-fly zones where possible), next-hop table, targets
+:class:`TourModel`  distances and next hops towards targets and starts (avoiding no-fly zones where possible)
 ``evaluate``        objectives of a whole population at once (numpy, no Python loop over individuals)
 ``decode``          a genome -> per-UAV target orders
 :func:`schedule`    per-UAV orders -> an (U, T) action array, collision-free under the simulator's rules
@@ -39,14 +39,19 @@ from __future__ import annotations
 
 from collections import deque
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
+from numba import njit
 from scipy.sparse import csr_matrix
 from scipy.sparse.csgraph import shortest_path
 
 from envs.sim import IDLE, Scenario
 
 BIG = 10**6  #: distance of an unreachable pair
+#: the most bytes the distance and next-hop tables of one :class:`TourModel` may take (3 bytes per
+#: node x cell): beyond it the tour planners refuse the task with one line (about a 150 x 150 open map)
+MAX_TABLE_BYTES = 2 * 2**30
 
 
 # =========================================================================================================
@@ -67,14 +72,142 @@ def _graph(sc: Scenario, allowed: np.ndarray) -> csr_matrix:
     return csr_matrix((np.ones(len(s)), (s, d)), shape=(sc.HW, sc.HW))
 
 
-def _all_pairs(sc: Scenario, allowed: np.ndarray) -> np.ndarray:
-    """(HW, HW) int64 step distances over cells where ``allowed``, BIG where unreachable."""
-    dist = shortest_path(_graph(sc, allowed), method="D", directed=True, unweighted=True)
-    return np.where(np.isfinite(dist), dist, BIG).astype(np.int64)
+@njit(cache=True, nogil=True)
+def _bfs(nbr, allowed, src, dist, queue):  # pragma: no cover - compiled
+    """Breadth-first distances from ``src`` over cells where ``allowed`` (-1: not reached)."""
+    dist[:] = -1
+    if not allowed[src]:
+        return
+    dist[src] = 0
+    head, tail = 0, 1
+    queue[0] = src
+    M = nbr.shape[1]
+    while head < tail:
+        c = queue[head]
+        head += 1
+        for m in range(M):
+            n = nbr[c, m]
+            if n >= 0 and allowed[n] and dist[n] < 0:
+                dist[n] = dist[c] + 1
+                queue[tail] = n
+                tail += 1
+
+
+@njit(cache=True, nogil=True)
+def _node_tables(nbr, free, passable, dests, sentinel, dist_out, hop_out):  # pragma: no cover - compiled
+    """For each destination ``dests[j]``: ``dist_out[j, c]`` = steps from cell ``c`` to it (outside no-fly
+    zones when ``c`` can get there that way, else through them; ``sentinel``: unreachable) and
+    ``hop_out[j, c]`` = the first move (index into the move columns of ``nbr``, in action order) that keeps
+    to a shortest path of the graph used, ``M`` when ``c`` is the destination or cannot reach it. The move
+    graph is symmetric, so a search from the destination gives the distances to it."""
+    HW, M = nbr.shape
+    df = np.empty(HW, np.int64)
+    da = np.empty(HW, np.int64)
+    queue = np.empty(HW, np.int64)
+    for j in range(len(dests)):
+        e = dests[j]
+        _bfs(nbr, free, e, df, queue)
+        _bfs(nbr, passable, e, da, queue)
+        for c in range(HW):
+            if c == e:  # zero to itself, even on an obstacle (as the all-pairs table had it)
+                dist_out[j, c] = 0
+                hop_out[j, c] = M
+                continue
+            use_free = df[c] >= 0
+            d = df[c] if use_free else da[c]
+            if d < 0:
+                dist_out[j, c] = sentinel
+                hop_out[j, c] = M
+                continue
+            dist_out[j, c] = d
+            h = M
+            for m in range(M):
+                n = nbr[c, m]
+                if n < 0:
+                    continue
+                if use_free:
+                    if free[n] and df[n] == d - 1:
+                        h = m
+                        break
+                elif da[n] == d - 1:
+                    h = m
+                    break
+            hop_out[j, c] = h
+
+
+def table_bytes(sc: Scenario) -> int:
+    """Bytes of the distance and next-hop tables of a :class:`TourModel` on this scenario (at most: every
+    coverable cell a target)."""
+    return (sc.n_coverable + sc.U) * sc.HW * 3
+
+
+def check_size(sc: Scenario, planner: str) -> None:
+    """Refuse (``ValueError``, one line) a scenario whose tour tables would pass :data:`MAX_TABLE_BYTES`."""
+    need = table_bytes(sc)
+    if need > MAX_TABLE_BYTES:
+        raise ValueError(f"planner {planner!r}: {sc.H}x{sc.W} map with {sc.n_coverable:,} coverable cells needs "
+                         f"{need / 2**30:.1f} GiB of distance tables, more than the {MAX_TABLE_BYTES / 2**30:.0f} GiB "
+                         "the tour planners take (crop the map: uavbench maps import --crop)")
+
+
+class _DistView:
+    """``model.D[a, b]``: step distances from cells ``a`` to cells ``b`` (see :meth:`TourModel.dist`)."""
+
+    def __init__(self, model: TourModel):
+        self.model = model
+
+    def __getitem__(self, key: tuple[Any, Any]) -> Any:
+        a, b = key
+        return self.model.dist(a, b)
+
+
+class _HopView:
+    """``model.hop[c, e]``: the next cell from ``c`` towards node cell ``e`` (see :meth:`TourModel.next_hop`)."""
+
+    def __init__(self, model: TourModel):
+        self.model = model
+
+    def __getitem__(self, key: tuple[int, int]) -> int:
+        return self.model.next_hop(int(key[0]), int(key[1]))
+
+
+class _NoiseRows:
+    """Rows of ``rng.random(shape)`` drawn only when read: the same numbers (PCG64 jumps ahead with
+    ``advance``), and ``rng`` left as if the whole array had been drawn, so plans stay those of the dense
+    array without holding it. Another bit generator draws the whole array."""
+
+    def __init__(self, rng: np.random.Generator, shape: tuple[int, int]):
+        self.n_cols = int(shape[1])
+        bg = rng.bit_generator
+        self.full: np.ndarray | None = None
+        if not isinstance(bg, np.random.PCG64):
+            self.full = rng.random(shape)
+            return
+        self.state0 = bg.state
+        after = np.random.PCG64()
+        after.state = self.state0
+        after.advance(int(shape[0]) * self.n_cols)
+        st = after.state
+        # advance() drops the buffered 32-bit half-draw; drawing doubles keeps it: restore it
+        st["has_uint32"], st["uinteger"] = self.state0["has_uint32"], self.state0["uinteger"]
+        bg.state = st
+
+    def row(self, i: int) -> np.ndarray:
+        if self.full is not None:
+            return self.full[i]
+        bg = np.random.PCG64()
+        bg.state = self.state0
+        bg.advance(i * self.n_cols)
+        return np.random.Generator(bg).random(self.n_cols)
 
 
 class TourModel:
     """Everything the tour planners need for one scenario and one start configuration.
+
+    Distances and next hops are kept only towards the *nodes* (targets and starts), as ``(nodes, HW)``
+    tables of 2 + 1 bytes a pair, filled by one compiled breadth-first search per node (the move graph is
+    symmetric): no ``(HW, HW)`` all-pairs table. A distance to any other cell is searched when asked and
+    cached (:meth:`dist_to`).
 
     :param sc: the scenario
     :param starts: (U,) flat start cells
@@ -85,28 +218,19 @@ class TourModel:
         self.U = sc.U
         self.starts = np.asarray(starts, np.int64)
         HW = sc.HW
-        # shortest paths that avoid no-fly zones, falling back to paths through them where needed
-        free = ~sc.obstacle & ~sc.nfz
-        free[self.starts] = True
-        d_free = _all_pairs(sc, free)
-        d_all = _all_pairs(sc, ~sc.obstacle)
-        use_free = d_free < BIG
-        self.D = np.where(use_free, d_free, d_all)  # (HW, HW)
-        # next hop: the first move (in action order) that keeps to a shortest path of the graph used
         moves = [a for a in range(sc.n_actions) if sc.action_moves[a]]
         self.moves = moves
-        hop = np.full((HW, HW), -1, np.int64)
         cells = np.arange(HW)
-        for a in moves:
-            n = sc.next_cell[:, a]
-            real = n != cells
-            ok_free = real[:, None] & use_free & free[n][:, None] & (d_free[n] == d_free - 1)
-            ok_all = real[:, None] & ~use_free & (d_all[n] == d_all - 1)
-            hit = (hop < 0) & (ok_free | ok_all)
-            hop = np.where(hit, n[:, None], hop)
-        hop[cells, cells] = cells
-        self.hop = hop
-        self.hop32 = hop.reshape(-1).astype(np.int32)
+        nxt = sc.next_cell[:, moves]
+        passable = ~sc.obstacle
+        #: the move graph: the cell each move reaches (-1: blocked, or from an obstacle)
+        self._nbr = np.where((nxt != cells[:, None]) & passable[:, None], nxt, -1).astype(np.int64)
+        #: next cell by move index, the last column staying put (hop index M)
+        self._step = np.concatenate([nxt, cells[:, None]], 1).astype(np.int64)
+        # shortest paths avoid no-fly zones where possible (the starts count as outside them)
+        self._free = passable & ~sc.nfz
+        self._free[self.starts] = True
+        self._passable = passable
         # targets: coverable cells not seen from the starts
         seen = np.zeros(HW + 1, bool)
         seen[sc.footprint[self.starts].ravel()] = True
@@ -119,12 +243,70 @@ class TourModel:
         self.L = self.N + self.U - 1  #: genome length
         # node space: targets 0..N-1, then the starts N..N+U-1
         self.node_cell = np.concatenate([self.targets, self.starts])
-        self.DN = self.D[np.ix_(self.node_cell, self.node_cell)]
+        self.node_of = np.full(HW, -1, np.int64)  # cell -> node index (-1: not a node)
+        self.node_of[self.node_cell] = np.arange(len(self.node_cell))
+        self._dtype = np.uint16 if HW < np.iinfo(np.uint16).max else np.uint32
+        self._sentinel = int(np.iinfo(self._dtype).max)
+        #: (nodes, HW): steps from each cell to each node; (nodes, HW) uint8: the move index towards it
+        self.F, self.H = self._tables(self.node_cell)
+        self._H_flat = self.H.reshape(-1)
+        self._step_flat = self._step.reshape(-1)
+        self._fields: dict[int, np.ndarray] = {}
+        self.D = _DistView(self)  #: ``D[a, b]``: distances between cells (compatible indexing)
+        self.hop = _HopView(self)  #: ``hop[c, e]``: next cell towards node cell ``e``
         e = sc.config.energy
         self.move_energy = float(e.move)
         self.turn_energy = float(e.turn90)
         self.i_max = sc.i_max
         self.lower_bound = sc.lower_bound(self.starts)
+
+    def _tables(self, dests: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        F = np.empty((len(dests), self.sc.HW), self._dtype)
+        H = np.empty((len(dests), self.sc.HW), np.uint8)
+        _node_tables(self._nbr, self._free, self._passable, np.asarray(dests, np.int64), self._sentinel, F, H)
+        return F, H
+
+    def _big(self, d: np.ndarray) -> np.ndarray:
+        """int64 distances with the table's sentinel read as :data:`BIG`."""
+        d = np.array(d, np.int64)
+        d[d == self._sentinel] = BIG
+        return d
+
+    # ---- distances and next hops ----------------------------------------------------------------
+    def dist_to(self, b: int) -> np.ndarray:
+        """(HW,) int64 steps from every cell to cell ``b`` (BIG: unreachable); searched and cached when
+        ``b`` is not a node."""
+        j = int(self.node_of[b])
+        if j >= 0:
+            return self._big(self.F[j])
+        if b not in self._fields:
+            self._fields[b] = self._big(self._tables(np.array([b]))[0][0])
+        return self._fields[b]
+
+    def dist(self, a: Any, b: Any) -> Any:
+        """Steps from cells ``a`` to cells ``b`` (broadcast; an int for two ints), the distance of the old
+        all-pairs table: outside no-fly zones where possible, BIG where unreachable."""
+        a_arr, b_arr = np.broadcast_arrays(np.asarray(a, np.int64), np.asarray(b, np.int64))
+        shape = a_arr.shape
+        a_arr, b_arr = a_arr.ravel(), b_arr.ravel()
+        jb, ja = self.node_of[b_arr], self.node_of[a_arr]
+        out = np.empty(len(a_arr), np.int64)
+        m = jb >= 0
+        out[m] = self.F[jb[m], a_arr[m]]
+        m2 = ~m & (ja >= 0)  # symmetric: from a node's table
+        out[m2] = self.F[ja[m2], b_arr[m2]]
+        out[(m | m2) & (out == self._sentinel)] = BIG
+        for i in np.flatnonzero(~m & ~m2):
+            out[i] = self.dist_to(int(b_arr[i]))[a_arr[i]]
+        return int(out[0]) if not shape else out.reshape(shape)
+
+    def next_hop(self, c: int, e: int) -> int:
+        """The next cell from ``c`` on a shortest path to node cell ``e`` (``c`` itself at ``e``)."""
+        return int(self._step[c, self.H[self.node_of[e], c]])
+
+    def node_dist(self, i: Any, j: Any) -> np.ndarray:
+        """int64 steps from node(s) ``i`` to node(s) ``j`` (broadcast)."""
+        return self._big(self.F[j, self.node_cell[i]])
 
     # ---- genome <-> orders ----------------------------------------------------------------------
     def decode(self, genome: np.ndarray) -> list[list[int]]:
@@ -169,7 +351,7 @@ class TourModel:
                 continue
             end = int(self.targets[g])
             while cur != end:
-                cur = int(self.hop[cur, end])
+                cur = self.next_hop(cur, end)
                 k = int(self.target_of[cur])
                 if k >= 0 and not taken[k]:
                     taken[k] = True
@@ -186,7 +368,7 @@ class TourModel:
         nodes = np.where(sep, N + np.cumsum(sep, 1), G)  # the k-th separator -> start node of UAV k
         seq = np.concatenate([np.full((P, 1), N, np.int64), nodes], 1)
         into_start = seq[:, 1:] >= N
-        legs = np.where(into_start, 0, self.DN[seq[:, :-1], seq[:, 1:]])
+        legs = np.where(into_start, 0, self.node_dist(seq[:, :-1], seq[:, 1:]))
         uav = np.cumsum(into_start, 1)
         return seq, legs, uav, into_start
 
@@ -249,12 +431,13 @@ class TourModel:
         flat = (pp * U + uav[pp, ll]) * T + t0[pp, ll]
         counts = np.bincount(rem, minlength=int(rem.max(initial=0)) + 1)
         active = len(rem) - np.cumsum(counts)  # active[k] = legs longer than k
-        hop = self.hop32
+        jd = self.node_of[dst]  # legs end at targets: their next-hop rows
+        M1 = self._step.shape[1]
         pos_flat = pos.reshape(-1)
         n = len(rem)
         k = 0
         while n > 0:
-            cur = hop[cur[:n] * HW + dst[:n]]
+            cur = self._step_flat[cur[:n] * M1 + self._H_flat[jd[:n] * HW + cur[:n]]]
             flat = flat[:n] + 1
             pos_flat[flat] = cur
             k += 1
@@ -286,13 +469,12 @@ class TourModel:
         covered = np.zeros(N, bool)
         pos = self.starts.copy()
         orders: list[list[int]] = [[] for _ in range(U)]
-        Dt = self.D[:, self.targets]  # (HW, N)
         big = BIG * 10
         for _ in range(self.i_max * 2):
             todo = np.flatnonzero(~covered)
             if len(todo) == 0:
                 break
-            M = Dt[pos][:, todo].astype(np.int64)  # (U, n)
+            M = np.ascontiguousarray(self._big(self.F[todo[:, None], pos[None, :]]).T)  # (U, n) UAV -> target
             goal = np.full(U, -1, np.int64)
             for _ in range(min(U, len(todo))):
                 w, j = (int(v) for v in np.unravel_index(int(np.argmin(M)), M.shape))
@@ -303,8 +485,8 @@ class TourModel:
                 M[:, j] = big
             for u in range(U):
                 if goal[u] < 0:  # no target of its own: head for the nearest one anyway
-                    goal[u] = todo[int(np.argmin(Dt[pos[u], todo]))]
-                c = int(self.hop[pos[u], self.targets[goal[u]]])
+                    goal[u] = todo[int(np.argmin(self.F[todo, pos[u]]))]
+                c = self.next_hop(int(pos[u]), int(self.targets[goal[u]]))
                 pos[u] = c
                 k = int(self.target_of[c]) if c < HW else -1
                 if k >= 0 and not covered[k]:
@@ -321,8 +503,8 @@ class TourModel:
 
     def _insertion(self, rng: np.random.Generator, jitter: float) -> np.ndarray:
         N, U = self.N, self.U
-        DN = self.DN
-        far = DN[N:, :N].min(0).astype(np.float64)
+        DN = self.node_dist
+        far = DN(np.arange(N, N + U)[:, None], np.arange(N)[None, :]).min(0).astype(np.float64)
         if jitter > 0:
             far = far + jitter * rng.random(N)
         tours: list[list[int]] = [[N + u] for u in range(U)]  # node lists, starting at the start node
@@ -332,10 +514,10 @@ class TourModel:
             span = length.max()
             for u in range(U):
                 t = np.asarray(tours[u])
-                d_in = DN[t, x]  # from each node to x
+                d_in = DN(t, x)  # from each node to x
                 delta = d_in.astype(np.float64).copy()  # appending after node i (last: just d_in)
                 if len(t) > 1:
-                    delta[:-1] += DN[x, t[1:]] - DN[t[:-1], t[1:]]
+                    delta[:-1] += DN(x, t[1:]) - DN(t[:-1], t[1:])
                 i = int(np.argmin(delta))
                 key = (max(span, length[u] + delta[i]), delta[i], u)
                 if best is None or key < best[0]:
@@ -348,9 +530,9 @@ class TourModel:
 
     def _nearest_neighbour(self, rng: np.random.Generator, jitter: float) -> np.ndarray:
         N, U = self.N, self.U
-        DN = self.DN.astype(np.float64)
-        if jitter > 0:
-            DN = DN + jitter * rng.random(DN.shape)
+        n_nodes = len(self.node_cell)
+        # the jitter of node pairs: rows of rng.random((n, n)) drawn when read, never the whole array
+        noise = _NoiseRows(rng, (n_nodes, n_nodes)) if jitter > 0 else None
         free = np.ones(N, bool)
         cur = np.arange(N, N + U)
         time = np.zeros(U)
@@ -359,13 +541,16 @@ class TourModel:
         left = N
         while left:
             u = int(np.argmin(time + 1e-6 * np.arange(U)))
-            d = np.where(free, DN[cur[u], :N], big)
+            row = self._big(self.F[cur[u], self.targets]).astype(np.float64)  # node -> each target (symmetric)
+            if noise is not None:
+                row = row + jitter * noise.row(int(cur[u]))[:N]
+            d = np.where(free, row, big)
             j = int(np.argmin(d))
-            time[u] += self.DN[cur[u], j]
+            time[u] += self.node_dist(cur[u], j)
             # targets passed on the way are taken in passing
             c, end = int(self.node_cell[cur[u]]), int(self.targets[j])
             while c != end:
-                c = int(self.hop[c, end])
+                c = self.next_hop(c, end)
                 k = int(self.target_of[c])
                 if k >= 0 and free[k]:
                     free[k] = False
@@ -579,7 +764,7 @@ def schedule(model: TourModel, orders: list[list[int]]) -> Schedule:
     """Fly per-UAV target orders step by step under the simulator's rules without UAV collisions."""
     sc = model.sc
     U, HW = model.U, sc.HW
-    D = model.D
+    cell_dist = model.dist
     nc = sc.next_cell
     moves = model.moves
     hover = [a for a in range(sc.n_actions) if sc.action_hover[a]]
@@ -599,7 +784,7 @@ def schedule(model: TourModel, orders: list[list[int]]) -> Schedule:
     for u in range(U):
         c = pos[u]
         for t in orders[u]:
-            tour_len[u] += int(D[c, t])
+            tour_len[u] += cell_dist(c, t)
             c = t
     prio = sorted(range(U), key=lambda u: (-tour_len[u], u))  # longest tour first
     stuck = [0] * U  # consecutive steps without moving
@@ -615,6 +800,8 @@ def schedule(model: TourModel, orders: list[list[int]]) -> Schedule:
         there that way, else through them (as :attr:`TourModel.D` does without landed UAVs)."""
         key = (b, static)
         if key not in avoid_cache:
+            if len(avoid_cache) >= 4 * U:  # bounded: a whole field per (target, landed set)
+                del avoid_cache[next(iter(avoid_cache))]
             if static not in graphs:
                 keep = np.ones(HW, bool)
                 keep[list(static)] = False
@@ -630,6 +817,15 @@ def schedule(model: TourModel, orders: list[list[int]]) -> Schedule:
         return d_free if d_free[p] < BIG else d_all
 
     park_at = [-1] * U
+    fields: dict[int, np.ndarray] = {}
+
+    def field(b: int) -> np.ndarray:
+        """Distances to ``b`` from every cell (a few kept: the UAVs' current targets)."""
+        if b not in fields:
+            if len(fields) >= 4 * U:
+                del fields[next(iter(fields))]
+            fields[b] = model.dist_to(b)
+        return fields[b]
 
     def dist_from(src: int, avoid: set[int]) -> np.ndarray:
         dist = np.full(HW, BIG, np.int64)
@@ -656,8 +852,8 @@ def schedule(model: TourModel, orders: list[list[int]]) -> Schedule:
             left = [c for c in orders[v][ptr[v]:] if not covered[c]]
             if not left:
                 continue
-            dist = dist_from(pos[v], avoid)
-            if (dist[left] > D[pos[v], left] + 2).any():
+            around = dist_from(pos[v], avoid)
+            if (around[left] > cell_dist(pos[v], np.asarray(left)) + 2).any():
                 return True
         return False
 
@@ -711,7 +907,7 @@ def schedule(model: TourModel, orders: list[list[int]]) -> Schedule:
             if parked[u]:
                 continue
             p, b = pos[u], tgt[u]
-            dist_b = D[:, b]
+            dist_b = field(b)
             if static:  # landed UAVs: use distances around them
                 dist_b = dist_avoiding(b, static, p)
             dp = int(dist_b[p])

@@ -83,7 +83,7 @@ def test_sizes_and_kinds_come_from_the_specs():
     assert kinds == {"maze", "rooms"}
 
 
-@pytest.mark.parametrize("spec", ["cave:8-12", "maze:12-8", "random:2-9", "maze:x", "rooms:8-99", "maze"])
+@pytest.mark.parametrize("spec", ["cave:8-12", "maze:12-8", "random:2-9", "maze:x", "rooms:8-300", "maze"])
 def test_a_bad_spec_is_one_line_and_leaves_no_folder(spec, tmp_path, capsys):
     with pytest.raises(ValueError, match="expected KIND:MIN-MAX"):
         parse_episode_maps([spec])

@@ -51,8 +51,8 @@ BAD = [
     ("none_coverable", "####\n#NN#\n#NN#\n####\n", "no coverable cell", None),
     ("unreachable", "S.#.\n..#.\n###.\n....\n", "unreachable", ":1:4"),
     ("walled", "S#..\n##..\n....\n....\n", "walled in", ":1:1"),
-    ("too_small", "S..\n...\n...\n", "outside the supported range 4..64", None),
-    ("too_big", ("S" + "." * 64 + "\n") * 5, "width 65 outside", None),
+    ("too_small", "S..\n...\n...\n", "outside the supported range 4..256", None),
+    ("too_big", ("S" + "." * 256 + "\n") * 5, "width 257 outside", None),
     ("blank_inside", "S...\n\n....\n....\n", "blank line", ":2"),
 ]
 
