@@ -204,19 +204,6 @@ class DestinationScore(nn.Module):
         return out
 
 
-def numpy_destination_scores(crop: np.ndarray, convs: list[tuple[np.ndarray, np.ndarray]],
-                             off: np.ndarray) -> np.ndarray:
-    """:class:`DestinationScore` in numpy on a (N, C, S, S) float32 crop (input scale applied)."""
-    x = crop.transpose(0, 2, 3, 1)  # (N, S, S, C)
-    for i, (wm, b) in enumerate(convs):
-        win = np.lib.stride_tricks.sliding_window_view(x, (3, 3), axis=(1, 2))  # (N, S-2, S-2, C, 3, 3)
-        cols = win.transpose(0, 1, 2, 4, 5, 3).reshape(x.shape[0], x.shape[1] - 2, x.shape[2] - 2, -1)
-        x = cols @ wm + b
-        if i < len(convs) - 1:
-            np.maximum(x, 0, out=x)
-    return x[:, 1 + off[:, 0], 1 + off[:, 1], 0]
-
-
 class MaskedPolicyMixin:
     """Invalid-move masking for an SB3 actor-critic policy with a categorical action distribution: the
     public entry points that build a distribution (``forward``, ``evaluate_actions``, ``get_distribution``,
@@ -533,18 +520,53 @@ class NumpyActor:
             self.mask_view = str(policy.mask_view)
         self.n_actions = int(policy.action_space.n)  # type: ignore[attr-defined]
         dest = getattr(policy, "dest", None) if masked else None
-        #: the destination-score head: its convolutions, crop radius, input scale and move offsets
-        self._dest = None
+        #: the destination-score head as gathers and matmuls: (crop radius, per layer (tap indices into the
+        #: layer's flat input + a one for the bias, weights with the bias row, relu?)); the last layer is
+        #: evaluated at the move destinations only
+        self._dest: tuple[int, list[tuple[np.ndarray, np.ndarray, np.ndarray, bool]]] | None = None
         if dest is not None:
-            dscale = None if dest.scale is None else dest.scale.reshape(1, -1, 1, 1).numpy()
-            self._dest = (dest.numpy_weights(), dest.radius, dscale, move_offsets(self.n_actions)[0])
+            scale = None if dest.scale is None else dest.scale.reshape(-1).numpy()
+            self._dest = (dest.radius, self._dest_plan(dest.numpy_weights(), obs_shape[0], dest.radius, scale))
 
-    def _dest_scores(self, crop: np.ndarray) -> np.ndarray:
-        convs, _, scale, off = self._dest  # type: ignore[misc]
-        crop = crop.astype(np.float32)
-        if scale is not None:
-            crop = crop * scale
-        return numpy_destination_scores(crop, convs, off)
+    def _dest_plan(self, convs: list[tuple[np.ndarray, np.ndarray]], c: int, radius: int,
+                   scale: np.ndarray | None) -> list[tuple[np.ndarray, np.ndarray, np.ndarray, bool]]:
+        off, _ = move_offsets(self.n_actions)
+        side = 2 * radius + 1
+        plan = []
+        ky, kx = np.meshgrid(np.arange(3), np.arange(3), indexing="ij")
+        for i, (wm, b) in enumerate(convs):
+            last = i == len(convs) - 1
+            out_side = side - 2
+            if last:  # the destinations: the centre of the 3x3 output is the UAV's cell
+                oy, ox = 1 + off[:, 0], 1 + off[:, 1]
+            else:
+                oy, ox = (g.reshape(-1) for g in np.meshgrid(np.arange(out_side), np.arange(out_side), indexing="ij"))
+            y = oy[:, None, None] + ky.reshape(1, -1, 1)
+            x = ox[:, None, None] + kx.reshape(1, -1, 1)
+            k = np.arange(c).reshape(1, 1, -1)
+            # layer 0 reads the crop in (channel, y, x) order; later layers their (cell, channel) activations
+            idx = (k * side * side + y * side + x) if i == 0 else ((y * side + x) * c + k)
+            idx = idx.reshape(len(oy), -1)
+            w = wm.copy()
+            if i == 0 and scale is not None:  # rows are (ky, kx, c_in): fold the input scale in
+                w *= np.tile(scale, 9)[:, None]
+            plan.append((idx.astype(np.intp), np.ascontiguousarray(w, np.float32), b.astype(np.float32), not last))
+            c, side = wm.shape[1], out_side
+        return plan
+
+    def _dest_scores(self, crop: np.ndarray | None = None, first: np.ndarray | None = None) -> np.ndarray:
+        """(N, n_actions) destination scores of a (N, C * S * S) crop, (channel, y, x) order, or of the first
+        layer's taps already gathered (``first``: (N, out cells, 9 C), read straight from the canvas)."""
+        assert self._dest is not None
+        x = first
+        for i, (idx, w, b, relu) in enumerate(self._dest[1]):
+            if i or x is None:
+                x = (crop if i == 0 else x.reshape(x.shape[0], -1))[:, idx]  # type: ignore[union-attr,index]
+            x = x @ w  # (N, out cells, c_out)
+            x += b
+            if relu:
+                np.maximum(x, 0, out=x)
+        return x.reshape(x.shape[0], -1)  # type: ignore[union-attr]
 
     def _mask(self, logits: np.ndarray, blocked: np.ndarray) -> np.ndarray:
         # added, not set, so the float32 result is the torch policy's to the bit for equal logits
@@ -579,8 +601,8 @@ class NumpyActor:
         if self.mask_view is not None:
             out = self._mask(out, blocked_moves(obs, self.n_actions, self.mask_view))
         if self._dest is not None:
-            r, cy, cx = self._dest[1], obs.shape[2] // 2, obs.shape[3] // 2
-            out += self._dest_scores(obs[:, :, cy - r:cy + r + 1, cx - r:cx + r + 1])
+            r, cy, cx = self._dest[0], obs.shape[2] // 2, obs.shape[3] // 2
+            out += self._dest_scores(obs[:, :, cy - r:cy + r + 1, cx - r:cx + r + 1].reshape(n, -1))
         return out
 
     def from_canvas(self, canvas: np.ndarray, origin: np.ndarray) -> np.ndarray:
@@ -614,10 +636,9 @@ class NumpyActor:
             key = (-2, *canvas.shape)
             dtaps = self._canvas_taps.get(key)
             if dtaps is None:
-                dtaps = self._canvas_taps[key] = self._patch_on_canvas(canvas.shape, self._dest[1])
-            side = 2 * self._dest[1] + 1
-            crop = np.take(canvas, origin.reshape(-1, 1) + dtaps).reshape(n, -1, side, side)
-            out += self._dest_scores(crop)
+                crop_taps = self._patch_on_canvas(canvas.shape, self._dest[0])
+                dtaps = self._canvas_taps[key] = crop_taps[self._dest[1][0][0]]  # the first layer's taps
+            out += self._dest_scores(first=np.take(canvas, origin.reshape(-1, 1, 1) + dtaps))
         return out
 
     def _canvas_offsets(self, y: np.ndarray, x: np.ndarray, k: np.ndarray, shape: tuple[int, ...]) -> np.ndarray:
