@@ -250,6 +250,20 @@ class MaskedPolicyMixin:
         layers, width, scale = self._dest_args
         return {"mask": self.use_mask, "dest_layers": layers, "dest_width": width, "dest_scale": scale}
 
+    def __init__(self, *args: Any, mask_view: str = "ego", mask: bool = True, dest_layers: int = 0,
+                 dest_width: int = 16, dest_scale: tuple[float, ...] | None = None, **kwargs: Any):
+        self.mask_view = _check_mask_view(mask_view)
+        self._init_head(mask, dest_layers, dest_width, dest_scale)
+        super().__init__(*args, **kwargs)
+
+    def _build(self, lr_schedule: Any) -> None:
+        self._make_dest()
+        super()._build(lr_schedule)  # type: ignore[misc]
+
+    def _get_constructor_parameters(self) -> dict[str, Any]:
+        return {**super()._get_constructor_parameters(), "mask_view": self.mask_view,  # type: ignore[misc]
+                **self._head_parameters()}
+
     @contextlib.contextmanager
     def _masking(self, obs: torch.Tensor) -> Iterator[None]:
         self._move_bias = self.move_bias(obs)
@@ -288,35 +302,9 @@ class MaskedActorCriticPolicy(MaskedPolicyMixin, ActorCriticPolicy):  # type: ig
     """SB3's ``ActorCriticPolicy`` with invalid-move masking (``mask``) and/or a :class:`DestinationScore`
     head (``dest_layers`` > 0); ``mask_view`` is the observation's view."""
 
-    def __init__(self, *args: Any, mask_view: str = "ego", mask: bool = True, dest_layers: int = 0,
-                 dest_width: int = 16, dest_scale: tuple[float, ...] | None = None, **kwargs: Any):
-        self.mask_view = _check_mask_view(mask_view)
-        self._init_head(mask, dest_layers, dest_width, dest_scale)
-        super().__init__(*args, **kwargs)
-
-    def _build(self, lr_schedule: Any) -> None:
-        self._make_dest()
-        super()._build(lr_schedule)
-
-    def _get_constructor_parameters(self) -> dict[str, Any]:
-        return {**super()._get_constructor_parameters(), "mask_view": self.mask_view, **self._head_parameters()}
-
 
 class MaskedRecurrentActorCriticPolicy(MaskedPolicyMixin, RecurrentActorCriticPolicy):  # type: ignore[misc]
     """sb3-contrib's ``RecurrentActorCriticPolicy`` with invalid-move masking and/or the destination head."""
-
-    def __init__(self, *args: Any, mask_view: str = "ego", mask: bool = True, dest_layers: int = 0,
-                 dest_width: int = 16, dest_scale: tuple[float, ...] | None = None, **kwargs: Any):
-        self.mask_view = _check_mask_view(mask_view)
-        self._init_head(mask, dest_layers, dest_width, dest_scale)
-        super().__init__(*args, **kwargs)
-
-    def _build(self, lr_schedule: Any) -> None:
-        self._make_dest()
-        super()._build(lr_schedule)
-
-    def _get_constructor_parameters(self) -> dict[str, Any]:
-        return {**super()._get_constructor_parameters(), "mask_view": self.mask_view, **self._head_parameters()}
 
 
 # ---- decentralized: one actor-critic per UAV ---------------------------------------------------------------
