@@ -74,3 +74,14 @@ def test_the_head_is_trained_and_reloads(tmp_path):
 def test_the_head_needs_the_centralized_ego_view(bad):
     with pytest.raises(ValueError, match="dest_head"):
         make_planner("ppo", EnvConfig(map="E1"), dest_head=2, **bad)
+
+
+def test_lr_decay_falls_to_zero_over_a_fit_and_survives_a_reload(tmp_path):
+    p = make_planner("ppo", EnvConfig(map="E1"), seed=0, n_copies=2, n_steps=8, lr_decay=True,
+                     learning_rate=1e-3)
+    p.fit(96)
+    sched = p.model.lr_schedule
+    assert sched(1.0) == pytest.approx(1e-3) and sched(0.25) == pytest.approx(2.5e-4) and sched(0.0) == 0.0
+    assert p.model.policy.optimizer.param_groups[0]["lr"] < 1e-3  # the last update used a decayed rate
+    q = make_planner("ppo", EnvConfig(map="E1")).load(p.save(tmp_path / "m.zip"))
+    assert q.params["lr_decay"] and q.model.lr_schedule(0.5) == pytest.approx(5e-4)

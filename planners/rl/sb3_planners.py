@@ -38,6 +38,8 @@ Settings common to all (``--set key=value`` on the CLI):
                   :attr:`envs.config.EnvConfig.frontier_nfz`)
 ``pretrained``    a model file to load instead of training (``fit`` loads it; its settings replace these):
                   a shipped model as one more row of an experiment, beside the ones trained in the run
+``lr_decay``      the learning rate falls linearly to zero over each ``fit``/``learn`` call (not in the
+                  paper; :class:`LinearDecay`)
 ``curve_every``   agent-steps at least between two points of the learning curve (shorter rollouts pooled)
 ``patch``         radius of the local patch round the UAV fed to the linear layer beside the CNN (0: none;
                   ego view only; :class:`planners.rl.networks.CoverageCNN`)
@@ -131,6 +133,17 @@ def _seed_states(seed: int) -> tuple[torch.Tensor, Any, Any]:
     return g.get_state(), rs.get_state(), r.getstate()
 
 
+class LinearDecay:
+    """A learning rate falling linearly to zero over each ``learn`` call (SB3 passes the progress remaining,
+    1 -> 0), as rl-baselines3-zoo's ``lin_`` schedules; rebuilt from the settings when a model is loaded."""
+
+    def __init__(self, initial: float):
+        self.initial = initial
+
+    def __call__(self, progress_remaining: float) -> float:
+        return self.initial * max(0.0, float(progress_remaining))
+
+
 def pretrained_path(ref: str) -> Path:
     """A ``pretrained`` model: the path as given, else relative to the repository (``results/models/...``)."""
     path = Path(ref)
@@ -178,7 +191,7 @@ COMMON: dict[str, Any] = {
     "mode": "centralized", "view": "ego", "ego_radius": 11, "train_starts": "random", "train_maps": [],
     "n_copies": 32, "threads": 1, "deterministic": False, "features_dim": 128, "channels": [16, 32, 32],
     "strides": None, "reward_scale": 0.1, "inference": "numpy", "frontier": False,
-    "patch": 0, "curve_every": 4096, "mask": False, "dest_head": 0, "frontier_nfz": False, "episode_maps": [],
+    "patch": 0, "curve_every": 4096, "mask": False, "dest_head": 0, "frontier_nfz": False, "lr_decay": False, "episode_maps": [],
     "episode_share": 0.75, "pretrained": "",
     "net_arch": [64], "learning_rate": 5e-4, "gamma": 0.99, "ent_coef": 0.01, "vf_coef": 0.5,
     "max_grad_norm": 0.5,
@@ -345,7 +358,10 @@ class SB3Planner(Planner):
         raise NotImplementedError
 
     def algo_kwargs(self) -> dict[str, Any]:
-        return {k: self.params[k] for k in self.algo_keys}
+        kw = {k: self.params[k] for k in self.algo_keys}
+        if self.params["lr_decay"] and "learning_rate" in kw:
+            kw["learning_rate"] = LinearDecay(float(kw["learning_rate"]))
+        return kw
 
     # ---- training -----------------------------------------------------------------------------------------
     def make_env(self, seed: int | None = None) -> Any:
