@@ -610,6 +610,21 @@ def check_starts(gm: GridMap, n_uavs: int, actions: int = 4) -> None:
     check_actions(gm, actions)
 
 
+def _finish_generated(free: np.ndarray, nfz: np.ndarray, n_starts: int, label: str) -> GridMap:
+    """A generated map from its free and no-fly cells: cells cut off from the first coverable cell become
+    obstacles (connected by construction), and ``n_starts`` start cells go on the first free cells."""
+    cov = free & ~nfz
+    first = tuple(int(v) for v in np.argwhere(cov)[0])
+    reach = reachable_from(free, [first])  # type: ignore[list-item]
+    grid = np.full(free.shape, OBSTACLE)
+    grid[free & reach] = FREE
+    grid[nfz & reach] = NFZ
+    for r, c in np.argwhere(grid == FREE)[:n_starts]:
+        grid[r, c] = START
+    text = "\n".join("".join(row) for row in grid) + "\n"
+    return parse_map(text, source=f"generated:{label}", name=label)
+
+
 def maze_map(height: int, width: int, seed: int, braid: float = 0.3, nfz_density: float = 0.02,
              n_starts: int = 8, name: str | None = None) -> GridMap:
     """A random maze like E3: corridors one cell wide carved by a depth-first search between the cells of even
@@ -645,17 +660,7 @@ def maze_map(height: int, width: int, seed: int, braid: float = 0.3, nfz_density
     free[0] = True  # the start row
     nfz = free & (rng.random((height, width)) < nfz_density)
     nfz[0] = False
-    cov = free & ~nfz
-    first = tuple(int(v) for v in np.argwhere(cov)[0])
-    reach = reachable_from(free, [first])  # type: ignore[list-item]
-    grid = np.full((height, width), OBSTACLE)
-    grid[free & reach] = FREE
-    grid[nfz & reach] = NFZ
-    for r, c in np.argwhere(grid == FREE)[:n_starts]:
-        grid[r, c] = START
-    text = "\n".join("".join(row) for row in grid) + "\n"
-    label = name or f"maze{height}x{width}_s{seed}"
-    return parse_map(text, source=f"generated:{label}", name=label)
+    return _finish_generated(free, nfz, n_starts, name or f"maze{height}x{width}_s{seed}")
 
 
 def random_map(height: int, width: int, seed: int, obstacle_density: float = 0.2,
@@ -734,17 +739,7 @@ def rooms_map(height: int, width: int, seed: int, min_room: int = 3, max_room: i
     nfz = free & (rng.random((height, width)) < nfz_density)
     for d in doors:  # a no-fly door would cut a room off
         nfz[d] = False
-    cov = free & ~nfz
-    first = tuple(int(v) for v in np.argwhere(cov)[0])
-    reach = reachable_from(free, [first])  # type: ignore[list-item]
-    grid = np.full((height, width), OBSTACLE)
-    grid[free & reach] = FREE
-    grid[nfz & reach] = NFZ
-    for r, c in np.argwhere(grid == FREE)[:n_starts]:
-        grid[r, c] = START
-    text = "\n".join("".join(row) for row in grid) + "\n"
-    label = name or f"rooms{height}x{width}_s{seed}"
-    return parse_map(text, source=f"generated:{label}", name=label)
+    return _finish_generated(free, nfz, n_starts, name or f"rooms{height}x{width}_s{seed}")
 
 
 #: generated maps by reference ``KIND:H:W:SEED`` (usable wherever a map is taken: ``--map maze:24:24:7``)
