@@ -81,3 +81,14 @@ def test_a_pretrained_model_is_a_row_beside_the_trainings(tmp_path):
     p.learn(48)
     p.save(model)  # another model in the same file: another run
     assert load_experiment(str(path)).cells()[0].config_hash != h0
+
+
+def test_a_missing_pretrained_model_is_refused_before_anything_runs(tmp_path, capsys):
+    path = tmp_path / "bad.toml"
+    path.write_text('name = "bad"\ntest_maps = ["E1"]\n[planners.ppo_shipped]\nplanner = "ppo"\n'
+                    'settings = { pretrained = "nope.zip" }\n')
+    with pytest.raises(ExperimentError, match="no such file"):
+        load_experiment(str(path))
+    assert main(["evaluate", "--planner", "greedy", "--episodes", "1"]) == 0
+    assert main(["train", "--planner", "ppo", "--set", "pretrained=nope.zip", "--out", str(tmp_path / "r")]) == 2
+    assert "no such file" in capsys.readouterr().err and not (tmp_path / "r").exists()

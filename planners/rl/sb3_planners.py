@@ -291,6 +291,8 @@ class SB3Planner(Planner):
                              f"more than {MAX_ROLLOUT:,} (its observations would not fit in memory)")
         if p["mode"] not in MODES:
             raise ValueError(f"planner {self.name!r}: mode must be one of {', '.join(MODES)}, got {p['mode']!r}")
+        if p["pretrained"] and not pretrained_path(p["pretrained"]).is_file():
+            raise ValueError(f"planner {self.name!r}: pretrained model {p['pretrained']!r}: no such file")
         if int(p["dest_head"]) and (p["view"] != "ego" or p["mode"] == "decentralized"):
             raise ValueError(f"planner {self.name!r}: dest_head (a learned score of each move's destination) "
                              f"needs view='ego' and mode='centralized'")
