@@ -191,8 +191,8 @@ COMMON: dict[str, Any] = {
     "mode": "centralized", "view": "ego", "ego_radius": 11, "train_starts": "random", "train_maps": [],
     "n_copies": 32, "threads": 1, "deterministic": False, "features_dim": 128, "channels": [16, 32, 32],
     "strides": None, "reward_scale": 0.1, "inference": "numpy", "frontier": False,
-    "patch": 0, "curve_every": 4096, "mask": False, "dest_head": 0, "frontier_nfz": False, "lr_decay": False, "episode_maps": [],
-    "episode_share": 0.75, "pretrained": "",
+    "patch": 0, "curve_every": 4096, "mask": False, "dest_head": 0, "frontier_nfz": False, "lr_decay": False,
+    "episode_maps": [], "episode_share": 0.75, "pretrained": "",
     "net_arch": [64], "learning_rate": 5e-4, "gamma": 0.99, "ent_coef": 0.01, "vf_coef": 0.5,
     "max_grad_norm": 0.5,
 }
