@@ -20,6 +20,7 @@ from envs.config import I_MAX_LIMIT, EnvConfig
 from envs.maps import (
     N_STARTS,
     POCKET_RULES,
+    UNREACHABLE_RULES,
     GridMap,
     MapError,
     builtin_maps,
@@ -28,6 +29,7 @@ from envs.maps import (
     load_map,
     movingai_map,
     read_map_file,
+    with_unreachable,
 )
 
 EXIT_USAGE = 2
@@ -144,7 +146,7 @@ def _check_out(path: Path, kind: str, what: str) -> Path:
 
 # ---- helpers ------------------------------------------------------------------------------------------
 def _env_config(args: argparse.Namespace) -> EnvConfig:
-    kw: dict[str, Any] = {"map": args.map, "n_uavs": args.uavs, "actions": args.actions}
+    kw: dict[str, Any] = {"map": task_map(args), "n_uavs": args.uavs, "actions": args.actions}
     if getattr(args, "view", None):
         kw["view"] = args.view
     if getattr(args, "starts", None):
@@ -157,6 +159,20 @@ def _env_config(args: argparse.Namespace) -> EnvConfig:
     if getattr(args, "reward", None):
         cfg = cfg.replace(reward=args.reward)
     return cfg
+
+
+UNREACHABLE_HELP = ("coverable cells no UAV can reach: refuse the map (error, the default) or ignore them "
+                    "(made obstacles: not coverable, counted as unreachable_cells, coverage over the rest)")
+
+
+def add_unreachable_arg(p: argparse.ArgumentParser) -> None:
+    """``--unreachable error|ignore`` for a command that takes ``--map`` (read with :func:`task_map`)."""
+    p.add_argument("--unreachable", choices=UNREACHABLE_RULES, default="error", help=UNREACHABLE_HELP)
+
+
+def task_map(args: argparse.Namespace) -> str:
+    """The map reference of ``--map`` under ``--unreachable`` (``reachable:MAP`` for ignore)."""
+    return with_unreachable(args.map, getattr(args, "unreachable", None) or "error")
 
 
 def _no_constant(name: str) -> Any:
@@ -220,6 +236,7 @@ def _add_task_args(p: argparse.ArgumentParser, planner: bool = True) -> None:
     p.add_argument("--i-max", type=int_in(1, I_MAX_LIMIT),
                    help="step limit of an episode (default from map size and UAVs)")
     p.add_argument("--seed", type=int_in(0, SEED_MAX), default=0, help="seed (same seed, same output)")
+    add_unreachable_arg(p)
     if planner:
         p.add_argument("--model", help="trained model to load (learning planners)")
         p.add_argument("--set", action="append", metavar="KEY=VALUE", help="planner setting (repeatable)")
@@ -261,6 +278,12 @@ _IMPORT_ONLY = ("crop", "starts", "n_starts", "out")
 
 
 def _check_maps_options(args: argparse.Namespace) -> None:
+    if args.unreachable is not None:
+        rule = "obstacle" if args.unreachable == "ignore" else "error"
+        if args.pockets not in ("error", rule):
+            raise UsageError(f"maps {args.action}: --unreachable {args.unreachable} contradicts "
+                             f"--pockets {args.pockets}")
+        args.pockets = rule
     given = [k for k in _IMPORT_ONLY if getattr(args, k) is not None]
     if args.action != "import" and given:
         raise UsageError(f"maps {args.action}: --{given[0].replace('_', '-')} applies to maps import only")
@@ -392,7 +415,7 @@ def cmd_bench(args: argparse.Namespace) -> int:
         if args.no_reference:
             ref = None
         copies = tuple(args.copies)
-        res = run_env_bench(copies=copies, uavs=tuple(args.uavs), seconds=args.seconds, map_name=args.map,
+        res = run_env_bench(copies=copies, uavs=tuple(args.uavs), seconds=args.seconds, map_name=task_map(args),
                             reference=ref)
         if args.json:
             print(dumps(res, indent=1))
@@ -436,6 +459,8 @@ def build_parser() -> argparse.ArgumentParser:
     m.add_argument("maps", nargs="*", metavar="MAP", help="built-in name or path (import: one Moving AI FILE.map)")
     m.add_argument("--pockets", choices=POCKET_RULES, default="error",
                    help="cells no UAV can reach: refuse the map (error, the default) or make them obstacles")
+    m.add_argument("--unreachable", choices=UNREACHABLE_RULES,
+                   help="the same rule in the words of the other commands: ignore = --pockets obstacle")
     m.add_argument("--actions", type=int, choices=(4, 5, 8),
                    help="validate: the action set the map must suit (default 4; 8 accepts diagonal-only regions)")
     m.add_argument("--crop", type=int_in(0, 1 << 20), nargs=4, metavar=("R0", "C0", "H", "W"),
@@ -475,6 +500,7 @@ def build_parser() -> argparse.ArgumentParser:
     b.add_argument("--copies", type=int_in(1, 4096), nargs="+", default=[1, 16, 64, 256])
     b.add_argument("--uavs", type=int_in(1, 64), nargs="+", default=[3, 8])
     b.add_argument("--map", default="E1")
+    add_unreachable_arg(b)
     b.add_argument("--reference", help="path to the reference sketch_env.py")
     b.add_argument("--no-reference", action="store_true", help="skip the reference sketch")
     b.set_defaults(func=cmd_bench)

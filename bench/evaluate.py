@@ -8,6 +8,7 @@ from typing import Any
 
 import numpy as np
 
+from envs.maps import REACHABLE_PREFIX, load_map
 from envs.metrics import EpisodeMetrics, summarize
 from envs.sim import CoverageSim
 from planners.base import Planner
@@ -35,6 +36,8 @@ class EvalResult:
         out.update(summarize(self.episodes))
         out.update(decision_ms=self.decision_ms, warmup_ms=self.warmup_ms, plan_s=self.plan_s, fit_s=self.fit_s)
         out.update(self.info)
+        if self.map.startswith(REACHABLE_PREFIX):  # unreachable = "ignore": coverage is over the reachable part
+            out["unreachable_cells"] = load_map(self.map).dropped
         return out
 
 

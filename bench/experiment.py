@@ -12,6 +12,7 @@ An experiment is a product of axes (BenchMARL's ``Benchmark(algorithms, tasks, s
     rewards     = ["shaped"]                  # T1, T2, T3, shaped
     seeds       = [0, 1, 2, 3, 4]
     skip_unregistered = false                 # true: warn and skip planners not in the registry
+    unreachable = "error"                     # "ignore": cells no UAV reaches are not coverable (counted)
 
     [env]                                     # optional: more EnvConfig fields for every cell
     i_max = 200
@@ -273,12 +274,12 @@ def _map_sha(ref: str, missing_ok: bool = False) -> str:
     """The content digest of a map reference (cached per file state, so a run of many cells reads each map
     once, and an edit is seen). ``missing_ok``: a reference that does not load (a generator range of
     ``train_maps``, whose name fixes its content) hashes as its name."""
-    from envs.maps import GENERATORS, MapError, map_digest
+    from envs.maps import GENERATORS, MapError, map_digest, map_file_of
 
-    if str(ref).split(":", 1)[0] in GENERATORS:
+    if map_file_of(ref).split(":", 1)[0] in GENERATORS:
         return f"ref:{ref}"  # generated from the reference alone: the name is the content
     try:
-        st = os.stat(ref)
+        st = os.stat(map_file_of(ref))
         key: tuple[Any, ...] = (ref, st.st_mtime_ns, st.st_size, st.st_ino)
     except (OSError, ValueError):
         key = (ref,)  # a built-in name
@@ -300,7 +301,8 @@ def _stem(map_ref: str | None) -> str:
 # ---- reading and checking -----------------------------------------------------------------------------
 _TOP: dict[str, type] = {
     "name": str, "description": str, "episodes": int, "train_maps": list, "test_maps": list, "uavs": list,
-    "actions": list, "rewards": list, "seeds": list, "skip_unregistered": bool, "env": dict, "planners": dict}
+    "actions": list, "rewards": list, "seeds": list, "skip_unregistered": bool, "env": dict, "planners": dict,
+    "unreachable": str}
 _PLANNER: dict[str, type] = {"budgets": list, "settings": dict, "env": dict, "budget_unit": str, "planner": str,
                              "label": str}
 _ENV_FIELDS = {"footprint", "i_max", "view", "ego_radius", "starts", "reward", "energy"}
@@ -394,6 +396,15 @@ def parse_experiment(data: dict[str, Any], source: str = "<experiment>") -> Expe
         raise fail(f"seeds must be in 0..{SEED_MAX}, got {bad[0]}")
     env = data.get("env", {})
     _check_env(env, "[env]", fail)
+    # unreachable = "ignore": every map is its reachable part (``reachable:REF``, envs.maps.with_unreachable)
+    from envs.maps import UNREACHABLE_RULES, with_unreachable
+
+    unreachable = data.get("unreachable", "error")
+    if unreachable not in UNREACHABLE_RULES:
+        raise fail(f"unreachable must be one of {', '.join(map(repr, UNREACHABLE_RULES))}, got {unreachable!r}")
+    for key in ("train_maps", "test_maps"):
+        if key in lists:
+            lists[key] = tuple(with_unreachable(m, unreachable) for m in lists[key])
 
     # maps: every one must load (MapError has a one-line message naming file, line and reason)
     from envs.maps import MapError, load_map

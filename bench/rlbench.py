@@ -251,7 +251,7 @@ def machine() -> dict[str, Any]:
 
 
 def cmd_bench_rl(args: argparse.Namespace) -> int:
-    from bench.cli import UsageError, check_out, parse_json
+    from bench.cli import UsageError, check_out, parse_json, task_map
 
     settings = parse_json(args.settings, "--settings") if args.settings else {}
     if not isinstance(settings, dict):
@@ -270,7 +270,7 @@ def cmd_bench_rl(args: argparse.Namespace) -> int:
             res["eval"] = run_eval(args.planners, args.episodes, args.seed, args.sizes, args.uav_counts,
                                    args.general, Path(tmp), args.model)
     if args.what in ("all", "latency"):
-        res["latency"] = run_latency(args.planner, args.map, args.uavs, args.calls, args.threads, args.model,
+        res["latency"] = run_latency(args.planner, task_map(args), args.uavs, args.calls, args.threads, args.model,
                                      args.rounds)
         lat = res["latency"]
         nan = float("nan")
@@ -303,7 +303,7 @@ def cmd_bench_rl(args: argparse.Namespace) -> int:
 
 
 def add_arguments(b: argparse.ArgumentParser) -> None:
-    from bench.cli import int_in
+    from bench.cli import add_unreachable_arg, int_in
 
     b.add_argument("what", nargs="?", choices=("all", "throughput", "latency", "eval"), default="all",
                    help="all = throughput + latency; eval = the shipped models on E1-E3 and beyond")
@@ -324,6 +324,7 @@ def add_arguments(b: argparse.ArgumentParser) -> None:
     b.add_argument("--model", help="model zip for the latency test and for eval's generalisation part "
                    "(default: the shipped one)")
     b.add_argument("--map", default="E1")
+    add_unreachable_arg(b)
     b.add_argument("--uavs", type=int_in(1, 64), default=3)
     b.add_argument("--calls", type=int_in(1, 10**8), default=3000,
                    help="decisions timed per round (default 3000)")

@@ -231,6 +231,8 @@ def _evaluate_cell(planner: Any, c: Cell, group: Group, fit_s: float, train_info
     metrics["decision_ms"] = 1e3 * (t.decision_s_total - d0) / n_dec if n_dec else 0.0
     metrics["plan_s"] = (t.plan_s_total - p0) / n_plans if n_plans else 0.0
     metrics["fit_s"] = fit_s
+    if "unreachable_cells" in summary:  # unreachable = "ignore": coverage above is over the reachable part
+        metrics["unreachable_cells"] = summary["unreachable_cells"]
     rec = _base_record(c, group, "ok", started)
     rec["metrics"] = metrics
     rec["episodes"] = [{k: getattr(e, k) for k in ("coverage", "full_coverage", "steps", "makespan_ratio",

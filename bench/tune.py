@@ -166,7 +166,7 @@ def write_defaults(study: Any, path: str | Path, planner: str) -> Path:
 
 
 def register(sub: Any) -> None:
-    from bench.cli import int_in
+    from bench.cli import add_unreachable_arg, int_in
 
     t = sub.add_parser("tune", help="search a learner's hyper-parameters with Optuna (resumable)")
     t.add_argument("--planner", default="ppo", help=f"planner to tune ({', '.join(SPACES)})")
@@ -175,6 +175,7 @@ def register(sub: Any) -> None:
                    help="journal file (.log/.jsonl) or SQLite (.db); a rerun resumes from it")
     t.add_argument("--study-name", help="default PLANNER_MAP_NuAV")
     t.add_argument("--map", default="E1")
+    add_unreachable_arg(t)
     t.add_argument("--uavs", type=int_in(1, 64), default=3)
     t.add_argument("--timesteps", type=int_in(1, 10**10), default=50_000, help="training agent-steps per trial")
     t.add_argument("--eval-maps", nargs="+", help="maps scored after training (default: the training map)")
@@ -186,11 +187,11 @@ def register(sub: Any) -> None:
 
 
 def cmd_tune(args: argparse.Namespace) -> int:
-    from bench.cli import _parse_settings, check_out
+    from bench.cli import _parse_settings, check_out, task_map
 
     if args.write_defaults:
         check_out(args.write_defaults, "file", "--write-defaults")
-    study = run_tune(args.planner, args.trials, args.storage, args.study_name, args.map, args.uavs,
+    study = run_tune(args.planner, args.trials, args.storage, args.study_name, task_map(args), args.uavs,
                      args.timesteps, args.eval_maps, args.episodes, args.seed, _parse_settings(args.set))
     best = study.best_trial
     print(json.dumps({"best_trial": best.number, "score": best.value, "settings": best.params}, sort_keys=True))

@@ -20,7 +20,9 @@ actions a cell is reachable when an 8-connected path of passable cells leads to 
 path must be 4-connected. :func:`parse_map` validates with the 8-connected rule (the most any action set
 allows); :func:`check_starts` (called for every task) refuses a map that needs diagonals when the task has
 fewer than 8 actions. ``pockets="obstacle"`` turns the cells a 4-action UAV cannot reach into obstacles
-(reported in :attr:`GridMap.dropped`) instead of refusing the map, so the result suits every action set.
+(reported in :attr:`GridMap.dropped`) instead of refusing the map, so the result suits every action set;
+a task's ``unreachable = "ignore"`` (experiment files) or ``--unreachable ignore`` (every command that takes
+``--map``) does this through the map reference ``reachable:REF`` (:func:`with_unreachable`).
 
 Every check is a small named function that raises :class:`MapError` with the file, the line/column when
 there is one, and the reason, so the CLI can print it as one line.
@@ -45,7 +47,16 @@ BUILTIN_DIR = Path(__file__).parent / "maps"
 POCKET_RULES = ("error", "obstacle")
 """What to do with coverable cells no UAV can reach: refuse the map, or make them obstacles."""
 
-POCKETS_HINT = "pockets=obstacle, `uavbench maps import|show --pockets obstacle`, makes them obstacles"
+POCKETS_HINT = ("unreachable=ignore, `--unreachable ignore` or `uavbench maps import|show --pockets obstacle`, "
+                "makes them obstacles")
+UNREACHABLE_RULES = ("error", "ignore")
+"""A task's rule for coverable cells no UAV can reach (``unreachable`` in an experiment file, ``--unreachable``
+on every command that takes ``--map``): refuse the map, or ignore them (made obstacles: not coverable,
+counted in :attr:`GridMap.dropped`, coverage scored over the reachable part)."""
+REACHABLE_PREFIX = "reachable:"
+"""A map reference ``reachable:REF`` is the reachable part of ``REF`` (``load_map(REF, pockets="obstacle")``):
+how ``unreachable = "ignore"`` reaches the simulator and every planner through the one map string a task
+holds (``EnvConfig.map``)."""
 
 #: Moving AI symbols (movingai.com/benchmarks/formats.html). Their ``S`` is swamp: passable, not a start.
 MOVINGAI_PASSABLE = frozenset(".GS")
@@ -568,11 +579,14 @@ def load_map(map_ref: str | Path | GridMap, pockets: str = "error") -> GridMap:
     """Load a map by built-in name (``"E1"``), by generator reference (``"maze:24:24:7"``, see
     :func:`generated_map`) or by path (text or Moving AI ``.map``); a :class:`GridMap` is returned as is. A
     path must be a regular file of at most :func:`max_map_bytes` (a folder, FIFO or device is refused
-    without reading it). ``pockets``: see :func:`parse_map`."""
+    without reading it). ``pockets``: see :func:`parse_map`; ``reachable:REF`` loads ``REF`` with
+    ``pockets="obstacle"`` (:func:`with_unreachable`)."""
     if isinstance(map_ref, GridMap):
         return map_ref
     _check_pockets_rule(pockets)
     ref = str(map_ref)
+    if ref.startswith(REACHABLE_PREFIX):  # the reachable part of the map named after the prefix
+        ref, pockets = ref[len(REACHABLE_PREFIX):], "obstacle"
     if not ref or "\x00" in ref:
         raise MapError(repr(ref), "not a map name or path")
     if ref.split(":", 1)[0] in GENERATORS:
@@ -581,6 +595,24 @@ def load_map(map_ref: str | Path | GridMap, pockets: str = "error") -> GridMap:
     if "/" not in ref and "\\" not in ref and not ref.endswith(".txt") and _exists(builtin):
         return parse_map(read_map_file(builtin), source=f"builtin:{ref}", name=ref)
     return parse_map(read_map_file(ref), source=ref, name=Path(ref).stem, pockets=pockets)
+
+
+def with_unreachable(map_ref: str, rule: str) -> str:
+    """The map reference a task with this ``unreachable`` rule holds: ``map_ref`` for ``error``,
+    ``reachable:map_ref`` for ``ignore`` (:data:`REACHABLE_PREFIX`; given twice it stays one prefix)."""
+    if rule not in UNREACHABLE_RULES:
+        raise ValueError(f"unreachable must be one of {', '.join(UNREACHABLE_RULES)}, got {rule!r}")
+    ref = str(map_ref)
+    if rule == "error" or ref.startswith(REACHABLE_PREFIX):
+        return ref
+    return REACHABLE_PREFIX + ref
+
+
+def map_file_of(map_ref: str) -> str:
+    """The file (or built-in name, or generator reference) a map reference reads: ``map_ref`` without
+    :data:`REACHABLE_PREFIX`."""
+    ref = str(map_ref)
+    return ref[len(REACHABLE_PREFIX):] if ref.startswith(REACHABLE_PREFIX) else ref
 
 
 def _exists(path: Path) -> bool:
