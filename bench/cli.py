@@ -428,11 +428,25 @@ def cmd_bench(args: argparse.Namespace) -> int:
 
 
 def cmd_models(args: argparse.Namespace) -> int:
-    """``models convert``: rewrite model zips pickle-free; ``models inspect``: what a model file holds."""
+    """``models convert``: rewrite model zips pickle-free; ``models inspect``: what a model file holds;
+    ``models show``: its record (settings, task, agent-steps, wall time) and, with ``--curve``, its curve."""
     from planners.rl import persistence
 
     if args.out and len(args.files) != 1:
         raise UsageError("models convert --out takes one FILE")
+    if args.action != "convert" and args.out:
+        raise UsageError(f"models {args.action}: --out applies to models convert only")
+    if args.action != "show" and (args.curve or args.json):
+        raise UsageError(f"models {args.action}: --{'curve' if args.curve else 'json'} applies to models show only")
+    if args.action == "show":
+        from bench.models_cli import format_record, model_record
+
+        recs = [model_record(f, curve=args.curve) for f in args.files]
+        if args.json:
+            print(dumps(recs[0] if len(recs) == 1 else recs, sort_keys=True))
+        else:
+            print("\n".join(format_record(r) for r in recs))
+        return 0
     for f in args.files:
         path = Path(f)
         if args.action == "inspect":
@@ -471,10 +485,12 @@ def build_parser() -> argparse.ArgumentParser:
     m.add_argument("--out", help="import: write the text map here (default: print it)")
     m.set_defaults(func=cmd_maps)
 
-    mo = sub.add_parser("models", help="inspect model files, or rewrite old ones without pickled objects")
-    mo.add_argument("action", choices=("inspect", "convert"))
+    mo = sub.add_parser("models", help="show or inspect model files, or rewrite old ones without pickled objects")
+    mo.add_argument("action", choices=("show", "inspect", "convert"))
     mo.add_argument("files", nargs="+", metavar="FILE", help="model .zip files")
     mo.add_argument("--out", help="convert: write here instead of in place (one FILE)")
+    mo.add_argument("--curve", action="store_true", help="show: print the training curve too")
+    mo.add_argument("--json", action="store_true", help="show: print the record as JSON")
     mo.set_defaults(func=cmd_models)
 
     pl = sub.add_parser("planners", help="list the registered planners")
