@@ -88,6 +88,19 @@ def float_in(lo: float, hi: float, lo_open: bool = True) -> Callable[[str], floa
     return parse
 
 
+def sensing_arg(value: str) -> str | int:
+    """argparse type: ``known`` or a sensor radius (``EnvConfig.sensing``)."""
+    from envs.config import parse_sensing
+
+    try:
+        return parse_sensing(value)
+    except ValueError as exc:
+        raise argparse.ArgumentTypeError(str(exc)) from None
+
+
+sensing_arg.__name__ = "sensing"
+
+
 def dumps(obj: Any, **kw: Any) -> str:
     """JSON for output (``--json``, records, train.json): strict, so a non-finite number is never written as
     a bare ``NaN``; non-finite floats become ``null``."""
@@ -155,6 +168,8 @@ def _env_config(args: argparse.Namespace) -> EnvConfig:
         kw["i_max"] = args.i_max
     if getattr(args, "footprint", None):
         kw["footprint"] = tuple(args.footprint)
+    if getattr(args, "sensing", None) is not None:
+        kw["sensing"] = args.sensing
     cfg = EnvConfig(**kw)
     if getattr(args, "reward", None):
         cfg = cfg.replace(reward=args.reward)
@@ -236,6 +251,8 @@ def _add_task_args(p: argparse.ArgumentParser, planner: bool = True) -> None:
     p.add_argument("--i-max", type=int_in(1, I_MAX_LIMIT),
                    help="step limit of an episode (default from map size and UAVs)")
     p.add_argument("--seed", type=int_in(0, SEED_MAX), default=0, help="seed (same seed, same output)")
+    p.add_argument("--sensing", type=sensing_arg, metavar="R|known",
+                   help="known (default: the whole map is known) or a sensor radius R >= 1 (an unknown map)")
     add_unreachable_arg(p)
     if planner:
         p.add_argument("--model", help="trained model to load (learning planners)")
@@ -332,6 +349,8 @@ def cmd_planners(args: argparse.Namespace) -> int:
     for name in PLANNERS:
         cls = PLANNERS[name]
         flags = [f for f in ("learns", "recurrent", "offline") if getattr(cls, f)]
+        if "radius" in cls.sensing_modes:
+            flags.append("unknown-maps")
         print(f"{name}\t{cls.label}\t{','.join(flags) or '-'}")
     return 0
 
@@ -416,7 +435,7 @@ def cmd_bench(args: argparse.Namespace) -> int:
             ref = None
         copies = tuple(args.copies)
         res = run_env_bench(copies=copies, uavs=tuple(args.uavs), seconds=args.seconds, map_name=task_map(args),
-                            reference=ref)
+                            reference=ref, sensing=args.sensing)
         if args.json:
             print(dumps(res, indent=1))
         if args.markdown:
@@ -517,6 +536,8 @@ def build_parser() -> argparse.ArgumentParser:
     b.add_argument("--uavs", type=int_in(1, 64), nargs="+", default=[3, 8])
     b.add_argument("--map", default="E1")
     add_unreachable_arg(b)
+    b.add_argument("--sensing", type=sensing_arg, default="known", metavar="R|known",
+                   help="also time the simulator on the unknown map with sensor radius R (the cost of sensing)")
     b.add_argument("--reference", help="path to the reference sketch_env.py")
     b.add_argument("--no-reference", action="store_true", help="skip the reference sketch")
     b.set_defaults(func=cmd_bench)

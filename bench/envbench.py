@@ -8,6 +8,10 @@ Two layers are timed, with uniformly random actions drawn every step:
 
 With ``--reference`` (default: ``../shared/reference/sketch_env.py`` when it exists) the plain sketch is
 timed in the same process, on the same core, with the same loop, so the ratio is like for like.
+
+With ``--sensing R`` the simulator is timed a second time on the unknown map (``EnvConfig.sensing = R``:
+the belief updated every step, observations from it), in the same process, and the cost is reported as the
+fraction of agent-steps/s lost.
 """
 
 from __future__ import annotations
@@ -40,8 +44,9 @@ def _rate(step: Any, n_agents: int, seconds: float) -> float:
             return steps * n_agents / el
 
 
-def bench_sim(map_name: str, copies: int, uavs: int, seconds: float, seed: int = 0) -> float:
-    sim = CoverageSim(EnvConfig(map=map_name, n_uavs=uavs), copies, seed=seed)
+def bench_sim(map_name: str, copies: int, uavs: int, seconds: float, seed: int = 0,
+              sensing: str | int = "known") -> float:
+    sim = CoverageSim(EnvConfig(map=map_name, n_uavs=uavs, sensing=sensing), copies, seed=seed)
     rng = np.random.default_rng(seed)
     n_a = sim.sc.n_actions
 
@@ -85,28 +90,31 @@ def bench_reference(path: Path, copies: int, seconds: float, seed: int = 0) -> f
 
 def run_env_bench(copies: tuple[int, ...] = (1, 16, 64, 256), uavs: tuple[int, ...] = (3, 8),
                   seconds: float = 2.0, map_name: str = "E1", reference: Path | None = None,
-                  one_core: bool = True) -> dict[str, Any]:
+                  one_core: bool = True, sensing: str | int = "known") -> dict[str, Any]:
     """Measure every (copies, uavs) cell; returns a JSON-able dict with the machine described."""
     saved = os.sched_getaffinity(0) if hasattr(os, "sched_getaffinity") else None
     if one_core and saved:
         os.sched_setaffinity(0, {min(saved)})
     try:
-        rows = _measure(copies, uavs, seconds, map_name, reference)
+        rows = _measure(copies, uavs, seconds, map_name, reference, sensing)
     finally:
         if one_core and saved:
             os.sched_setaffinity(0, saved)
-    return {"map": map_name, "seconds_per_cell": seconds, "one_core": one_core,
+    return {"map": map_name, "seconds_per_cell": seconds, "one_core": one_core, "sensing": sensing,
             "machine": machine_description(), "rows": rows}
 
 
 def _measure(copies: tuple[int, ...], uavs: tuple[int, ...], seconds: float, map_name: str,
-             reference: Path | None) -> list[dict[str, Any]]:
+             reference: Path | None, sensing: str | int = "known") -> list[dict[str, Any]]:
     rows = []
     for n in copies:
         for u in uavs:
             row: dict[str, Any] = {"copies": n, "uavs": u,
                                    "sim": bench_sim(map_name, n, u, seconds),
                                    "vecenv": bench_vecenv(map_name, n, u, seconds)}
+            if sensing != "known":
+                row["sim_sensing"] = bench_sim(map_name, n, u, seconds, sensing=sensing)
+                row["sensing_cost"] = 1.0 - row["sim_sensing"] / row["sim"]
             if reference is not None and u == 3:
                 row["reference"] = bench_reference(reference, n, seconds)
                 row["ratio_sim"] = row["sim"] / row["reference"]
@@ -121,6 +129,8 @@ def _fmt(row: dict[str, Any]) -> str:
     if "reference" in row:
         s += f"  reference={row['reference']:>12,.0f}  ratio sim/ref={row['ratio_sim']:.2f}"
         s += f" vecenv/ref={row['ratio_vecenv']:.2f}"
+    if "sim_sensing" in row:
+        s += f"  sensing={row['sim_sensing']:>12,.0f} (cost {100 * row['sensing_cost']:.1f}%)"
     return s + "  agent-steps/s"
 
 
@@ -140,13 +150,17 @@ def machine_description() -> dict[str, Any]:
 
 def to_markdown(res: dict[str, Any]) -> str:
     """The result as a markdown table (what the README shows)."""
-    lines = ["| copies | UAVs | simulator | VecEnv bridge | reference sketch | simulator / sketch | VecEnv / sketch |",
-             "| ---: | ---: | ---: | ---: | ---: | ---: | ---: |"]
+    sensed = any("sim_sensing" in r for r in res["rows"])
+    extra = f" simulator, sensing={res.get('sensing')} | sensing cost |" if sensed else ""
+    lines = ["| copies | UAVs | simulator | VecEnv bridge | reference sketch | simulator / sketch | VecEnv / sketch |"
+             + extra, "| ---: | ---: | ---: | ---: | ---: | ---: | ---: |" + (" ---: | ---: |" if sensed else "")]
     for r in res["rows"]:
         ref = f"{r['reference']:,.0f}" if "reference" in r else "-"
         rs = f"{r['ratio_sim']:.2f}x" if "reference" in r else "-"
         rv = f"{r['ratio_vecenv']:.2f}x" if "reference" in r else "-"
-        lines.append(f"| {r['copies']} | {r['uavs']} | {r['sim']:,.0f} | {r['vecenv']:,.0f} | {ref} | {rs} | {rv} |")
+        tail = f" {r['sim_sensing']:,.0f} | {100 * r['sensing_cost']:.1f}% |" if "sim_sensing" in r else ""
+        lines.append(f"| {r['copies']} | {r['uavs']} | {r['sim']:,.0f} | {r['vecenv']:,.0f} | {ref} | {rs} | {rv} |"
+                     + tail)
     m = res["machine"]
     lines.append("")
     lines.append(f"agent-steps/s, {res['seconds_per_cell']:g} s per cell, one core pinned; {m['cpu']}, "

@@ -305,7 +305,7 @@ _TOP: dict[str, type] = {
     "unreachable": str}
 _PLANNER: dict[str, type] = {"budgets": list, "settings": dict, "env": dict, "budget_unit": str, "planner": str,
                              "label": str}
-_ENV_FIELDS = {"footprint", "i_max", "view", "ego_radius", "starts", "reward", "energy"}
+_ENV_FIELDS = {"footprint", "i_max", "view", "ego_radius", "starts", "reward", "energy", "sensing"}
 
 
 def resolve(ref: str | Path | None) -> Path:

@@ -167,3 +167,62 @@ def frontier_kernel(covered, coverable, nbrs, cap, out):  # pragma: no cover - c
                     out[b, n] = d
                     q[tail] = n
                     tail += 1
+
+
+@njit(cache=True, nogil=True)
+def reveal_kernel(pos, belief, truth, H, W, r, mask):  # pragma: no cover - compiled
+    """``belief[b, c] = truth[c]`` for every cell ``c`` within Chebyshev distance ``r`` of a UAV of copy ``b``
+    (copies with ``mask[b]`` only)."""
+    B, U = pos.shape
+    for b in range(B):
+        if not mask[b]:
+            continue
+        for u in range(U):
+            p = pos[b, u]
+            py = p // W
+            px = p - py * W
+            y0 = max(py - r, 0)
+            y1 = min(py + r, H - 1)
+            x0 = max(px - r, 0)
+            x1 = min(px + r, W - 1)
+            for y in range(y0, y1 + 1):
+                row = y * W
+                for x in range(x0, x1 + 1):
+                    belief[b, row + x] = truth[row + x]
+
+
+@njit(cache=True, nogil=True)
+def belief_frontier_kernel(covered, belief, nbrs, cap, nfz_ok, out):  # pragma: no cover - compiled
+    """:func:`frontier_kernel` on the belief: sources are uncovered free cells and unknown cells (code 3),
+    the distances run through free and unknown cells (and no-fly ones, code 1, with ``nfz_ok``);
+    ``nbrs[c]``: the in-map cells one move away, -1 padded."""
+    B = belief.shape[0]
+    HW = belief.shape[1]
+    M = nbrs.shape[1]
+    q = np.empty(HW, np.int64)
+    for b in range(B):
+        head = 0
+        tail = 0
+        for c in range(HW):
+            v = belief[b, c]
+            if v == 3 or (v == 0 and not covered[b, c]):
+                out[b, c] = 0
+                q[tail] = c
+                tail += 1
+            else:
+                out[b, c] = cap
+        while head < tail:
+            c = q[head]
+            head += 1
+            d = out[b, c] + 1
+            if d >= cap:
+                continue
+            for m in range(M):
+                n = nbrs[c, m]
+                if n < 0 or out[b, n] <= d:
+                    continue
+                v = belief[b, n]
+                if v == 0 or v == 3 or (nfz_ok and v == 1):
+                    out[b, n] = d
+                    q[tail] = n
+                    tail += 1

@@ -32,6 +32,23 @@ FRONTIER_CAP = 63
 I_MAX_LIMIT = 100_000
 """The largest step limit of an episode (a 64x64 map with one UAV needs about 12,000 steps)."""
 MAX_UAVS = 64
+SENSING_MAX = 64
+"""The largest sensor radius (``sensing``): a (2r+1) x (2r+1) window round each UAV."""
+UNKNOWN = 3
+"""Channel 0's value for a cell the team has not seen yet (``sensing`` = a radius)."""
+
+
+def parse_sensing(value: Any) -> str | int:
+    """``known`` or a sensor radius ``1..SENSING_MAX`` (an int, or its digits as a string, as the CLI gives
+    it); ``ValueError`` with one line otherwise (``0``, ``-1``, ``far``, ``2.5``, ``true``)."""
+    if value == "known" and isinstance(value, str):
+        return "known"
+    r = value
+    if isinstance(value, str) and re.fullmatch(r"[+-]?\d{1,6}", value.strip()):
+        r = int(value)
+    if _is_int(r) and 1 <= r <= SENSING_MAX:
+        return int(r)
+    raise ValueError(f"sensing must be 'known' or a sensor radius 1..{SENSING_MAX}, got {value!r}")
 
 
 def _is_int(v: Any) -> bool:
@@ -161,6 +178,12 @@ class EnvConfig:
     """``map``: the map's S cells (seeded random cells when it has none); ``random``: seeded random
     distinct coverable cells every episode (augmentation for training); ``mixed``: each episode one or the
     other, with even odds (training that also sees the UAVs packed on the map's start cells)."""
+    sensing: str | int = "known"
+    """``known``: every planner and observation sees the whole map (the paper's task). A radius ``r`` (1 to
+    ``SENSING_MAX``): the map is unknown at the start; each step the (2r+1) x (2r+1) cells round every UAV
+    (Chebyshev) are revealed to the team's shared belief, and observations show the belief (channel 0:
+    ``UNKNOWN`` = 3 for a cell not seen yet). Obstacles and no-fly cells are learned only when revealed; the
+    camera footprint, the metrics and the lower bound stay those of the true map."""
 
     def __post_init__(self) -> None:
         # types first: a TOML file or a model record can hold anything (2.5, "3", nan, true)
@@ -188,6 +211,7 @@ class EnvConfig:
             raise ValueError(f"frontier must be true or false, got {self.frontier!r}")
         if not isinstance(self.frontier_nfz, bool):
             raise ValueError(f"frontier_nfz must be true or false, got {self.frontier_nfz!r}")
+        object.__setattr__(self, "sensing", parse_sensing(self.sensing))
         for name, cls in (("reward", RewardConfig), ("energy", EnergyConfig)):
             v = getattr(self, name)
             if isinstance(v, dict):  # allow EnvConfig(reward={"kind": "T1"}) from TOML
@@ -208,7 +232,14 @@ class EnvConfig:
             changes["reward"] = replace(self.reward, kind=changes["reward"])
         return replace(self, **changes)
 
+    @property
+    def sensed(self) -> bool:
+        """True when the map is unknown (``sensing`` is a radius)."""
+        return self.sensing != "known"
+
     def to_dict(self) -> dict[str, Any]:
         d = asdict(self)
         d["footprint"] = list(self.footprint)
+        if not self.sensed:  # records and model files of known-map tasks stay what they were
+            del d["sensing"]
         return d

@@ -13,6 +13,12 @@ Mechanics (paper section 3), per step and per copy:
 5. Energy: a move costs ``energy.move`` (``diagonal`` on a diagonal), plus a turn cost by the angle to the
    previous move; any step without a move costs ``energy.hover``.
 6. The episode ends (``terminated``) when every coverable cell is covered, or (``truncated``) at ``i_max``.
+7. With ``sensing`` = a radius ``r`` (an unknown map): after the reset and after every step, the
+   (2r+1) x (2r+1) cells round every UAV are revealed to the copy's shared belief (:attr:`CoverageSim.belief`:
+   free 0, no-fly 1, obstacle 2, unknown 3, the codes of observation channel 0), and every observation is
+   computed from it. The move rules are the true map's: a move into an obstacle not yet revealed is blocked
+   and counted as a collision like any other, and reveals it; since ``r >= 1`` the window holds every cell
+   one move away, so a UAV always knows its neighbours before it moves.
 
 Everything is vectorised over copies and UAVs: moves are one gather in a precomputed
 (cell, action) -> cell table, conflicts are resolved with (B, U, U) comparisons.
@@ -29,7 +35,7 @@ from typing import Any
 
 import numpy as np
 
-from envs.config import FRONTIER_CAP, EnvConfig
+from envs.config import FRONTIER_CAP, UNKNOWN, EnvConfig
 from envs.maps import GridMap, check_starts, load_map
 from envs.metrics import EpisodeMetrics
 
@@ -83,6 +89,7 @@ class Scenario:
         self._build_move_tables()
         self._build_footprint()
         self._build_frontier_table()
+        self._build_sensing_tables()
 
     # ---- tables ---------------------------------------------------------------------------------
     def _build_move_tables(self) -> None:
@@ -143,6 +150,27 @@ class Scenario:
         ok = ~self.blocked[:, moves] & self.frontier_cells[nb] & self.frontier_cells[:, None]
         self.frontier_nbrs = np.where(ok, nb, -1).astype(np.int64)
 
+    def _build_sensing_tables(self) -> None:
+        """With ``sensing`` = r: the window offsets, and GRID_NBRS[cell] = the in-map cell each move leads to
+        from ``cell`` whatever it holds (-1 off the map): the graph the belief's frontier distances run on."""
+        self.sensing = 0 if self.config.sensing == "known" else int(self.config.sensing)
+        moves = [a for a in range(self.n_actions) if self.action_moves[a]]
+        rr, cc = np.divmod(np.arange(self.HW), self.W)
+        nb = np.full((self.HW, len(moves)), -1, np.int64)
+        for k, a in enumerate(moves):
+            dr, dc = HEADINGS[self.action_heading[a]]
+            r2, c2 = rr + dr, cc + dc
+            inb = (r2 >= 0) & (r2 < self.H) & (c2 >= 0) & (c2 < self.W)
+            nb[:, k] = np.where(inb, r2 * self.W + c2, -1)
+        self.grid_nbrs = nb
+        #: the truth in channel-0 codes (0 free, 1 no-fly, 2 obstacle): what a revealed cell shows
+        self.truth_codes = np.where(self.obstacle, 2, np.where(self.nfz, 1, 0)).astype(np.uint8)
+
+    @property
+    def sensed(self) -> bool:
+        """True when the map is unknown to the planners (``sensing`` is a radius)."""
+        return self.sensing > 0
+
     @property
     def n_channels(self) -> int:
         """Observation channels: 4, or 5 with the ``frontier`` channel."""
@@ -158,7 +186,9 @@ class Scenario:
     @property
     def observation_high(self) -> int:
         """The largest value an observation holds (for ``Box`` spaces)."""
-        return FRONTIER_CAP if self.config.frontier else 2
+        if self.config.frontier:
+            return FRONTIER_CAP
+        return UNKNOWN if self.sensed else 2
 
     # ---- starts and bounds ----------------------------------------------------------------------
     @cached_property
@@ -285,7 +315,7 @@ class CoverageSim:
         C = sc.n_channels
         self._off_self = ((np.arange(B)[:, None] * U + np.arange(U)[None]) * C + 1) * sc.HW
         self._off_other = ((np.arange(B)[:, None] * U + pv[None]) * C + 2) * sc.HW
-        base = np.where(sc.obstacle, 2, np.where(sc.nfz, 1, 0)).astype(np.uint8)
+        base = sc.truth_codes
         self._base = base
         self._build_step_tables()
         # state
@@ -304,6 +334,15 @@ class CoverageSim:
         self.c_turns = np.zeros((B, U), np.int64)
         self.energy = np.zeros((B, U), np.float64)
         self.ret = np.zeros((B, U), np.float64)
+        #: the team's shared map per copy in channel-0 codes (free 0, no-fly 1, obstacle 2, unknown 3), only
+        #: with ``sensing`` = a radius (None when the map is known: the truth is every copy's belief)
+        self.belief: np.ndarray | None = np.full((B, sc.HW), UNKNOWN, np.uint8) if sc.sensed else None
+        if sc.sensed:
+            r = sc.sensing
+            dy, dx = np.meshgrid(np.arange(-r, r + 1), np.arange(-r, r + 1), indexing="ij")
+            self._sense_dy, self._sense_dx = dy.ravel(), dx.ravel()
+            self._belief_off = (np.arange(B) * sc.HW)[:, None, None]
+            self._all_copies = np.ones(B, np.bool_)
         self._ego_templates: dict[tuple[int, int, np.dtype, bool], np.ndarray] = {}
         self.reset()
 
@@ -360,6 +399,29 @@ class CoverageSim:
         self.full_step[idx] = np.where(self.n_covered[idx] == sc.n_coverable, 0, -1)
         for arr in (self.c_obstacle, self.c_uav, self.c_nfz, self.c_revisit, self.c_turns, self.energy, self.ret):
             arr[idx] = 0
+        if self.belief is not None:
+            self.belief[idx] = UNKNOWN
+            reveal = np.zeros(self.B, bool)
+            reveal[idx] = True
+            self._reveal(reveal)
+
+    def _reveal(self, mask: np.ndarray | None = None) -> None:
+        """Copy the truth into the belief over the sensor window of every UAV (of the copies in ``mask``)."""
+        sc, bel = self.sc, self.belief
+        assert bel is not None
+        if self.backend == "numba":
+            from envs._kernel import reveal_kernel
+
+            m = np.ones(self.B, np.bool_) if mask is None else np.ascontiguousarray(mask, np.bool_)
+            reveal_kernel(self.pos, bel, sc.truth_codes, sc.H, sc.W, sc.sensing, m)
+            return
+        pos = self.pos if mask is None else np.where(mask[:, None], self.pos, -1)
+        py, px = np.divmod(pos, sc.W)
+        y = py[:, :, None] + self._sense_dy
+        x = px[:, :, None] + self._sense_dx
+        ok = (y >= 0) & (y < sc.H) & (x >= 0) & (x < sc.W) & (pos[:, :, None] >= 0)
+        cell = y * sc.W + x
+        bel.reshape(-1)[(self._belief_off + cell)[ok]] = sc.truth_codes[cell[ok]]
 
     # ---- the step -------------------------------------------------------------------------------
     def step(self, actions: np.ndarray) -> StepResult:
@@ -455,6 +517,8 @@ class CoverageSim:
         self.c_turns += turn > 0
         self.energy += energy
         self.ret += r
+        if self.belief is not None:
+            self._reveal()
         return StepResult(r, terminated, truncated)
 
     def _step_numba(self, actions: np.ndarray) -> StepResult:
@@ -469,13 +533,18 @@ class CoverageSim:
             sc.coverable, sc.nfz, self._turn_tbl, self._energy_tbl, self._r_action, self._r_params,
             float(self._hover_energy), rc.uses_energy1, rc.uses_energy2, rc.terminal_r2, sc.n_coverable,
             sc.i_max, sc.HW)
+        if self.belief is not None:
+            from envs._kernel import reveal_kernel
+
+            reveal_kernel(self.pos, self.belief, sc.truth_codes, sc.H, sc.W, sc.sensing, self._all_copies)
         return StepResult(reward, terminated, truncated)
 
     # ---- observations ---------------------------------------------------------------------------
     def observe(self, view: str | None = None) -> np.ndarray:
         """A new (B, U, C, h, w) uint8 array, one image per UAV, channels:
 
-        0. obstacles and no-fly zones (2 obstacle or off-map, 1 no-fly zone, 0 free)
+        0. obstacles and no-fly zones (2 obstacle or off-map, 1 no-fly zone, 0 free; with ``sensing``, from
+           the belief: 3 a cell not revealed yet)
         1. this UAV (1 at its cell)
         2. the other UAVs (1 at their cells)
         3. covered cells (1)
@@ -489,7 +558,7 @@ class CoverageSim:
             return self._observe_ego(self.sc.config.ego_radius)
         sc, B, U, C = self.sc, self.B, self.U, self.sc.n_channels
         obs = np.zeros((B, U, C, sc.HW), np.uint8)
-        obs[:, :, 0] = self._base
+        obs[:, :, 0] = self._base if self.belief is None else self.belief[:, None]
         obs[:, :, 3] = self.covered[:, None, : sc.HW]
         if C > 4:
             obs[:, :, 4] = self.frontier_distance()[:, None]
@@ -506,6 +575,8 @@ class CoverageSim:
         covered). The ``frontier`` observation channel."""
         sc = self.sc
         out = np.empty((self.B, sc.HW), np.uint8)
+        if self.belief is not None:
+            return self._belief_frontier(out)
         if self.backend == "numba":
             from envs._kernel import frontier_kernel
 
@@ -523,6 +594,39 @@ class CoverageSim:
             d = nd
         out[:] = d
         return out
+
+    def _belief_frontier(self, out: np.ndarray) -> np.ndarray:
+        # the frontier channel on the belief: distances through cells not known to be blocked (free or
+        # unknown; no-fly too with frontier_nfz) to the nearest cell that may still need covering (an
+        # uncovered free cell, or an unknown one): unknown cells count as free and to be covered
+        sc, bel = self.sc, self.belief
+        assert bel is not None
+        nfz_ok = bool(sc.config.frontier_nfz)
+        if self.backend == "numba":
+            from envs._kernel import belief_frontier_kernel
+
+            belief_frontier_kernel(self.covered, bel, sc.grid_nbrs, FRONTIER_CAP, nfz_ok, out)
+            return out
+        passable = (bel == 0) | (bel == UNKNOWN) | ((bel == 1) & nfz_ok)
+        src = ((bel == 0) & ~self.covered[:, : sc.HW]) | (bel == UNKNOWN)
+        d = np.where(src, 0, FRONTIER_CAP).astype(np.int64)
+        nb = np.where(sc.grid_nbrs >= 0, sc.grid_nbrs, sc.HW)
+        pad = np.full((self.B, 1), FRONTIER_CAP, np.int64)
+        for _ in range(FRONTIER_CAP):
+            nd = np.minimum(d, np.concatenate([d, pad], 1)[:, nb].min(2) + 1)
+            nd = np.where(passable, np.minimum(nd, FRONTIER_CAP), FRONTIER_CAP)
+            if np.array_equal(nd, d):
+                break
+            d = nd
+        out[:] = d
+        return out
+
+    def belief_codes(self) -> np.ndarray:
+        """(B, HW) uint8: what the team knows of the map, in channel-0 codes (free 0, no-fly 1, obstacle 2,
+        unknown 3); the truth for every copy when the map is known. What a planner that plays fair reads."""
+        if self.belief is None:
+            return np.broadcast_to(self._base, (self.B, self.sc.HW))
+        return self.belief
 
     def ego_canvas(self, r: int, dtype: Any = np.uint8) -> tuple[np.ndarray, np.ndarray]:
         """The source of every UAV's ego window: one padded canvas per copy, (B, C + 1, H + 2r, W + 2r), with
@@ -553,6 +657,8 @@ class CoverageSim:
             self._ego_templates[key] = tmpl
         canvas = tmpl.copy()
         inner = canvas[:, :, r:r + H, r:r + W]
+        if self.belief is not None:
+            inner[:, 0] = self.belief.reshape(B, H, W)
         inner[:, 3] = self.covered[:, : sc.HW].reshape(B, H, W)
         if C > 4:
             inner[:, 4] = self.frontier_distance().reshape(B, H, W)

@@ -15,7 +15,8 @@ from planners.base import OfflinePlanner, Planner
 
 _REGISTRY: dict[str, str] = {
     "random": "planners.reference:RandomPlanner",
-    "greedy": "planners.reference:GreedyPlanner",
+    "greedy": "planners.frontier:BeliefGreedyPlanner",
+    "frontier": "planners.frontier:FrontierPlanner",
     "ga": "planners.ga:GAPlanner",
     "moead": "planners.moead:MOEADPlanner",
     "boustrophedon": "planners.classical:BoustrophedonPlanner",

@@ -5,8 +5,8 @@ Template method, as pymoo's ``Problem.evaluate``/``_evaluate``: the public :meth
 subclass's ``_fit`` / ``_reset`` / ``_act``. Offline planners subclass :class:`OfflinePlanner` and
 implement only ``_plan`` (a whole action sequence per UAV, computed on the known map, then flown).
 
-Capability flags (``learns``, ``recurrent``, ``offline``) let the runner and the tests ask what a planner
-can do instead of checking its class.
+Capability flags (``learns``, ``recurrent``, ``offline``, ``sensing_modes``) let the runner and the tests
+ask what a planner can do instead of checking its class.
 """
 
 from __future__ import annotations
@@ -133,6 +133,12 @@ class Planner(ABC):
     learns: ClassVar[bool] = False
     recurrent: ClassVar[bool] = False
     offline: ClassVar[bool] = False
+    #: the map knowledge it can play with (``EnvConfig.sensing``): ``known`` (the whole map) and/or
+    #: ``radius`` (an unknown map revealed by the UAVs' sensors). A planner that reads the true map (offline
+    #: tours, greedy on the truth) must not claim ``radius``; it is refused there with one line
+    sensing_modes: ClassVar[frozenset[str]] = frozenset({"known"})
+    #: the planner to name instead when one is refused an unknown map ("use ga_online")
+    online_form: ClassVar[str] = ""
     #: default settings; ``params`` passed to the constructor override them
     defaults: ClassVar[dict[str, Any]] = {}
     #: ranges of the settings (the type of each is its default's); checked before any work
@@ -142,6 +148,7 @@ class Planner(ABC):
 
     def __init__(self, config: EnvConfig, seed: int = 0, **params: Any):
         self.check_settings(params)
+        self.check_sensing(config)
         self.config = config
         self.seed = seed
         self.given: dict[str, Any] = dict(params)  #: the settings given explicitly (not defaults)
@@ -168,6 +175,27 @@ class Planner(ABC):
             why = check_setting(key, value, cls.defaults[key], cls.ranges.get(key))
             if why:
                 raise ValueError(f"planner {cls.name!r}: {why}")
+
+    @classmethod
+    def supports_sensing(cls, sensing: str | int) -> bool:
+        """Whether the planner can play a task with this ``sensing`` (``known`` or a radius)."""
+        return ("known" if sensing == "known" else "radius") in cls.sensing_modes
+
+    @classmethod
+    def check_sensing(cls, config: EnvConfig) -> None:
+        """Refuse (``ValueError``, one line) a task whose map knowledge the planner cannot play with: the
+        runner skips such a cell with this reason, the CLI exits 2 with it."""
+        if cls.supports_sensing(config.sensing):
+            return
+        if config.sensing == "known":
+            raise ValueError(f"planner {cls.name!r} plays unknown maps only, not sensing='known'")
+        from planners import _REGISTRY
+
+        what = "plans offline on the true map" if cls.offline else "reads the true map"
+        online = cls.online_form or (f"{cls.name}_online" if f"{cls.name}_online" in _REGISTRY else "")
+        instead = f": use {online}" if online else " (`uavbench planners` marks those that can: unknown-maps)"
+        raise ValueError(f"planner {cls.name!r} {what} and cannot play an unknown map (sensing={config.sensing})"
+                         f"{instead}")
 
     @classmethod
     def check_budget(cls, budget: Any) -> None:

@@ -28,6 +28,7 @@ class RandomPlanner(Planner):
 
     name = "random"
     label = "Random"
+    sensing_modes = frozenset({"known", "radius"})  # reads nothing of the map
 
     def _act(self, sim: CoverageSim, state: Any) -> tuple[np.ndarray, Any]:
         return self.rng.integers(0, self.scenario.n_actions, (sim.B, sim.U)), None
