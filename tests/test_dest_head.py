@@ -85,3 +85,56 @@ def test_lr_decay_falls_to_zero_over_a_fit_and_survives_a_reload(tmp_path):
     assert p.model.policy.optimizer.param_groups[0]["lr"] < 1e-3  # the last update used a decayed rate
     q = make_planner("ppo", EnvConfig(map="E1")).load(p.save(tmp_path / "m.zip"))
     assert q.params["lr_decay"] and q.model.lr_schedule(0.5) == pytest.approx(5e-4)
+
+
+def test_frontier_steps_read_the_sign_of_each_moves_distance_change():
+    from planners.rl.networks import frontier_steps
+
+    obs = np.zeros((1, 5, 5, 5), np.uint8)
+    obs[0, 4] = 9
+    obs[0, 4, 1, 2], obs[0, 4, 2, 3], obs[0, 4, 3, 2] = 8, 12, 9  # north closer, east further, south level
+    want = [[-1, 1, 0, 0]]  # N, E, S, W
+    assert frontier_steps(obs, 4).tolist() == want
+    assert frontier_steps(torch.from_numpy(obs), 4).tolist() == want
+    assert frontier_steps(obs, 5)[0, 4] == 0  # hover
+
+
+@pytest.mark.parametrize("dest_head", [0, 2])
+def test_frontier_step_bias_is_learnt_equal_in_numpy_and_reloads(tmp_path, dest_head):
+    p = make_planner("ppo", EnvConfig(map="E3"), seed=0, n_copies=2, n_steps=8, frontier=True, patch=2,
+                     mask=True, dest_head=dest_head, frontier_step=True, learning_rate=1e-2)
+    p.fit(192)
+    step = p.model.policy.step_bias
+    assert step.shape == (3,) and step.abs().sum() > 0  # trained from zeros
+    sim = CoverageSim(p.config, 4, seed=1)
+    sim.reset()
+    for _ in range(3):  # some covered cells, so the distances vary round the UAVs
+        sim.step(np.random.default_rng(0).integers(0, 4, (4, 3)))
+    obs = sim.observe()
+    flat = obs.reshape(-1, *obs.shape[2:])
+    lt = p.logits(flat)[0].detach().numpy()
+    na = p._numpy_actor()
+    np.testing.assert_allclose(na(flat), lt, atol=1e-5)
+    np.testing.assert_allclose(na.from_canvas(*sim.ego_canvas(p.config.ego_radius, np.float32)), lt, atol=1e-5)
+    q = make_planner("ppo", EnvConfig(map="E3")).load(p.save(tmp_path / "m.zip"))
+    assert q.params["frontier_step"] and torch.equal(q.model.policy.step_bias, step)
+
+
+def test_frontier_step_needs_the_frontier_channel():
+    with pytest.raises(ValueError, match="frontier_step"):
+        make_planner("ppo", EnvConfig(map="E1"), frontier_step=True)
+
+
+def test_temperature_sharpens_sampling_and_is_an_acting_setting(tmp_path):
+    p = make_planner("ppo", EnvConfig(map="E1"), seed=0, n_copies=2, n_steps=8, mask=True)
+    p.fit(96)
+    path = p.save(tmp_path / "m.zip")
+    cold = make_planner("ppo", EnvConfig(map="E1"), temperature=0.01).load(path)
+    assert cold.params["temperature"] == 0.01
+    sim = CoverageSim(cold.config, 1, seed=0)
+    sim.reset()
+    greedy = cold.logits(sim.observe().reshape(3, *sim.observe().shape[2:]))[0].argmax(1).numpy()
+    for _ in range(5):
+        assert (cold.act(sim)[0][0] == greedy).all()  # near-argmax at a low temperature
+    with pytest.raises(ValueError, match="temperature"):
+        make_planner("ppo", EnvConfig(map="E1"), temperature=0)

@@ -145,6 +145,24 @@ def blocked_moves(obs: Any, n_actions: int, view: str) -> Any:
     return (vals == 2) & (torch.from_numpy(moves) if is_torch else moves)
 
 
+def frontier_steps(obs: Any, n_actions: int) -> Any:
+    """(N, n_actions) int64 in {-1, 0, 1}: how each move changes the frontier distance (channel 4) of an ego
+    batch (torch tensor or numpy array), read at the window centre and at the move destinations. Far from
+    any uncovered cell the distances are large and a step of one is a small change in the scaled input,
+    which a convolution reads poorly; this sign is what the frontier-step bias learns from. Hover is 0;
+    off-map destinations read the cap (one further, or level)."""
+    off, _ = move_offsets(n_actions)
+    n, h, w = obs.shape[0], obs.shape[2], obs.shape[3]
+    ch = obs[:, 4].reshape(n, h * w)
+    idx = (h // 2 + off[:, 0]) * w + (w // 2 + off[:, 1])
+    centre = (h // 2) * w + w // 2
+    if isinstance(obs, torch.Tensor):
+        d = ch[:, torch.from_numpy(idx)].long() - ch[:, centre:centre + 1].long()
+        return d.clamp(-1, 1)
+    d = ch[:, idx].astype(np.int64) - ch[:, centre:centre + 1].astype(np.int64)
+    return np.clip(d, -1, 1)
+
+
 class DestinationScore(nn.Module):
     """A learned score of each move's destination cell, added to the move's logit: ``layers`` unpadded 3x3
     convolutions (shared by every direction) over the ego window's crop round the UAV, read at the
@@ -228,32 +246,43 @@ class MaskedPolicyMixin:
         dest = getattr(self, "dest", None)
         if dest is not None:
             bias = bias + dest(obs)
+        step = getattr(self, "step_bias", None)
+        if step is not None:
+            bias = bias + step[frontier_steps(obs, n) + 1]
         return bias
 
     def _init_head(self, mask: bool, dest_layers: int, dest_width: int,
-                   dest_scale: tuple[float, ...] | None) -> None:
+                   dest_scale: tuple[float, ...] | None, frontier_step: bool = False) -> None:
         # plain attributes only: nn.Module refuses a submodule before its __init__, so the head itself is
         # built in _build, before the optimizer takes the parameters
         self.use_mask = bool(mask)
         self.dest: DestinationScore | None = None  # not a class attribute: it would shadow the submodule
         self._dest_args = (int(dest_layers), int(dest_width), None if dest_scale is None else tuple(dest_scale))
+        self._frontier_step = bool(frontier_step)
 
     def _make_dest(self) -> None:
         layers, width, scale = self._dest_args
+        if (layers or self._frontier_step) and self.mask_view != "ego":
+            raise ValueError("the destination-score head and the frontier-step bias need the ego view")
         if layers and self.dest is None:
-            if self.mask_view != "ego":
-                raise ValueError("the destination-score head needs the ego view")
             self.dest = DestinationScore(self.observation_space.shape[0], int(self.action_space.n),  # type: ignore[attr-defined]
                                          layers, width, scale)
+        if self._frontier_step and getattr(self, "step_bias", None) is None:
+            if self.observation_space.shape[0] < 5:  # type: ignore[attr-defined]
+                raise ValueError("the frontier-step bias needs the frontier channel (frontier=true)")
+            # one learned logit per step of the frontier distance (closer / level / further), every move
+            self.step_bias = nn.Parameter(torch.zeros(3))
 
     def _head_parameters(self) -> dict[str, Any]:
         layers, width, scale = self._dest_args
-        return {"mask": self.use_mask, "dest_layers": layers, "dest_width": width, "dest_scale": scale}
+        return {"mask": self.use_mask, "dest_layers": layers, "dest_width": width, "dest_scale": scale,
+                "frontier_step": self._frontier_step}
 
     def __init__(self, *args: Any, mask_view: str = "ego", mask: bool = True, dest_layers: int = 0,
-                 dest_width: int = 16, dest_scale: tuple[float, ...] | None = None, **kwargs: Any):
+                 dest_width: int = 16, dest_scale: tuple[float, ...] | None = None, frontier_step: bool = False,
+                 **kwargs: Any):
         self.mask_view = _check_mask_view(mask_view)
-        self._init_head(mask, dest_layers, dest_width, dest_scale)
+        self._init_head(mask, dest_layers, dest_width, dest_scale, frontier_step)
         super().__init__(*args, **kwargs)
 
     def _build(self, lr_schedule: Any) -> None:
@@ -515,6 +544,14 @@ class NumpyActor:
         if dest is not None:
             scale = None if dest.scale is None else dest.scale.reshape(-1).numpy()
             self._dest = (dest.radius, self._dest_plan(dest.numpy_weights(), obs_shape[0], dest.radius, scale))
+        step = getattr(policy, "step_bias", None) if masked else None
+        #: the frontier-step bias: logit added per step of the frontier distance (-1, 0, 1 -> index 0, 1, 2)
+        self._step: np.ndarray | None = None if step is None else step.detach().numpy().astype(np.float32)
+        from planners.rl.compiled_actor import HAVE_NUMBA
+
+        #: from_canvas runs as one compiled call (numba) when available; False: the numpy arithmetic
+        self.compiled = HAVE_NUMBA
+        self._compiled: dict[tuple[int, ...], Any] = {}
 
     def _dest_plan(self, convs: list[tuple[np.ndarray, np.ndarray]], c: int, radius: int,
                    scale: np.ndarray | None) -> list[tuple[np.ndarray, np.ndarray, np.ndarray, bool]]:
@@ -591,12 +628,21 @@ class NumpyActor:
         if self._dest is not None:
             r, cy, cx = self._dest[0], obs.shape[2] // 2, obs.shape[3] // 2
             out += self._dest_scores(obs[:, :, cy - r:cy + r + 1, cx - r:cx + r + 1].reshape(n, -1))
+        if self._step is not None:
+            out += self._step[frontier_steps(obs, self.n_actions) + 1]
         return out
 
     def from_canvas(self, canvas: np.ndarray, origin: np.ndarray) -> np.ndarray:
         """Logits (B * U, n_actions) of every UAV's ego window, read straight from the simulator's canvas
         (:meth:`envs.sim.CoverageSim.ego_canvas`, float32) without building the windows: the first
-        convolution's taps index the canvas at each window's origin. Equal to ``self(sim.observe("ego"))``."""
+        convolution's taps index the canvas at each window's origin. Equal to ``self(sim.observe("ego"))``.
+        With numba, one compiled call (:mod:`planners.rl.compiled_actor`; ``compiled=False``: the numpy
+        arithmetic, the reference)."""
+        if self.compiled:
+            prog = self._compiled.get(canvas.shape)
+            if prog is None:
+                prog = self._compiled[canvas.shape] = self._compile(canvas.shape)
+            return prog(canvas, origin)
         taps = self._canvas_taps.get(canvas.shape)
         if taps is None:
             taps = self._canvas_taps[canvas.shape] = self._taps_on_canvas(canvas.shape)
@@ -627,7 +673,37 @@ class NumpyActor:
                 crop_taps = self._patch_on_canvas(canvas.shape, self._dest[0])
                 dtaps = self._canvas_taps[key] = crop_taps[self._dest[1][0][0]]  # the first layer's taps
             out += self._dest_scores(first=np.take(canvas, origin.reshape(-1, 1, 1) + dtaps))
+        if self._step is not None:  # the frontier channel (4) at each window's centre and move destinations
+            _, _, Hp, Wp = canvas.shape
+            r = self.obs_shape[1] // 2
+            off, _ = move_offsets(self.n_actions)
+            at = 4 * Hp * Wp + (r + np.concatenate([[0], off[:, 0]])) * Wp + r + np.concatenate([[0], off[:, 1]])
+            d = np.take(canvas, origin.reshape(-1, 1) + at)
+            out += self._step[np.clip(d[:, 1:] - d[:, :1], -1, 1).astype(np.intp) + 1]
         return out
+
+    def _compile(self, shape: tuple[int, ...]) -> Any:
+        """The compiled actor's arrays for canvases of ``shape``: the tap offsets of ``from_canvas``."""
+        from planners.rl.compiled_actor import CompiledActor
+
+        _, _, Hp, Wp = shape
+        r = self.obs_shape[1] // 2
+        off, moves = move_offsets(self.n_actions)
+        nb = (r + off[:, 0]) * Wp + (r + off[:, 1])
+        if self.mask_view == "full":
+            raise ValueError("from_canvas reads ego windows; this policy masks full-map observations")
+        dest = None
+        if self._dest is not None:
+            crop_taps = self._patch_on_canvas(shape, self._dest[0])
+            plan = self._dest[1]
+            dest = (crop_taps[plan[0][0]], [(idx, w, b) for idx, w, b, _ in plan])
+        step_at = None
+        if self._step is not None:
+            step_at = 4 * Hp * Wp + (r + np.concatenate([[0], off[:, 0]])) * Wp + r + np.concatenate([[0], off[:, 1]])
+        return CompiledActor(self._taps_on_canvas(shape), self.convs[0][2], [(i, w) for i, _, w, _ in self.convs[1:]],
+                             self.layers, self._patch_on_canvas(shape) if self.patch else None, self._w_patch,
+                             nb if self.mask_view is not None else None, moves, MASK_LOGIT, dest, step_at,
+                             self._step, self.n_actions)
 
     def _canvas_offsets(self, y: np.ndarray, x: np.ndarray, k: np.ndarray, shape: tuple[int, ...]) -> np.ndarray:
         """Flat canvas offsets, from a window's origin, of window cells (y, x) in observation channel k: off

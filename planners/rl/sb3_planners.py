@@ -30,10 +30,15 @@ Settings common to all (``--set key=value`` on the CLI):
                   swamp the policy gradient through the shared CNN and the gradient-norm clip)
 ``threads``       torch threads (set explicitly; results depend on it)
 ``deterministic`` act by argmax (True) or by sampling from the planner's own generator (False)
+``temperature``   when sampling, from softmax(logits / temperature) (1: the trained policy; below 1 sharper;
+                  an acting setting, so ``--set temperature=0.5`` at evaluate overrides a model's)
 ``inference``     ``numpy``: feed-forward centralized actors run as numpy arithmetic (exported weights,
                   same logits; torch's per-op overhead dominates a 3-UAV decision); ``torch``: SB3's net
 ``frontier``      add the observation channel of moves to the nearest uncovered cell (not in the paper;
                   :attr:`envs.config.EnvConfig.frontier`)
+``frontier_step`` with ``frontier``: a learned logit per sign of each move's change of the frontier distance
+                  (closer, level, further), added to the move's logit (not in the paper; off by default;
+                  :func:`planners.rl.networks.frontier_steps`)
 ``frontier_nfz``  with ``frontier``: its distances may pass through no-fly cells (not in the paper;
                   :attr:`envs.config.EnvConfig.frontier_nfz`)
 ``pretrained``    a model file to load instead of training (``fit`` loads it; its settings replace these):
@@ -189,9 +194,11 @@ def task_for_map(cfg: EnvConfig, ref: str) -> Scenario | EnvConfig:
 
 COMMON: dict[str, Any] = {
     "mode": "centralized", "view": "ego", "ego_radius": 11, "train_starts": "random", "train_maps": [],
-    "n_copies": 32, "threads": 1, "deterministic": False, "features_dim": 128, "channels": [16, 32, 32],
+    "n_copies": 32, "threads": 1, "deterministic": False, "temperature": 1.0, "features_dim": 128,
+    "channels": [16, 32, 32],
     "strides": None, "reward_scale": 0.1, "inference": "numpy", "frontier": False,
-    "patch": 0, "curve_every": 4096, "mask": False, "dest_head": 0, "frontier_nfz": False, "lr_decay": False,
+    "patch": 0, "curve_every": 4096, "mask": False, "dest_head": 0, "frontier_step": False, "frontier_nfz": False,
+    "lr_decay": False,
     "episode_maps": [], "episode_share": 0.75, "pretrained": "",
     "net_arch": [64], "learning_rate": 5e-4, "gamma": 0.99, "ent_coef": 0.01, "vf_coef": 0.5,
     "max_grad_norm": 0.5,
@@ -206,7 +213,8 @@ RANGES: dict[str, Setting] = {
     "n_copies": Setting(1, 4096), "threads": Setting(1, 1024), "features_dim": Setting(1, 4096),
     "channels": Setting(items=Setting(1, 1024, kind=int), length=(1, 8)),
     "strides": Setting(items=Setting(1, 8, kind=int), length=(1, 8), optional=True),
-    "reward_scale": Setting(0, 1e6, lo_open=True), "inference": Setting(choices=("numpy", "torch")),
+    "reward_scale": Setting(0, 1e6, lo_open=True), "temperature": Setting(0, 100, lo_open=True),
+    "inference": Setting(choices=("numpy", "torch")),
     "patch": Setting(0, 32), "curve_every": Setting(0, 10**12), "episode_maps": Setting(kind=object),
     "episode_share": Setting(0, 1, lo_open=True), "dest_head": Setting(0, 8),
     "net_arch": Setting(items=Setting(1, 4096, kind=int), length=(0, 8)),
@@ -280,7 +288,7 @@ class SB3Planner(Planner):
     ranges: ClassVar[dict[str, Setting]] = RANGES
     max_budget: ClassVar[int | None] = 10**10
     #: settings that change only how a loaded model acts: when given, they win over the model's stored ones
-    acting_keys: ClassVar[tuple[str, ...]] = ("deterministic", "inference", "threads")
+    acting_keys: ClassVar[tuple[str, ...]] = ("deterministic", "temperature", "inference", "threads")
 
     def __init__(self, config: EnvConfig, seed: int = 0, **params: Any):
         super().__init__(config, seed, **params)
@@ -296,6 +304,9 @@ class SB3Planner(Planner):
         if int(p["dest_head"]) and (p["view"] != "ego" or p["mode"] == "decentralized"):
             raise ValueError(f"planner {self.name!r}: dest_head (a learned score of each move's destination) "
                              f"needs view='ego' and mode='centralized'")
+        if p["frontier_step"] and (p["view"] != "ego" or p["mode"] == "decentralized" or not p["frontier"]):
+            raise ValueError(f"planner {self.name!r}: frontier_step (a learned logit per step of the frontier "
+                             f"distance) needs frontier=true, view='ego' and mode='centralized'")
         if int(p["patch"]) and p["view"] != "ego":
             raise ValueError(f"planner {self.name!r}: patch (a patch round the UAV) needs view='ego'")
         if p["mode"] == "decentralized" and self.recurrent:
@@ -334,9 +345,11 @@ class SB3Planner(Planner):
             kw["n_agents"] = self.config.n_uavs
         if self.params["mask"]:  # the masked policy classes (and the decentralized one) take the view
             kw["mask_view"] = self.params["view"]
-        if int(self.params["dest_head"]):
+        if int(self.params["dest_head"]) or self.params["frontier_step"]:
             kw.update(mask_view=self.params["view"], mask=bool(self.params["mask"]),
                       dest_layers=int(self.params["dest_head"]), dest_scale=self.input_scale())
+        if self.params["frontier_step"]:
+            kw["frontier_step"] = True
         return kw
 
     def input_scale(self) -> tuple[float, ...] | None:
@@ -353,7 +366,7 @@ class SB3Planner(Planner):
 
         if self.decentralized:
             return DecentralizedPolicy  # masks in its per-UAV policies (policy_kwargs' mask_view)
-        masked = self.params["mask"] or int(self.params["dest_head"])
+        masked = self.params["mask"] or int(self.params["dest_head"]) or self.params["frontier_step"]
         return MaskedActorCriticPolicy if masked else ActorCriticPolicy
 
     def algo_class(self) -> Any:
@@ -508,6 +521,9 @@ class SB3Planner(Planner):
                 logits, state = self.logits(flat, state)
                 lg = logits.numpy()
         if not self.params["deterministic"]:  # Gumbel-max sampling from the planner's own generator
+            temp = float(self.params["temperature"])
+            if temp != 1.0:  # softmax(logits / T): below 1 sharper, still never stuck in argmax's loops
+                lg = lg / temp
             lg = lg + self.rng.gumbel(size=lg.shape)
         return lg.argmax(1).reshape(B, U), state
 
@@ -731,7 +747,7 @@ class RecurrentPPOPlanner(SB3Planner):
     def policy_class(self) -> Any:
         from sb3_contrib.common.recurrent.policies import RecurrentActorCriticPolicy
 
-        masked = self.params["mask"] or int(self.params["dest_head"])
+        masked = self.params["mask"] or int(self.params["dest_head"]) or self.params["frontier_step"]
         return MaskedRecurrentActorCriticPolicy if masked else RecurrentActorCriticPolicy
 
     def policy_kwargs(self) -> dict[str, Any]:
