@@ -38,6 +38,7 @@ from __future__ import annotations
 from typing import Any
 
 import numpy as np
+from numba import njit
 
 from planners.base import OfflinePlanner, Setting
 from planners.tours import TourModel, check_size, cx_ordered, mut_tail_exchange, mutate_batch, schedule
@@ -45,6 +46,38 @@ from planners.tours import TourModel, check_size, cx_ordered, mut_tail_exchange,
 
 def non_dominated(F: np.ndarray) -> np.ndarray:
     """Indices of the non-dominated rows of ``F`` (minimisation); of equal rows only the first is kept."""
+    F = np.ascontiguousarray(F, np.float64)
+    return np.flatnonzero(_non_dominated_mask(F))
+
+
+@njit(cache=True, nogil=True)
+def _non_dominated_mask(F):  # pragma: no cover - compiled
+    n, m = F.shape
+    keep = np.ones(n, np.bool_)
+    for j in range(n):
+        for i in range(n):
+            if i == j:
+                continue
+            le, lt, eq = True, False, True
+            for o in range(m):
+                if F[i, o] > F[j, o]:
+                    le = False
+                    break
+                if F[i, o] < F[j, o]:
+                    lt = True
+                if F[i, o] != F[j, o]:
+                    eq = False
+            if le and lt:  # i dominates j
+                keep[j] = False
+                break
+            if le and eq and i < j:  # an earlier equal row
+                keep[j] = False
+                break
+    return keep
+
+
+def non_dominated_numpy(F: np.ndarray) -> np.ndarray:
+    """:func:`non_dominated` in vectorised numpy (the reference it is tested against)."""
     F = np.asarray(F, np.float64)
     le = (F[:, None, :] <= F[None, :, :]).all(2)
     lt = (F[:, None, :] < F[None, :, :]).any(2)
@@ -53,6 +86,65 @@ def non_dominated(F: np.ndarray) -> np.ndarray:
     same = (F[:, None, :] == F[None, :, :]).all(2) & (np.arange(n)[:, None] < np.arange(n)[None, :])
     dup = same.any(0)
     return np.flatnonzero(~dominated & ~dup)
+
+
+def parallel_moead(ref_dirs: np.ndarray, n_neighbors: int, prob_neighbor_mating: float, generations: int,
+                   rs: np.random.Generator, sample: Any, crossover: Any, mutate: Any, evaluate: Any) -> None:
+    """pymoo 0.6.2's ``ParallelMOEAD`` with Tchebicheff decomposition, as ``minimize(..., seed=)`` runs it,
+    on plain arrays: the same random draws in the same order (so the same genomes, front and plan), without
+    pymoo's per-individual objects, which took most of the time (the replacement step alone read every
+    neighbour's objectives through ``Population.get``). Per generation: a random order of the
+    subproblems, two parents each from its neighbourhood (``prob_neighbor_mating``, else from the whole
+    population), ``crossover`` (``X`` (2, n, L) -> (n, L)) then ``mutate`` of the batch, one ``evaluate``
+    call, the ideal point updated, then the neighbourhood replacements in that order (an offspring replaces
+    each neighbour whose Tchebicheff value it improves). ``evaluate`` is called for its side effects too
+    (the caller's archive)."""
+    from scipy.spatial.distance import cdist
+
+    n = len(ref_dirs)
+    neighbors = np.argsort(cdist(ref_dirs, ref_dirs), axis=1, kind="quicksort")[:, :n_neighbors]
+    X = np.asarray(sample(rs), np.int64)
+    F = np.array(evaluate(X), np.float64)
+    ideal = F.min(0)
+    for _ in range(generations):
+        indices = rs.permutation(n)[:n]
+        par = np.full((n, 2), -1, np.int64)
+        for k in range(n):  # NeighborhoodSelection
+            if rs.random() < prob_neighbor_mating:
+                par[k] = rs.choice(neighbors[indices[k]], 2, replace=False)
+            else:
+                par[k] = rs.permutation(n)[:2]
+        rs.random(n)  # Crossover.do: whether to cross (prob 1: always)
+        Y = np.asarray(crossover(np.stack([X[par[:, 0]], X[par[:, 1]]]), rs), np.int64)
+        Y = np.asarray(mutate(Y, rs), np.int64)
+        rs.random(size=n)  # Mutation.do: whether to mutate (prob 1: always)
+        FY = np.asarray(evaluate(Y), np.float64)
+        ideal = np.minimum(ideal, FY.min(0))
+        _replace(X, F, Y, FY, neighbors, indices, ref_dirs, ideal)
+
+
+@njit(cache=True, nogil=True)
+def _replace(X, F, Y, FY, neighbors, indices, ref_dirs, ideal):  # pragma: no cover - compiled
+    """MOEA/D's neighbourhood replacements in order (later ones see earlier ones): offspring ``k`` replaces
+    each neighbour of subproblem ``indices[k]`` whose Tchebicheff value ``max |F - ideal| * w`` it lowers
+    (pymoo's ``MOEAD._replace``, the same arithmetic)."""
+    n_obj = F.shape[1]
+    for k in range(len(indices)):
+        nb = neighbors[indices[k]]
+        better = np.zeros(len(nb), np.bool_)
+        for a in range(len(nb)):  # decide against the population as it is before this offspring
+            i = nb[a]
+            fv = -np.inf
+            off = -np.inf
+            for o in range(n_obj):
+                w = ref_dirs[i, o]
+                fv = max(fv, abs(F[i, o] - ideal[o]) * w)
+                off = max(off, abs(FY[k, o] - ideal[o]) * w)
+            better[a] = off < fv
+        for a in range(len(nb)):
+            if better[a]:
+                X[nb[a]] = Y[k]
+                F[nb[a]] = FY[k]
 
 
 class MOEADPlanner(OfflinePlanner):
@@ -67,7 +159,8 @@ class MOEADPlanner(OfflinePlanner):
               "prob_neighbor_mating": Setting(0.0, 1.0), "cx_prob": Setting(0.0, 1.0), "tail_prob": Setting(0.0, 1.0),
               "mut_moves": Setting(1, 1000), "guided": Setting(0.0, 1.0), "n_seeds": Setting(1, 496),
               "final_check": Setting(1, 4096),
-              "hv_ref": Setting(items=Setting(0.0, 1e9, lo_open=True, kind=float), length=(3, 3))}
+              "hv_ref": Setting(items=Setting(0.0, 1e9, lo_open=True, kind=float), length=(3, 3)),
+              "engine": Setting(choices=("numpy", "pymoo"))}
     defaults = {
         "n_partitions": 8,  # Das-Dennis partitions of the 3 objectives: 45 subproblems (= population)
         "generations": 250,  # generations (fit(budget) overrides)
@@ -81,6 +174,7 @@ class MOEADPlanner(OfflinePlanner):
         "n_seeds": 6,  # nearest-neighbour constructions in the first population
         "final_check": 8,  # front members timed collision-free; the best of them is flown
         "hv_ref": (2.0, 2.0, 2.0),  # hypervolume reference point in the normalised objectives
+        "engine": "numpy",  # numpy: pymoo's ParallelMOEAD loop on arrays (same draws, same plan); pymoo: pymoo's
     }
 
     def __init__(self, config: Any, seed: int = 0, **params: Any):
@@ -202,14 +296,27 @@ class MOEADPlanner(OfflinePlanner):
                 return mutate_batch(X, random_state, int(p["mut_moves"]), nbr=tm.nbr, guided=float(p["guided"]))
 
         ref_dirs = get_reference_directions("das-dennis", 3, n_partitions=int(p["n_partitions"]))
-        algo = ParallelMOEAD(ref_dirs, n_neighbors=int(p["n_neighbors"]), decomposition=Tchebicheff(),
-                             prob_neighbor_mating=float(p["prob_neighbor_mating"]), sampling=SeedSampling(),
-                             crossover=OX(), mutation=TourMutation())
         problem = Tours()
         hv = HV(ref_point=np.asarray(p["hv_ref"], np.float64))
-        # generation 0 only evaluates the first population; pymoo counts it as generation 1
-        res = minimize(problem, algo, ("n_gen", int(p["generations"]) + 1), seed=seed, verbose=False)
-        del res
+        if p["engine"] == "pymoo":
+            algo = ParallelMOEAD(ref_dirs, n_neighbors=int(p["n_neighbors"]), decomposition=Tchebicheff(),
+                                 prob_neighbor_mating=float(p["prob_neighbor_mating"]), sampling=SeedSampling(),
+                                 crossover=OX(), mutation=TourMutation())
+            # generation 0 only evaluates the first population; pymoo counts it as generation 1
+            res = minimize(problem, algo, ("n_gen", int(p["generations"]) + 1), seed=seed, verbose=False)
+            del res
+        else:  # the same algorithm and random draws on plain arrays (see parallel_moead)
+            rs = np.random.default_rng(seed)
+
+            def evaluate(X: np.ndarray) -> np.ndarray:
+                out: dict[str, Any] = {}
+                problem._evaluate(X, out)
+                return np.asarray(out["F"])
+
+            parallel_moead(ref_dirs, int(p["n_neighbors"]), float(p["prob_neighbor_mating"]), int(p["generations"]),
+                           rs, lambda r: SeedSampling()._do(problem, len(ref_dirs), random_state=r),
+                           lambda X, r: OX()._do(problem, X, random_state=r)[0],
+                           lambda X, r: TourMutation()._do(problem, X, random_state=r), evaluate)
 
         # ---- the flown plan from the archive's front ----
         X, F = archive["X"], archive["F"]

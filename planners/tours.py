@@ -44,7 +44,6 @@ from typing import Any
 import numpy as np
 from numba import njit
 from scipy.sparse import csr_matrix
-from scipy.sparse.csgraph import shortest_path
 
 from envs.sim import IDLE, Scenario
 
@@ -133,6 +132,114 @@ def _node_tables(nbr, free, passable, dests, sentinel, dist_out, hop_out):  # pr
                     h = m
                     break
             hop_out[j, c] = h
+
+
+@njit(cache=True, nogil=True)
+def _evaluate_kernel(G, N, node_cell, F, sentinel, big, i_max, starts, node_of, step_flat, H_flat, M1, HW,
+                     do_conflicts, lengths, uncovered, turns, confl):  # pragma: no cover - compiled
+    """:meth:`TourModel.evaluate` genome by genome: leg lengths from the node tables, per-UAV lengths,
+    targets reached after ``i_max``, turns, and (``do_conflicts``) the conflicts of the tours flown
+    without waiting, over ``T`` = the population's longest tour + 1 steps as the vectorised version."""
+    P, L = G.shape
+    U = lengths.shape[1]
+    legs = np.empty((P, L), np.int64)
+    into = np.empty((P, L), np.bool_)
+    seq = np.empty((P, L + 1), np.int64)
+    T = 1
+    for p in range(P):
+        seq[p, 0] = N
+        k = 0
+        for i in range(L):
+            g = G[p, i]
+            if g >= N:
+                k += 1
+                seq[p, i + 1] = N + k
+            else:
+                seq[p, i + 1] = g
+        u = 0
+        t = 0
+        n_turn = 0
+        prev_one = False
+        prev_step = 0
+        for i in range(L):
+            a, b = seq[p, i], seq[p, i + 1]
+            if b >= N:  # into the next UAV's start: a zero leg, the clock restarts
+                legs[p, i] = 0
+                into[p, i] = True
+                u += 1
+                t = 0
+                prev_one = False
+                continue
+            d = np.int64(F[b, node_cell[a]])
+            if d == sentinel:
+                d = big
+            legs[p, i] = d
+            into[p, i] = False
+            lengths[p, u] += d
+            t += d
+            if t > i_max:
+                uncovered[p] += 1
+            step = node_cell[b] - node_cell[a]
+            if d == 1:
+                if prev_one and step != prev_step:
+                    n_turn += 1
+                prev_one = True
+                prev_step = step
+            else:
+                prev_one = False
+                if d > 1:
+                    n_turn += 1
+        turns[p] = n_turn
+        for v in range(U):
+            if lengths[p, v] + 1 > T:
+                T = lengths[p, v] + 1
+    if not do_conflicts:
+        return
+    pos = np.empty((U, T), np.int64)
+    for p in range(P):
+        # each UAV's cells over time: its start, the legs walked by next hops, then its last cell
+        u = 0
+        pos[0, 0] = starts[0]
+        t = 0
+        last = starts[0]
+        for i in range(L + 1):
+            if i == L or into[p, i]:  # UAV u ends here: it stays on its last cell
+                for s in range(t + 1, T):
+                    pos[u, s] = last
+                if i == L:
+                    break
+                u += 1
+                pos[u, 0] = starts[u]
+                t = 0
+                last = starts[u]
+                continue
+            d = legs[p, i]
+            if d == 0:
+                continue
+            cur = node_cell[seq[p, i]]
+            jd = node_of[node_cell[seq[p, i + 1]]]
+            for s in range(d):
+                cur = step_flat[cur * M1 + H_flat[jd * HW + cur]]
+                pos[u, t + 1 + s] = cur
+            t += d
+            last = cur
+        c = 0
+        for v in range(U):
+            for w in range(v + 1, U):
+                for s in range(1, T):
+                    if pos[v, s] == pos[w, s] or (pos[v, s] == pos[w, s - 1] and pos[w, s] == pos[v, s - 1]):
+                        c += 1
+        confl[p] = c
+
+
+def _bfs_big(nbr: np.ndarray, allowed: np.ndarray, src: int, queue: np.ndarray) -> np.ndarray:
+    """(HW,) int64 steps from ``src`` over cells where ``allowed`` (BIG: not reached; 0 at ``src`` even when
+    it is not allowed, as a shortest-path search from it reads)."""
+    dist = np.empty(len(allowed), np.int64)
+    _bfs(nbr, allowed, src, dist, queue)
+    dist[dist < 0] = BIG
+    dist[src] = 0
+    return dist
 
 
 def table_bytes(sc: Scenario) -> int:
@@ -374,7 +481,24 @@ class TourModel:
 
     def evaluate(self, G: np.ndarray, conflicts: bool = True) -> dict[str, np.ndarray]:
         """Objectives of a population ``G`` (P, L) of genomes: ``uncovered``, ``makespan``, ``energy``,
-        ``conflicts`` (P,) and ``lengths`` (P, U)."""
+        ``conflicts``, ``turns`` (P,) and ``lengths`` (P, U). One compiled loop over the genomes
+        (:func:`_evaluate_kernel`); the same numbers as :meth:`evaluate_numpy`, its vectorised reference."""
+        G = np.ascontiguousarray(G, np.int64)
+        P, U = len(G), self.U
+        lengths = np.zeros((P, U), np.int64)
+        uncovered = np.zeros(P, np.int64)
+        turns = np.zeros(P, np.int64)
+        confl = np.zeros(P, np.int64)
+        if P:
+            _evaluate_kernel(G, self.N, self.node_cell, self.F, self._sentinel, BIG, int(self.i_max),
+                             self.starts, self.node_of, self._step_flat, self._H_flat, self._step.shape[1],
+                             self.sc.HW, bool(conflicts and U > 1), lengths, uncovered, turns, confl)
+        energy = lengths.sum(1) * self.move_energy + turns * self.turn_energy
+        return {"uncovered": uncovered, "makespan": lengths.max(1) if P else np.zeros(0, np.int64),
+                "energy": energy.astype(np.float64), "lengths": lengths, "turns": turns, "conflicts": confl}
+
+    def evaluate_numpy(self, G: np.ndarray, conflicts: bool = True) -> dict[str, np.ndarray]:
+        """:meth:`evaluate` in vectorised numpy (the reference the compiled loop is tested against)."""
         G = np.asarray(G, np.int64)
         P, U = len(G), self.U
         seq, legs, uav, into_start = self._legs(G)
@@ -628,67 +752,90 @@ def mutate_batch(G: np.ndarray, rng: np.random.Generator, n_moves: int = 3, max_
     With ``nbr`` (the model's (N, moves) neighbour-target table), a share ``guided`` of the inversions and
     relocations is aimed: they make a random gene adjacent in its tour to one of its grid neighbours (the
     neighbour-list moves of TSP local search), which is where improving moves are."""
-    G = np.asarray(G, np.int64).copy()
+    G = np.array(G, np.int64)  # a contiguous copy, moved in place by the compiled kernel
     P, L = G.shape
     if L < 3:
         return G
     max_inv = max(2, min(L, max_inv or max(4, L // 4)))
-    K = np.arange(L)[None, :]
-    rows = np.arange(P)[:, None]
     todo = rng.integers(1, n_moves + 1, size=P)
     guide = nbr is not None and guided > 0
-    table: np.ndarray = nbr if nbr is not None else np.full((1, 1), -1, np.int64)
-    g_at = np.zeros(P, np.int64)
-    use = np.zeros(P, bool)
-    q = np.zeros(P, np.int64)
+    table = np.ascontiguousarray(nbr if nbr is not None else np.full((1, 1), -1, np.int64), np.int64)
+    zeros = np.zeros(P, np.int64)
     for m in range(n_moves):
-        act = np.asarray(todo > m)
+        # the draws of the vectorised version, in its order (so a seed gives the same genomes)
         kind = rng.random(size=P)
-        idx = np.broadcast_to(K, (P, L)).copy()
-        if guide:  # where each gene sits, and a random grid neighbour's position for a random gene
-            where = np.empty_like(G)
-            where[rows, G] = K
-            g_at = np.asarray(rng.integers(0, L, size=P), np.int64)
-            gene = G[np.arange(P), g_at]
-            is_t = gene < table.shape[0]
-            nb = table[np.where(is_t, gene, 0), rng.integers(0, table.shape[1], size=P)]
-            use = np.asarray(is_t & (nb >= 0) & (rng.random(size=P) < guided), bool)
-            q = where[np.arange(P), np.where(use, nb, 0)]
-        # inversion of [i, j); guided: [min+1, max+1) of a gene and its neighbour's positions (2-opt)
-        inv = act & (kind < 0.45)
-        ln = rng.integers(2, max_inv + 1, size=P)
-        i = rng.integers(0, L - 1, size=P)
-        j = np.minimum(L, i + ln)
         if guide:
-            gi, gj = np.minimum(g_at, q) + 1, np.maximum(g_at, q) + 1
-            i, j = np.where(use, gi, i), np.where(use, gj, j)
-        inside = (K >= i[:, None]) & (K < j[:, None])
-        idx = np.where(inv[:, None] & inside, (i + j - 1)[:, None] - K, idx)
-        # relocation: segment [a, a+k) moved to start at b (in the sequence without it); a rotation
-        rel = act & (kind >= 0.45) & (kind < 0.9)
-        k = rng.integers(1, max_seg + 1, size=P)
-        k = np.minimum(k, L - 1)
-        a = (rng.random(size=P) * (L - k + 1)).astype(np.int64)
-        b = (rng.random(size=P) * (L - k + 1)).astype(np.int64)
-        if guide:  # move the segment starting at the gene next to its grid neighbour
-            a_g = np.minimum(g_at, L - k)
-            ok = use & ((q < a_g) | (q >= a_g + k))
-            q2 = np.where(q < a_g, q, q - k) + rng.integers(0, 2, size=P)  # before or after the neighbour
-            a, b = np.where(ok, a_g, a), np.where(ok, np.clip(q2, 0, L - k), b)
-        lo, hi = np.minimum(a, b), np.maximum(a, b) + k  # the rotated range
-        shift = np.where(b >= a, k, hi - lo - k)  # rotate left by k (move right) or by the rest (left)
-        span = np.maximum(hi - lo, 1)
-        rot = lo[:, None] + (K - lo[:, None] + shift[:, None]) % span[:, None]
-        in_rng = (K >= lo[:, None]) & (K < hi[:, None])
-        idx = np.where(rel[:, None] & in_rng, rot, idx)
-        # swap of two genes
-        sw = act & (kind >= 0.9)
+            g_at = np.asarray(rng.integers(0, L, size=P), np.int64)
+            col = np.asarray(rng.integers(0, table.shape[1], size=P), np.int64)
+            u_use = np.asarray(rng.random(size=P), np.float64)
+        else:
+            g_at, col, u_use = zeros, zeros, np.ones(P)
+        ln = np.asarray(rng.integers(2, max_inv + 1, size=P), np.int64)
+        i = np.asarray(rng.integers(0, L - 1, size=P), np.int64)
+        k = np.asarray(rng.integers(1, max_seg + 1, size=P), np.int64)
+        ua = rng.random(size=P)
+        ub = rng.random(size=P)
+        side = np.asarray(rng.integers(0, 2, size=P), np.int64) if guide else zeros
         x = np.asarray(rng.integers(0, L, size=P), np.int64)
-        y = np.asarray((x + rng.integers(1, L, size=P)) % L, np.int64)
-        idx = np.where(sw[:, None] & (K == x[:, None]), y[:, None], idx)
-        idx = np.where(sw[:, None] & (K == y[:, None]), x[:, None], idx)
-        G = G[rows, idx]
+        y_off = np.asarray(rng.integers(1, L, size=P), np.int64)
+        _mutate_kernel(G, todo > m, kind, guide, float(guided), table, g_at, col, u_use, ln, i, k, ua, ub, side,
+                       x, y_off)
     return G
+
+
+@njit(cache=True, nogil=True)
+def _mutate_kernel(G, act, kind, guide, guided, table, g_at, col, u_use, ln, i0, k0, ua, ub, side, x,
+                   y_off):  # pragma: no cover - compiled
+    """One move of :func:`mutate_batch` on every row of ``G`` (in place) from the drawn numbers: an
+    inversion (kind < 0.45), a relocation (< 0.9) or a swap, aimed at a grid neighbour when ``guide``."""
+    P, L = G.shape
+    NT = table.shape[0]
+    where = np.empty(L, np.int64)
+    row = np.empty(L, np.int64)
+    for p in range(P):
+        if not act[p]:
+            continue
+        use = False
+        q = 0
+        ga = g_at[p]
+        if guide:
+            for K in range(L):
+                where[G[p, K]] = K
+            gene = G[p, ga]
+            if gene < NT:
+                nb = table[gene, col[p]]
+                use = nb >= 0 and u_use[p] < guided
+                q = where[nb] if use else where[0]
+            else:
+                q = where[0]
+        for K in range(L):
+            row[K] = G[p, K]
+        kd = kind[p]
+        if kd < 0.45:  # inversion of [i, j)
+            i = i0[p]
+            j = min(L, i + ln[p])
+            if guide and use:
+                i, j = min(ga, q) + 1, max(ga, q) + 1
+            for K in range(i, j):
+                G[p, K] = row[i + j - 1 - K]
+        elif kd < 0.9:  # relocation: segment [a, a+k) moved to start at b; a rotation of [lo, hi)
+            k = min(k0[p], L - 1)
+            a = np.int64(ua[p] * (L - k + 1))
+            b = np.int64(ub[p] * (L - k + 1))
+            if guide:
+                a_g = min(ga, L - k)
+                if use and (q < a_g or q >= a_g + k):
+                    q2 = (q if q < a_g else q - k) + side[p]
+                    a, b = a_g, min(max(q2, 0), L - k)
+            lo, hi = min(a, b), max(a, b) + k
+            shift = k if b >= a else hi - lo - k
+            span = max(hi - lo, 1)
+            for K in range(lo, hi):
+                G[p, K] = row[lo + (K - lo + shift) % span]
+        else:  # swap
+            xx = x[p]
+            yy = (xx + y_off[p]) % L
+            G[p, xx], G[p, yy] = row[yy], row[xx]
 
 
 def mut_tail_exchange(g: np.ndarray, rng: np.random.Generator, n_targets: int) -> np.ndarray:
@@ -782,10 +929,9 @@ def schedule(model: TourModel, orders: list[list[int]]) -> Schedule:
     heading = [-1] * U
     tour_len = [0] * U
     for u in range(U):
-        c = pos[u]
-        for t in orders[u]:
-            tour_len[u] += cell_dist(c, t)
-            c = t
+        if orders[u]:
+            seq = np.asarray([pos[u], *orders[u]], np.int64)
+            tour_len[u] = int(cell_dist(seq[:-1], seq[1:]).sum())
     prio = sorted(range(U), key=lambda u: (-tour_len[u], u))  # longest tour first
     stuck = [0] * U  # consecutive steps without moving
     acts: list[list[int]] = [[] for _ in range(U)]
@@ -793,7 +939,8 @@ def schedule(model: TourModel, orders: list[list[int]]) -> Schedule:
     waits = bumps = forced = 0
     full_step = 0 if n_cov == total else None
 
-    graphs: dict[frozenset[int], tuple[csr_matrix, csr_matrix]] = {}
+    graphs: dict[frozenset[int], tuple[np.ndarray, np.ndarray]] = {}  # cells usable around landed UAVs
+    queue = np.empty(HW, np.int64)
 
     def dist_avoiding(b: int, static: frozenset[int], p: int) -> np.ndarray:
         """Distances to ``b`` around the landed UAVs ``static``: outside no-fly zones when ``p`` can get
@@ -807,12 +954,9 @@ def schedule(model: TourModel, orders: list[list[int]]) -> Schedule:
                 keep[list(static)] = False
                 free = ~sc.obstacle & ~sc.nfz & keep
                 free[model.starts] &= keep[model.starts]
-                graphs[static] = (_graph(sc, free), _graph(sc, ~sc.obstacle & keep))
-            g_free, g_all = graphs[static]
-            d = shortest_path(g_free, method="D", unweighted=True, indices=b)
-            e = shortest_path(g_all, method="D", unweighted=True, indices=b)
-            avoid_cache[key] = (np.where(np.isfinite(d), d, BIG).astype(np.int64),
-                                np.where(np.isfinite(e), e, BIG).astype(np.int64))
+                graphs[static] = (free, ~sc.obstacle & keep)
+            m_free, m_all = graphs[static]
+            avoid_cache[key] = (_bfs_big(model._nbr, m_free, b, queue), _bfs_big(model._nbr, m_all, b, queue))
         d_free, d_all = avoid_cache[key]
         return d_free if d_free[p] < BIG else d_all
 
