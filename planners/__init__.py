@@ -17,6 +17,8 @@ _REGISTRY: dict[str, str] = {
     "random": "planners.reference:RandomPlanner",
     "greedy": "planners.frontier:BeliefGreedyPlanner",
     "frontier": "planners.frontier:FrontierPlanner",
+    "ga_online": "planners.online:GAOnlinePlanner",
+    "moead_online": "planners.online:MOEADOnlinePlanner",
     "ga": "planners.ga:GAPlanner",
     "moead": "planners.moead:MOEADPlanner",
     "boustrophedon": "planners.classical:BoustrophedonPlanner",

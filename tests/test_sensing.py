@@ -228,3 +228,33 @@ def test_greedy_on_a_known_map_is_the_reference_greedy():
     b = evaluate(GreedyPlanner(cfg), episodes=2, seed=1).summary()
     assert {k: v for k, v in a.items() if "ms" not in k and k != "plan_s" and k != "fit_s"} == \
         {k: v for k, v in b.items() if "ms" not in k and k != "plan_s" and k != "fit_s"}
+
+
+@pytest.mark.parametrize("name,budget", [("ga_online", 10), ("moead_online", 5)])
+def test_online_tour_planners_replan_on_the_belief(name, budget):
+    from bench.evaluate import evaluate
+    from planners import make_planner
+
+    p = make_planner(name, EnvConfig(map="E3", n_uavs=3, sensing=1)).fit(budget)
+    res = evaluate(p, episodes=1, warmup=False)  # the warm-up decision's plan is kept out of decision_ms
+    m = res.episodes[0]
+    assert m.full_coverage and m.collisions_uav == 0
+    assert p.info["replans"] > 2  # E3's corridors are revealed as the UAVs fly: the first plan cannot last
+    assert p.timings.n_plans == p.info["replans"] and p.timings.plan_s_total > 0
+    # every replan happened inside act: the decision time holds it
+    assert p.timings.decision_s_total >= p.timings.plan_s_total
+
+
+def test_online_planning_map_treats_unknown_as_free_and_covered_as_done():
+    from planners import make_planner
+
+    cfg = EnvConfig(map="E2", n_uavs=3, sensing=1)
+    sim = CoverageSim(cfg, 1, seed=0)
+    p = make_planner("ga_online", cfg)
+    bel = sim.belief[0]
+    psc = p.planning_scenario(bel, sim.covered[0, : sim.sc.HW], sim.pos[0], 100)
+    assert (psc.obstacle == ((bel == 2) & True) | psc.obstacle).all()
+    assert not psc.obstacle[bel == UNKNOWN].all()  # unknown cells are free in the plan ...
+    assert psc.coverable[(bel == UNKNOWN) & ~psc.obstacle].all()  # ... and to be covered
+    assert not psc.coverable[sim.pos[0]].any()  # the covered start cells are not targets
+    assert not (psc.obstacle & (sim.sc.truth_codes == 2) & (bel == UNKNOWN)).any()  # no hidden truth
