@@ -232,6 +232,36 @@ def _evaluate_kernel(G, N, node_cell, F, sentinel, big, i_max, starts, node_of, 
         confl[p] = c
 
 
+@njit(cache=True, nogil=True)
+def _normalise_kernel(genome, N, starts, targets, target_of, node_of, step_flat, H_flat, M1, HW,
+                      out):  # pragma: no cover - compiled
+    """:meth:`TourModel.normalise` into ``out``; returns the genome's length."""
+    taken = np.zeros(N, np.bool_)
+    u = 0
+    n = 0
+    cur = starts[0]
+    for i in range(len(genome)):
+        g = genome[i]
+        if g >= N:
+            u += 1
+            out[n] = N + u - 1
+            n += 1
+            cur = starts[u]
+            continue
+        if taken[g]:
+            continue
+        end = targets[g]
+        jd = node_of[end]
+        while cur != end:
+            cur = step_flat[cur * M1 + H_flat[jd * HW + cur]]
+            k = target_of[cur]
+            if k >= 0 and not taken[k]:
+                taken[k] = True
+                out[n] = k
+                n += 1
+    return n
+
+
 def _bfs_big(nbr: np.ndarray, allowed: np.ndarray, src: int, queue: np.ndarray) -> np.ndarray:
     """(HW,) int64 steps from ``src`` over cells where ``allowed`` (BIG: not reached; 0 at ``src`` even when
     it is not allowed, as a shortest-path search from it reads)."""
@@ -443,27 +473,11 @@ class TourModel:
     def normalise(self, genome: np.ndarray) -> np.ndarray:
         """The genome with each UAV's targets in the order its shortest-path legs first pass over them
         (a target crossed on the way to another is taken then): never longer, often shorter."""
-        N = self.N
-        out: list[int] = []
-        u = 0
-        taken = np.zeros(N, bool)
-        cur = int(self.starts[0])
-        for g in np.asarray(genome):
-            if g >= N:
-                u += 1
-                out.append(N + u - 1)
-                cur = int(self.starts[u])
-                continue
-            if taken[g]:
-                continue
-            end = int(self.targets[g])
-            while cur != end:
-                cur = self.next_hop(cur, end)
-                k = int(self.target_of[cur])
-                if k >= 0 and not taken[k]:
-                    taken[k] = True
-                    out.append(k)
-        return np.asarray(out, np.int64)
+        g = np.ascontiguousarray(genome, np.int64)
+        out = np.empty(len(g), np.int64)
+        n = _normalise_kernel(g, self.N, self.starts, self.targets, self.target_of, self.node_of, self._step_flat,
+                              self._H_flat, self._step.shape[1], self.sc.HW, out)
+        return out[:n]
 
     # ---- batched objectives ---------------------------------------------------------------------
     def _legs(self, G: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
@@ -972,17 +986,11 @@ def schedule(model: TourModel, orders: list[list[int]]) -> Schedule:
         return fields[b]
 
     def dist_from(src: int, avoid: set[int]) -> np.ndarray:
-        dist = np.full(HW, BIG, np.int64)
-        dist[src] = 0
-        q = deque([src])
-        while q:
-            c = q.popleft()
-            for a in moves:
-                n = int(nc[c, a])
-                if dist[n] == BIG and n not in avoid:
-                    dist[n] = dist[c] + 1
-                    q.append(n)
-        return dist
+        """Steps from ``src`` over passable cells outside ``avoid`` (BIG: not reached)."""
+        allowed = model._passable.copy()
+        allowed[list(avoid)] = False
+        allowed[src] = True
+        return _bfs_big(model._nbr, allowed, src, queue)
 
     def blocks(cell: int, u: int, tgt: list[int]) -> bool:
         """Would a UAV landed on ``cell`` cut another flying UAV off a target it still has to reach, or
