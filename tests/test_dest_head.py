@@ -138,3 +138,15 @@ def test_temperature_sharpens_sampling_and_is_an_acting_setting(tmp_path):
         assert (cold.act(sim)[0][0] == greedy).all()  # near-argmax at a low temperature
     with pytest.raises(ValueError, match="temperature"):
         make_planner("ppo", EnvConfig(map="E1"), temperature=0)
+
+
+@pytest.mark.parametrize("name", ["a2c", "pg", "recurrent_ppo"])
+def test_every_learner_takes_the_frontier_step_bias(name):
+    p = make_planner(name, EnvConfig(map="E1"), seed=0, n_copies=2, n_steps=8, frontier=True, mask=True,
+                     frontier_step=True)
+    p.fit(48)
+    assert p.model.policy.step_bias.shape == (3,)
+    sim = CoverageSim(p.config, 1, seed=0)
+    sim.reset(seed=0)
+    a, _ = p.act(sim, p.reset(sim))
+    assert a.shape == (1, 3)
