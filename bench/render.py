@@ -2,6 +2,8 @@
 
 Cells: white free, green covered, dark grey obstacle, red no-fly zone. UAVs: coloured discs numbered
 from 0 with their path so far; a yellow ring marks an obstacle collision, a magenta cross a UAV collision.
+On an unknown map (``sensing`` = a radius) the cells the team has not seen yet are shaded blue-grey, over
+their true colour, so a frame shows the belief and the truth together.
 """
 
 from __future__ import annotations
@@ -14,12 +16,14 @@ from pathlib import Path
 import numpy as np
 from PIL import Image, ImageDraw
 
+from envs.config import UNKNOWN
 from envs.sim import CoverageSim
 from planners.base import Planner
 
 UAV_COLOURS = [(31, 119, 180), (255, 127, 14), (148, 103, 189), (23, 190, 207), (214, 39, 40),
                (140, 86, 75), (227, 119, 194), (127, 127, 127)]
 FREE, COVERED, OBST, NFZ_C = (250, 250, 250), (170, 220, 160), (60, 60, 60), (235, 120, 120)
+UNSEEN = (120, 135, 170)  #: the shade over cells not seen yet (unknown maps)
 
 
 @dataclass
@@ -30,6 +34,7 @@ class Trace:
     covered: list[np.ndarray] = field(default_factory=list)  #: (HW,) bool
     hit_obstacle: list[np.ndarray] = field(default_factory=list)  #: (U,) bool, at each step
     hit_uav: list[np.ndarray] = field(default_factory=list)
+    unknown: list[np.ndarray] = field(default_factory=list)  #: (HW,) bool: not seen yet (unknown maps only)
 
 
 def trace_episode(planner: Planner, seed: int = 0) -> tuple[Trace, CoverageSim]:
@@ -43,6 +48,8 @@ def trace_episode(planner: Planner, seed: int = 0) -> tuple[Trace, CoverageSim]:
     tr.covered.append(sim.covered[0, :hw].copy())
     tr.hit_obstacle.append(np.zeros(sim.U, bool))
     tr.hit_uav.append(np.zeros(sim.U, bool))
+    if sim.belief is not None:
+        tr.unknown.append(sim.belief[0] == UNKNOWN)
     while True:
         o0, u0 = sim.c_obstacle[0].copy(), sim.c_uav[0].copy()
         actions, state = planner.act(sim, state)
@@ -51,6 +58,8 @@ def trace_episode(planner: Planner, seed: int = 0) -> tuple[Trace, CoverageSim]:
         tr.covered.append(sim.covered[0, :hw].copy())
         tr.hit_obstacle.append(sim.c_obstacle[0] > o0)
         tr.hit_uav.append(sim.c_uav[0] > u0)
+        if sim.belief is not None:
+            tr.unknown.append(sim.belief[0] == UNKNOWN)
         if res.done[0]:
             break
     return tr, sim
@@ -66,6 +75,8 @@ def draw(sim: CoverageSim, tr: Trace, k: int, cell: int = 32) -> Image.Image:
     for i in range(sc.HW):
         r, c = divmod(i, W)
         col = OBST if sc.obstacle[i] else NFZ_C if sc.nfz[i] else COVERED if cov[i] else FREE
+        if tr.unknown and tr.unknown[k][i]:
+            col = ((col[0] + 2 * UNSEEN[0]) // 3, (col[1] + 2 * UNSEEN[1]) // 3, (col[2] + 2 * UNSEEN[2]) // 3)
         d.rectangle([c * cell, r * cell, (c + 1) * cell - 1, (r + 1) * cell - 1], fill=col, outline=(210, 210, 210))
 
     def centre(cell_idx: int) -> tuple[float, float]:

@@ -7,7 +7,9 @@ observation        ``Box(0, 2, (4, h, w), uint8)``: obstacles/NFZ (2/1), self, o
                    cells; ``view="full"`` is the whole map, ``view="ego"`` a window centred on the UAV;
                    ``frontier=True`` adds a fifth channel, moves to the nearest uncovered cell (high 63).
                    Opt-in for stock models of other libraries: ``obs_dtype="float32"`` (same values) and
-                   ``channels_last=True`` (``(h, w, C)``); the defaults are what the shipped models read
+                   ``channels_last=True`` (``(h, w, C)``); the defaults are what the shipped models read.
+                   ``sensing=R`` (an unknown map): every image is drawn from the team's belief, unknown
+                   cells 3 in channel 0 (high 3, or 63 with the frontier channel)
 state              ``state()`` / ``state_space``: the whole map with every UAV in channel 1 (same dtype
                    and layout as the observations)
 rewards            per UAV, the reward kind of the config (``T1``, ``T2``, ``T3`` or ``shaped``)

@@ -258,3 +258,14 @@ def test_online_planning_map_treats_unknown_as_free_and_covered_as_done():
     assert psc.coverable[(bel == UNKNOWN) & ~psc.obstacle].all()  # ... and to be covered
     assert not psc.coverable[sim.pos[0]].any()  # the covered start cells are not targets
     assert not (psc.obstacle & (sim.sc.truth_codes == 2) & (bel == UNKNOWN)).any()  # no hidden truth
+
+
+def test_render_shades_the_cells_not_seen_yet():
+    from bench.render import trace_episode
+    from planners import make_planner
+
+    tr, sim = trace_episode(make_planner("frontier", EnvConfig(map="E3", n_uavs=3, sensing=1)))
+    assert len(tr.unknown) == len(tr.positions)
+    assert tr.unknown[0].sum() > tr.unknown[-1].sum()
+    tr_known, _ = trace_episode(make_planner("frontier", EnvConfig(map="E3", n_uavs=3)))
+    assert tr_known.unknown == []
