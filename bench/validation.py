@@ -48,7 +48,8 @@ def score(planner: Any, vs: ValidationSet) -> dict[str, Any]:
     """Coverage, full-coverage rate and obstacle collisions of ``planner``'s current policy on every
     validation map and UAV count (means over episodes), their means over tasks, and the selection score
     ``score`` = (coverage + full-coverage rate) / 2: a policy that leaves the last cells of every map is not
-    the best one, however close its coverage."""
+    the best one, however close its coverage; among equal scores the lower mean makespan ratio (steps /
+    lower bound, censored at the step limit) wins."""
     from bench.evaluate import evaluate
 
     rows = []
@@ -59,15 +60,16 @@ def score(planner: Any, vs: ValidationSet) -> dict[str, Any]:
             s = evaluate(q, episodes=vs.episodes, seed=vs.seed, warmup=False).summary()
             rows.append({"map": ref, "uavs": u, "coverage": s["coverage"],
                          "full_coverage_rate": s["full_coverage_rate"],
-                         "collisions_obstacle": s["collisions_obstacle"]})
+                         "collisions_obstacle": s["collisions_obstacle"], "makespan_ratio": s["makespan_ratio"]})
     mean = {k: float(np.mean([r[k] for r in rows])) for k in ("coverage", "full_coverage_rate",
-                                                              "collisions_obstacle")}
+                                                              "collisions_obstacle", "makespan_ratio")}
     mean["score"] = (mean["coverage"] + mean["full_coverage_rate"]) / 2
     return {**mean, "tasks": rows, "seconds": round(time.perf_counter() - t0, 3)}
 
 
-def _key(point: dict[str, Any]) -> tuple[float, float]:
-    return (point.get("score", point["coverage"]), point["coverage"])
+def _key(point: dict[str, Any]) -> tuple[float, float, float]:
+    # ties (every map covered in every episode) go to the faster policy: the lower mean makespan ratio
+    return (point.get("score", point["coverage"]), point["coverage"], -point.get("makespan_ratio", float("inf")))
 
 
 def make_callback(planner: Any, vs: ValidationSet, best_path: Path, log_path: Path) -> Any:
@@ -87,7 +89,7 @@ def make_callback(planner: Any, vs: ValidationSet, best_path: Path, log_path: Pa
                 except (OSError, ValueError):
                     pass
             self.last = self.log["points"][-1]["timesteps"] if self.log["points"] else 0
-            self.best = max((_key(p) for p in self.log["points"]), default=(-1.0, -1.0))
+            self.best = max((_key(p) for p in self.log["points"]), default=(-1.0, -1.0, -float("inf")))
 
         def _on_step(self) -> bool:
             return True

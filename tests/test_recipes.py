@@ -73,3 +73,13 @@ def test_built_in_recipes_load_and_build():
     for name in list_recipes():
         check_recipe(load_recipe(name))
     assert main(["recipes"]) == 0
+
+
+def test_validation_ties_go_to_the_faster_policy():
+    from bench.validation import _key
+
+    slow = {"score": 1.0, "coverage": 1.0, "makespan_ratio": 2.4}
+    fast = {"score": 1.0, "coverage": 1.0, "makespan_ratio": 2.1}
+    assert _key(fast) > _key(slow)
+    assert _key({"score": 0.99, "coverage": 1.0, "makespan_ratio": 1.0}) < _key(slow)
+    assert _key({"coverage": 0.5}) < _key({"coverage": 0.6})  # older logs without a score or makespan
