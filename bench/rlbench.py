@@ -10,7 +10,9 @@ Latency of one joint decision (1 copy, ``--uavs`` UAVs, map ``--map``), median o
 
 - ``raw_torch_us``: the policy network alone (torch, inference mode) on a prepared observation;
 - ``raw_numpy_us``: the same actor exported to numpy (:class:`planners.rl.networks.NumpyActor`);
-- ``raw_numpy_canvas_us``: that actor reading the ego windows from the simulator's canvas (what ``act`` does);
+- ``raw_numpy_canvas_us``: that actor reading the ego windows from the simulator's canvas (what ``act`` does),
+  as one compiled call when numba is installed (:mod:`planners.rl.compiled_actor`);
+- ``raw_numpy_canvas_uncompiled_us``: the same with the numpy arithmetic (the compiled call's baseline);
 - ``observe_us``: the simulator's observation;
 - ``act_via_observe_us``: observation array, then the numpy actor, then argmax (the act path before the
   canvas, for the ratio);
@@ -184,6 +186,10 @@ def run_latency(planner_name: str, map_name: str, uavs: int, calls: int, threads
         if p.config.view == "ego":
             r = p.config.ego_radius
             fns["raw_numpy_canvas"] = lambda: na.from_canvas(*sim.ego_canvas(r, np.float32))
+            if na.compiled:
+                nu = NumpyActor(p.model.policy, tuple(flat.shape[1:]))
+                nu.compiled = False
+                fns["raw_numpy_canvas_uncompiled"] = lambda: nu.from_canvas(*sim.ego_canvas(r, np.float32))
     for name, (med, p90) in _best_of_rounds(fns, calls, rounds).items():
         out[f"{name}_us"], out[f"{name}_p90_us"] = med, p90
     return out
@@ -277,7 +283,7 @@ def cmd_bench_rl(args: argparse.Namespace) -> int:
         print(f"latency ({args.planner}, {args.uavs} UAVs, {args.map}, {args.threads} thread; best median of "
               f"{args.rounds} rounds): raw torch {lat['raw_torch_us']:.1f} us, raw numpy "
               f"{lat.get('raw_numpy_us', nan):.1f} us (from the canvas {lat.get('raw_numpy_canvas_us', nan):.1f} "
-              f"us), observe {lat['observe_us']:.1f} us, full act {lat['act_us']:.1f} us against "
+              f"us; {lat.get('raw_numpy_canvas_uncompiled_us', nan):.1f} us uncompiled), observe {lat['observe_us']:.1f} us, full act {lat['act_us']:.1f} us against "
               f"{lat.get('act_via_observe_us', nan):.1f} us via the observation array")
     if args.what in ("all", "throughput"):
         sketch = None if args.no_reference else Path(args.reference) if args.reference else DEFAULT_SKETCH
