@@ -278,7 +278,7 @@ class MOEADPlanner(OfflinePlanner):
             def _do(self, problem: Problem, X: np.ndarray, *args: Any, random_state: Any = None,
                     **kwargs: Any) -> np.ndarray:
                 _, n, L = X.shape
-                X = X.astype(np.int64)
+                X = np.asarray(X, np.int64)  # read only: no copy
                 Y = X[0].copy()
                 for i in np.flatnonzero(random_state.random(n) < float(p["cx_prob"])):
                     Y[i] = cx_ordered(X[0, i], X[1, i], random_state)

@@ -262,6 +262,43 @@ def _normalise_kernel(genome, N, starts, targets, target_of, node_of, step_flat,
     return n
 
 
+@njit(cache=True, nogil=True)
+def _nn_step(F, cur, targets, free, noise, jitter, use_noise, sentinel, big, c, node_of, step_flat, H_flat, M1, HW,
+             target_of, taken):  # pragma: no cover - compiled
+    """One step of the nearest-neighbour construction: the free target nearest node ``cur`` (distance +
+    ``jitter`` x ``noise``, first of equals), the leg's length, and the walk from cell ``c`` to it, the free
+    targets passed marked taken in ``taken`` (their count returned)."""
+    N = len(targets)
+    best = np.inf
+    j = 0
+    for t in range(N):
+        if free[t]:
+            d = np.float64(F[cur, targets[t]])
+            if d == sentinel:
+                d = np.float64(big)
+            if use_noise:
+                d = d + jitter * noise[t]
+        else:
+            d = np.float64(big)
+        if d < best:
+            best = d
+            j = t
+    end = targets[j]
+    leg = np.int64(F[j, c])
+    if leg == sentinel:
+        leg = big
+    jd = node_of[end]
+    n = 0
+    while c != end:
+        c = step_flat[c * M1 + H_flat[jd * HW + c]]
+        k = target_of[c]
+        if k >= 0 and free[k]:
+            free[k] = False
+            taken[n] = k
+            n += 1
+    return j, leg, n
+
+
 def _bfs_big(nbr: np.ndarray, allowed: np.ndarray, src: int, queue: np.ndarray) -> np.ndarray:
     """(HW,) int64 steps from ``src`` over cells where ``allowed`` (BIG: not reached; 0 at ``src`` even when
     it is not allowed, as a shortest-path search from it reads)."""
@@ -332,10 +369,12 @@ class _NoiseRows:
     def row(self, i: int) -> np.ndarray:
         if self.full is not None:
             return self.full[i]
-        bg = np.random.PCG64()
-        bg.state = self.state0
-        bg.advance(i * self.n_cols)
-        return np.random.Generator(bg).random(self.n_cols)
+        if not hasattr(self, "_gen"):  # one generator, re-positioned per row (a new PCG64 seeds from the OS)
+            self._bg = np.random.PCG64(0)
+            self._gen = np.random.Generator(self._bg)
+        self._bg.state = self.state0
+        self._bg.advance(i * self.n_cols)
+        return self._gen.random(self.n_cols)
 
 
 class TourModel:
@@ -675,25 +714,21 @@ class TourModel:
         cur = np.arange(N, N + U)
         time = np.zeros(U)
         orders: list[list[int]] = [[] for _ in range(U)]
-        big = np.float64(BIG)
+        taken = np.empty(N, np.int64)
+        no_noise = np.zeros(0)
+        M1 = self._step.shape[1]
         left = N
         while left:
             u = int(np.argmin(time + 1e-6 * np.arange(U)))
-            row = self._big(self.F[cur[u], self.targets]).astype(np.float64)  # node -> each target (symmetric)
-            if noise is not None:
-                row = row + jitter * noise.row(int(cur[u]))[:N]
-            d = np.where(free, row, big)
-            j = int(np.argmin(d))
-            time[u] += self.node_dist(cur[u], j)
-            # targets passed on the way are taken in passing
-            c, end = int(self.node_cell[cur[u]]), int(self.targets[j])
-            while c != end:
-                c = self.next_hop(c, end)
-                k = int(self.target_of[c])
-                if k >= 0 and free[k]:
-                    free[k] = False
-                    orders[u].append(k)
-                    left -= 1
+            # the nearest free target (node -> each target, symmetric), jittered; then the walk to it, which
+            # takes the targets passed on the way
+            nz = noise.row(int(cur[u])) if noise is not None else no_noise
+            j, d, n = _nn_step(self.F, int(cur[u]), self.targets, free, nz, float(jitter), noise is not None,
+                               self._sentinel, BIG, int(self.node_cell[cur[u]]), self.node_of, self._step_flat,
+                               self._H_flat, M1, self.sc.HW, self.target_of, taken)
+            time[u] += d
+            orders[u] += taken[:n].tolist()
+            left -= n
             cur[u] = j
         return join_orders(orders, N)
 
