@@ -23,8 +23,9 @@ survival). Every ``normalise_every`` generations the 4 best genomes are also re-
 (:meth:`TourModel.normalise`: a target crossed on the way is taken when crossed), a Lamarckian step that
 lets the tour length see what the flight skips.
 
-Flown plan: the ``final_check`` best genomes are timed collision-free by :func:`planners.tours.schedule`;
-the one that reaches full coverage first is flown (ties: fewer forced collisions, then less energy).
+Flown plan: the ``final_check`` best genomes, and the greedy flight's tours of the first population
+(``greedy_seed``), are timed collision-free by :func:`planners.tours.schedule`; the one that reaches full
+coverage first is flown (ties: fewer forced collisions, then less energy, then the better fitness).
 
 DEAP supplies the toolbox (the operator registry) and the statistics/logbook (``self.logbook``). Its own
 operators (``tools.cxOrdered``, ``tools.selTournament``, ``algorithms.eaSimple``) draw from the global
@@ -185,6 +186,7 @@ class GAPlanner(OfflinePlanner):
             seeds = np.concatenate([seeds, tm.insertion_genomes(rng, int(p["n_insertion"]), jitter=2.0)])[:P]
         G = np.concatenate([seeds, tb.mutate(seeds[np.arange(P - len(seeds)) % len(seeds)])])
         G = np.stack([tm.normalise(g) for g in G])
+        greedy_g = G[0].copy() if p["greedy_seed"] else None  # flown at the end too: never worse than it
         fit, _ = tb.evaluate(G)
         n_evals = len(G)
         log.record(gen=0, evals=len(G), **stats.compile(fit))
@@ -213,10 +215,13 @@ class GAPlanner(OfflinePlanner):
 
         # ---- the flown plan: time the best few collision-free, fly the best of them ----
         order = np.argsort(fit, kind="stable")[: int(p["final_check"])]
-        _, ev = tb.evaluate(G[order])
+        cand = G[order]
+        if greedy_g is not None and not (cand == greedy_g).all(1).any():  # the greedy flight's tours, last
+            cand = np.concatenate([cand, greedy_g[None]])
+        _, ev = tb.evaluate(cand)
         best, best_key = None, None
-        for j, i in enumerate(order):
-            sch = schedule(tm, tm.decode(G[i]))
+        for j, g in enumerate(cand):
+            sch = schedule(tm, tm.decode(g))
             key = (sch.makespan, sch.forced, float(ev["energy"][j]), j)
             if best_key is None or key < best_key:
                 best, best_key, best_j = sch, key, j

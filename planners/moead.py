@@ -29,8 +29,9 @@ computed with pymoo's ``HV`` in the normalised space against the reference point
 (2, 2, 2): twice the lower bound, twice one move per target, two conflicts per UAV).
 
 **Flown plan** (the documented rule): the ``final_check`` front members with the smallest f1 (ties: f3,
-then f2) are timed collision-free by :func:`planners.tours.schedule`; the one that reaches full coverage
-first is flown (ties: fewer forced collisions, then less energy). ``fit(budget)`` sets the generations.
+then f2), and the greedy flight's tours of the first population (``greedy_seed``), are timed
+collision-free by :func:`planners.tours.schedule`; the one that reaches full coverage first is flown
+(ties: fewer forced collisions, then less energy, then the front's order). ``fit(budget)`` sets the generations.
 """
 
 from __future__ import annotations
@@ -321,12 +322,18 @@ class MOEADPlanner(OfflinePlanner):
         # ---- the flown plan from the archive's front ----
         X, F = archive["X"], archive["F"]
         order = np.lexsort((F[:, 1], F[:, 2], F[:, 0]))[: int(p["final_check"])]
-        best, best_key, best_i = None, None, -1
-        for i in order:
-            sch = schedule(tm, tm.decode(X[i]))
-            key = (sch.makespan, sch.forced, float(F[i, 1]), int(i))
+        cand, cand_f = X[order], F[order]
+        if p["greedy_seed"]:  # the greedy flight's tours (the first population's first), last: never worse
+            g0 = tm.normalise(tm.greedy_genome())
+            if not (cand == g0).all(1).any():
+                cand = np.concatenate([cand, g0[None]])
+                cand_f = np.concatenate([cand_f, planner.objectives(tm, g0[None])[0]])
+        best, best_key, best_j = None, None, -1
+        for j, g in enumerate(cand):
+            sch = schedule(tm, tm.decode(g))
+            key = (sch.makespan, sch.forced, float(cand_f[j, 1]), j)
             if best_key is None or key < best_key:
-                best, best_key, best_i = sch, key, int(i)
+                best, best_key, best_j = sch, key, j
         assert best is not None
         self.front = {"X": X.copy(), "F": F.copy()}
         self.info.update(
@@ -334,7 +341,7 @@ class MOEADPlanner(OfflinePlanner):
             hypervolume=round(float(hv(F)), 4), hv_ref=[float(v) for v in p["hv_ref"]],
             front_size=len(F), front_f1_min=round(float(F[:, 0].min()), 4),
             front_f2_min=round(float(F[:, 1].min()), 4), front_f3_min=round(float(F[:, 2].min()), 4),
-            flown_objectives=[round(float(v), 4) for v in F[best_i]], scheduled_makespan=best.full_step,
+            flown_objectives=[round(float(v), 4) for v in cand_f[best_j]], scheduled_makespan=best.full_step,
             waits=best.waits,
         )
         return best.actions

@@ -72,6 +72,20 @@ def test_moead_array_loop_is_pymoos(mp):
     assert ha == hb and na == nb
 
 
+@pytest.mark.parametrize("name", ["ga", "moead"])
+def test_flown_plan_never_worse_than_the_greedy_tours(name):
+    from planners.tours import schedule
+
+    cfg = EnvConfig(map="random:16:16:5", n_uavs=4)
+    p = PLANNERS[name](cfg, seed=0, generations=1, final_check=1)
+    sim = CoverageSim(p.scenario, 1)
+    sim.reset(seed=0)
+    p.reset(sim)
+    tm = TourModel(p.scenario, sim.starts[0])
+    greedy = schedule(tm, tm.decode(tm.normalise(tm.greedy_genome())))
+    assert p.info["scheduled_makespan"] <= greedy.full_step
+
+
 # ---- the vectorised mutation the compiled one replaced (planners/tours.py before issue 15, item 4) ----
 def mutate_batch_reference(G: np.ndarray, rng: np.random.Generator, n_moves: int = 3, max_inv: int | None = None,
                  max_seg: int = 3, nbr: np.ndarray | None = None, guided: float = 0.0) -> np.ndarray:
