@@ -40,7 +40,7 @@ KEYS: dict[str, type | tuple[type, ...]] = {
     "validation": dict,
 }
 VALIDATION_KEYS: dict[str, type | tuple[type, ...]] = {"maps": list, "uavs": list, "episodes": int, "every": int,
-                                                       "seed": int}
+                                                       "seed": int, "final_episodes": int}
 
 
 class RecipeError(ValueError):
@@ -126,7 +126,7 @@ def load_recipe(ref: str | Path) -> Recipe:
             maps = tuple(expand_train_maps([str(m) for m in v.get("maps", [])]))
             val = ValidationSet(maps=maps, uavs=tuple(int(u) for u in v.get("uavs", [3])),
                                 episodes=int(v.get("episodes", 2)), every=int(v.get("every", 250_000)),
-                                seed=int(v.get("seed", 0)))
+                                seed=int(v.get("seed", 0)), final_episodes=int(v.get("final_episodes", 0)))
         except ValueError as exc:
             raise RecipeError(f"{src}: validation: {exc}") from None
     return Recipe(name=src.stem, path=src, validation=val, text=text, **data)

@@ -202,6 +202,13 @@ def cmd_train(args: argparse.Namespace) -> int:
         stopped = cb.stopped
         if validation is not None and not interrupted and vcb.last < planner.num_timesteps:
             vcb.evaluate_now()  # the final policy is a candidate too
+        if validation is not None and not interrupted:
+            from bench.validation import final_selection
+
+            fs = final_selection(planner, validation, out / "best.zip", out / "validation.json")
+            if fs is not None:
+                print(f"final selection on {fs['episodes']} episodes per validation map: kept the {fs['kept']} "
+                      f"policy ({fs[fs['kept']]['timesteps']:,} agent-steps)", file=sys.stderr)
     wall = time.perf_counter() - t0
     planner.save(ckpt)
     sps = (planner.num_timesteps - start) / wall if wall > 0 else 0.0

@@ -8,6 +8,7 @@ During ``uavbench train`` (a recipe's ``[validation]`` table, or ``--val-maps``)
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import time
 from dataclasses import dataclass
@@ -31,12 +32,17 @@ class ValidationSet:
     episodes: int = 2
     every: int = 250_000
     seed: int = 0
+    #: > 0: after training, the best checkpoint and the final policy are scored again with this many episodes
+    #: (seed + 1, other episodes than the periodic passes) and the better is kept as best.zip
+    final_episodes: int = 0
 
     def __post_init__(self) -> None:
         if not self.maps:
             raise ValueError("validation: give at least one map")
         if self.episodes < 1 or self.every < 1 or not self.uavs or min(self.uavs) < 1:
             raise ValueError("validation: episodes, every and uavs must be >= 1")
+        if self.final_episodes < 0:
+            raise ValueError("validation: final_episodes must be >= 0")
         from envs.maps import load_map
         from envs.sim import Scenario  # noqa: F401 - imported here so a bad map fails before training
 
@@ -117,3 +123,26 @@ def make_callback(planner: Any, vs: ValidationSet, best_path: Path, log_path: Pa
                 self.logger.record("validation/full_coverage_rate", s["full_coverage_rate"])
 
     return ValidationCallback()
+
+
+def final_selection(planner: Any, vs: ValidationSet, best_path: Path, log_path: Path) -> dict[str, Any] | None:
+    """With ``vs.final_episodes``: score the best checkpoint and ``planner``'s final policy again, with more
+    episodes and other episode seeds than the periodic passes (whose few episodes tie once every map is
+    covered), keep the better as ``best_path`` and record both in the log's ``final``. A decaying learning
+    rate often ends on a better policy than an early checkpoint that tied at a perfect score."""
+    if vs.final_episodes < 1 or not best_path.exists():
+        return None
+    again = dataclasses.replace(vs, episodes=vs.final_episodes, seed=vs.seed + 1)
+    best = type(planner)(planner.config, seed=planner.seed).load(best_path)
+    cands = {"best": (best.num_timesteps, score(best, again)), "final": (planner.num_timesteps, score(planner, again))}
+    kept = max(cands, key=lambda k: _key(cands[k][1]))
+    if kept == "final":
+        planner.save(best_path)
+    final = {"episodes": again.episodes, "seed": again.seed, "kept": kept,
+             **{k: {"timesteps": int(t), **{m: v for m, v in s.items() if m != "tasks"}} for k, (t, s) in cands.items()}}
+    log = json.loads(log_path.read_text()) if log_path.exists() else {}
+    log["final"] = final
+    if kept == "final":
+        log["best"] = final["final"]
+    write_text(log_path, json.dumps(log, indent=1, allow_nan=False) + "\n")
+    return final

@@ -83,3 +83,18 @@ def test_validation_ties_go_to_the_faster_policy():
     assert _key(fast) > _key(slow)
     assert _key({"score": 0.99, "coverage": 1.0, "makespan_ratio": 1.0}) < _key(slow)
     assert _key({"coverage": 0.5}) < _key({"coverage": 0.6})  # older logs without a score or makespan
+
+
+def test_final_selection_rescores_the_best_checkpoint_and_the_final_policy(tmp_path):
+    recipe = tmp_path / "tiny.toml"
+    recipe.write_text(TINY + "final_episodes = 2\n")
+    out = tmp_path / "run"
+    assert main(["train", "--recipe", str(recipe), "--out", str(out), "--no-progress"]) == 0
+    log = json.loads((out / "validation.json").read_text())
+    fin = log["final"]
+    assert fin["episodes"] == 2 and fin["seed"] == 1 and fin["kept"] in ("best", "final")
+    assert fin["final"]["timesteps"] == 96 and "makespan_ratio" in fin["best"]
+    assert read_meta(out / "best.zip")["num_timesteps"] == fin[fin["kept"]]["timesteps"]
+    recipe.write_text(TINY + "final_episodes = -1\n")
+    assert main(["train", "--recipe", str(recipe), "--out", str(tmp_path / "bad"), "--no-progress"]) == 2
+    assert not (tmp_path / "bad").exists()
