@@ -10,6 +10,9 @@ Two tables, each a product of axes with one record per cell (rendering is a sepa
    over seeds, plan time as the median over seeds.
 2. **scaling**: plan time of each planner on random connected maps of 12x12, 18x18 and 24x24
    (:func:`envs.maps.random_map`, seeded) with 3, 5 and 8 UAVs, median over seeds.
+3. **large** (``--large``, issue 15): 64x64 generated maps (``random``, ``rooms``, ``maze``, seed 1) with 8
+   UAVs, one seed: plan time and steps of each planner beside ``greedy``'s (an online planner: its
+   episode takes about a minute there).
 
 Every flown plan is executed in the shared simulator by :func:`bench.evaluate.evaluate`, so the metrics are
 the ones every planner gets. The machine (CPU count, load average before and after) is printed with the
@@ -18,6 +21,7 @@ tables because timings on a shared machine are noisy.
     python -m bench.planbench                  # both tables, markdown
     python -m bench.planbench --json           # one JSON record per line, then the summaries
     python -m bench.planbench --quick          # 2 seeds, 1 repeat, sizes 12/24, UAVs 3/8
+    python -m bench.planbench --large --skip main --skip scaling   # the 64x64 table only
 """
 
 from __future__ import annotations
@@ -41,6 +45,8 @@ from planners import PLANNERS
 
 MAIN_PLANNERS = ("ga", "moead", "boustrophedon", "greedy")
 SCALING_PLANNERS = ("ga", "moead", "boustrophedon")
+LARGE_MAPS = ("random:64:64:1", "rooms:64:64:1", "maze:64:64:1")
+LARGE_UAVS = 8
 #: the targets of issue 4 (plan time in seconds, makespan ratio)
 TARGETS = {"ga": {"plan_s": 0.5}, "moead": {"plan_s": 5.0}, "makespan_ratio": 1.15}
 
@@ -80,7 +86,8 @@ def run_one(name: str, cfg: EnvConfig, seed: int, repeats: int) -> dict[str, Any
     res = evaluate(planner, episodes=1, seed=seed)  # flies the plan made above (plans are cached)
     m = res.episodes[0]
     rec: dict[str, Any] = {
-        "planner": name, "map": Path(cfg.map).stem, "n_uavs": cfg.n_uavs, "actions": cfg.actions, "seed": seed,
+        "planner": name, "map": cfg.map if ":" in cfg.map else Path(cfg.map).stem, "n_uavs": cfg.n_uavs,
+        "actions": cfg.actions, "seed": seed,
         "plan_s": statistics.median(wall) if wall else 0.0, "plan_cpu_s": statistics.median(cpu) if cpu else 0.0,
         "plan_s_all": [round(t, 4) for t in wall],
         "decision_ms": res.decision_ms, "coverage": m.coverage, "full_coverage": m.full_coverage,
@@ -125,8 +132,51 @@ def scaling_table(seeds: int, sizes: tuple[int, ...], uavs: tuple[int, ...], pla
     return out
 
 
+def large_table(planners: tuple[str, ...], emit: Any) -> list[dict[str, Any]]:
+    out = []
+    for name in planners:
+        for map_name in LARGE_MAPS:
+            rec = run_one(name, EnvConfig(map=map_name, n_uavs=LARGE_UAVS, actions=4), 0, 1)
+            emit({"table": "large", **rec})
+            out.append(rec)
+    return out
+
+
+def render_large(recs: list[dict[str, Any]]) -> str:
+    lines = ["| planner | " + " | ".join(f"{m}, {LARGE_UAVS} UAVs" for m in LARGE_MAPS) + " |",
+             "|" + "---|" * (len(LARGE_MAPS) + 1)]
+    greedy = {r["map"]: r["steps"] for r in recs if r["planner"] == "greedy"}
+    for name in dict.fromkeys(r["planner"] for r in recs):
+        cells = []
+        for m in LARGE_MAPS:
+            r = next((x for x in recs if x["planner"] == name and x["map"] == m), None)
+            if r is None:
+                cells.append("-")
+                continue
+            plan = (f"online, {r['decision_ms']:.0f} ms/step" if name == "greedy"
+                    else f"{r['plan_s']:.2f} s ({r['plan_cpu_s']:.2f} CPU)")
+            vs = f", greedy {greedy[m]}" if m in greedy and name != "greedy" else ""
+            cells.append(f"{plan}; {r['steps']} steps{vs}; {r['makespan_ratio']:.2f} LB; cov {r['coverage']:.2f}")
+        lines.append(f"| {name} | " + " | ".join(cells) + " |")
+    return "\n".join(lines)
+
+
+OPTIMUM = Path(__file__).resolve().parents[1] / "results" / "optimum.json"
+
+
+def best_bounds(path: Path = OPTIMUM) -> dict[tuple[str, int], dict[str, Any]]:
+    """(map, UAVs) -> the cached exact result (``python -m planners.exact``): ``lower`` (proven bound),
+    ``upper``, ``optimal``; empty when the file is missing."""
+    try:
+        doc = json.loads(path.read_text())
+    except (OSError, ValueError):
+        return {}
+    return {(r["map"], int(r["n_uavs"])): r for r in doc.get("results", []) if r.get("actions") == 4}
+
+
 def summarize_main(recs: list[dict[str, Any]]) -> list[dict[str, Any]]:
     rows = []
+    bounds = best_bounds()
     keys = sorted({(r["planner"], r["map"]) for r in recs}, key=lambda k: (MAIN_PLANNERS.index(k[0])
                                                                             if k[0] in MAIN_PLANNERS else 99, k[1]))
     for name, map_name in keys:
@@ -146,6 +196,10 @@ def summarize_main(recs: list[dict[str, Any]]) -> list[dict[str, Any]]:
                "collisions_obstacle_mean": statistics.fmean(r["collisions_obstacle"] for r in rs),
                "n_evals_median": statistics.median(r["n_evals"] for r in rs),
                "decision_ms_median": statistics.median(r["decision_ms"] for r in rs)}
+        exact = bounds.get((map_name, int(rs[0]["n_uavs"])))
+        if exact is not None:  # the gap to the optimum where it is proven, to the best bound otherwise
+            row["best_bound"], row["bound_is_optimum"] = int(exact["lower"]), bool(exact["optimal"])
+            row["steps_over_bound_mean"] = statistics.fmean(r["steps"] / exact["lower"] for r in rs)
         if "hypervolume" in rs[0]:
             row["hypervolume_mean"], row["hypervolume_ci95"] = ci95([r["hypervolume"] for r in rs])
             row["front_size_median"] = statistics.median(r["front_size"] for r in rs)
@@ -172,8 +226,9 @@ def summarize_scaling(recs: list[dict[str, Any]]) -> list[dict[str, Any]]:
 
 def render_main(rows: list[dict[str, Any]]) -> str:
     head = ("| planner | map | plan s, wall (CPU) | coverage (min) | makespan / LB, mean ± 95% CI [min, max] "
-            "| steps (LB) | UAV coll. (max) | obstacle coll. (mean) | fitness evals | hypervolume |")
-    lines = [head, "|" + "---|" * 10]
+            "| steps (LB) | steps / best bound (mean) | UAV coll. (max) | obstacle coll. (mean) | fitness evals "
+            "| hypervolume |")
+    lines = [head, "|" + "---|" * 11]
     for r in rows:
         hv = (f"{r['hypervolume_mean']:.3f} ± {r['hypervolume_ci95']:.3f}" if "hypervolume_mean" in r else "-")
         plan = (f"{r['plan_s_median']:.3f} ({r['plan_cpu_s_median']:.3f})" if r["planner"] != "greedy"
@@ -181,9 +236,17 @@ def render_main(rows: list[dict[str, Any]]) -> str:
         lines.append(f"| {r['planner']} | {r['map']} | {plan} | {r['coverage_min']:.3f} | "
                      f"{r['makespan_ratio_mean']:.3f} ± {r['makespan_ratio_ci95']:.3f} "
                      f"[{r['makespan_ratio_min']:.3f}, {r['makespan_ratio_max']:.3f}] | "
-                     f"{','.join(str(s) for s in r['steps'])} ({r['lower_bound']}) | {r['collisions_uav_max']} | "
+                     f"{','.join(str(s) for s in r['steps'])} ({r['lower_bound']}) | {_vs_bound(r)} | "
+                     f"{r['collisions_uav_max']} | "
                      f"{r['collisions_obstacle_mean']:.1f} | {int(r['n_evals_median'])} | {hv} |")
     return "\n".join(lines)
+
+
+def _vs_bound(r: dict[str, Any]) -> str:
+    if "best_bound" not in r:
+        return "-"
+    what = "optimum" if r["bound_is_optimum"] else "bound"
+    return f"{r['steps_over_bound_mean']:.3f} ({what} {r['best_bound']})"
 
 
 def render_scaling(rows: list[dict[str, Any]]) -> str:
@@ -210,6 +273,7 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--scaling-seeds", type=int, default=3, help="seeds per cell of the scaling table")
     ap.add_argument("--planners", default=",".join(MAIN_PLANNERS), help="comma-separated planner names")
     ap.add_argument("--skip", choices=("main", "scaling"), action="append", default=[], help="skip a table")
+    ap.add_argument("--large", action="store_true", help="also the 64x64 table with 8 UAVs (greedy: minutes)")
     ap.add_argument("--quick", action="store_true", help="2 seeds, 1 repeat, sizes 12/24 and UAVs 3/8")
     ap.add_argument("--out", help="also write all records and summaries to this JSON file")
     a = ap.parse_args(argv)
@@ -233,11 +297,12 @@ def main(argv: list[str] | None = None) -> int:
     main_recs = [] if "main" in a.skip else main_table(seeds, repeats, planners, emit)
     scal_recs = ([] if "scaling" in a.skip else
                  scaling_table(sseeds, sizes, uavs, tuple(p for p in planners if p in SCALING_PLANNERS), emit))
+    large_recs = large_table(planners, emit) if a.large else []
     after = machine()
     summary = {"machine_before": before, "load_avg_after": after["load_avg_1_5_15"],
                "wall_s": round(time.perf_counter() - t0, 1),
                "main": summarize_main(main_recs) if main_recs else [],
-               "scaling": summarize_scaling(scal_recs) if scal_recs else []}
+               "scaling": summarize_scaling(scal_recs) if scal_recs else [], "large": large_recs}
     if a.json:
         print(json.dumps({"table": "summary", **summary}, sort_keys=True))
     else:
@@ -252,8 +317,12 @@ def main(argv: list[str] | None = None) -> int:
             print(f"\nScaling: plan time wall, median over {sseeds} seeds (CPU time; mean makespan/LB; "
                   "min coverage), random maps (random_map(n, n, seed=n)), 4 actions\n")
             print(render_scaling(summary["scaling"]))
+        if large_recs:
+            print(f"\nLarge: 64x64 generated maps, {LARGE_UAVS} UAVs, 4 actions, seed 0; plan time wall (CPU)\n")
+            print(render_large(large_recs))
     if a.out:
-        Path(a.out).write_text(json.dumps({"records": main_recs + scal_recs, **summary}, indent=1, sort_keys=True))
+        Path(a.out).write_text(json.dumps({"records": main_recs + scal_recs + large_recs, **summary}, indent=1,
+                                          sort_keys=True))
     return 0
 
 
