@@ -1,23 +1,31 @@
 """The exact minimum makespan of small coverage tasks (issue 15, item 5): how far from optimal the planners are.
 
 The problem solved is the task's coverage problem **without UAV-UAV collision constraints**: ``U`` UAVs
-leave their start cells together and take one move per step (the task's move set; a blocked move or a
-pause keeps a UAV in place), and every coverable cell must enter some UAV's footprint; the makespan is the
-step at which the last one does (the simulator's full-coverage step). Collisions are what the simulator
-counts, not what it forbids, so this is a relaxation of the collision-free problem the planners solve: its
-minimum ``T*`` is a lower bound on any planner's steps, and it is *the* minimum of the collision-free
-problem too whenever a witness plan flies without UAV collisions (:func:`min_makespan` reports the witness
-flown in the simulator).
+leave their start cells together and take one action per step (a move of the task's action set; a UAV
+stays in place only by a blocked move, a hover where the action set has one, or once it has landed for
+good, as a finished offline plan does with ``IDLE``), and every coverable cell must enter some UAV's
+footprint; the makespan is the step at which the last one does (the simulator's full-coverage step). A
+plan without UAV collisions that idles only at its end (every plan ``ga``, ``moead`` and
+``boustrophedon`` fly, and ``greedy``'s when it has no collision) is a plan of this problem, so its
+minimum ``T*`` is a lower bound on their steps; it is the minimum of the collision-free problem as well
+when some optimal witness has no two UAVs on one cell or swapping (not checked here).
 
-Model (a mixed-integer program solved by HiGHS through ``scipy.optimize.milp``, no extra dependency): for a
-horizon ``T``, binaries ``x[u, t, c]`` (UAV ``u`` on cell ``c`` after ``t`` steps) for the cells ``u`` can
-reach in ``t`` steps and from which the remaining steps can still matter, one cell per UAV and step, a move
-or a stay between steps (``x[u, t+1, c] <= sum of x[u, t, n]`` over the cells ``n`` one move from ``c``
-and ``c`` itself), and every target cell covered (``sum over u and t of x[u, t, c] >= 1``). ``T`` is raised
-from the lower bound (:meth:`envs.sim.Scenario.lower_bound`) until the program is feasible; every ``T``
-below is proven infeasible, so the first feasible ``T`` is optimal. A solve that hits its time limit stops
-the climb: the result then holds the best bound proven (``lower``), an incumbent (``upper``, from a larger
-horizon or a planner's plan) and the gap, labelled ``optimal: false``.
+Model: for a horizon ``T``, binaries ``x[u, t, c]`` (UAV ``u`` on cell ``c`` after ``t`` steps) for the
+cells ``u`` can reach in ``t`` steps, and ``idle[u, t]`` (landed: it stays for good); one cell per UAV and
+step; a UAV that has not landed came by an action of the task (``x[u, t+1, c] <= sum of x[u, t, n]`` over
+the cells ``n`` one action from ``c``: ``c`` itself only where a move from it is blocked, or with a hover),
+a landed one stays; and every target cell covered (``sum over u and t of x[u, t, c] >= 1``). ``T`` is raised
+from the lower bound (:func:`lower_bound`: the simulator's bound and a two-colour parity bound) while each
+horizon is proven infeasible, so a first feasible ``T`` is optimal; where a solve hits its time limit, the
+horizon one below the incumbent (a planner's plan, or a witness) is tried next. The result holds the best
+bound proven (``lower``), the incumbent (``upper``) and the gap, labelled ``optimal: false`` unless they
+meet.
+
+The model is stated as a mixed-integer program for HiGHS (``scipy.optimize.milp``: no extra dependency,
+enough for the small maps of the tests) and as the same clauses for OR-Tools' CP-SAT (the ``exact`` extra,
+``ortools==9.15.6755``; stronger on these feasibility problems). Neither decides the 12x12 tasks of the
+benchmark within minutes (``results/optimum.json`` says which horizons were decided and how long each
+took).
 """
 
 from __future__ import annotations
@@ -299,26 +307,34 @@ def check_witness(sc: Scenario, starts: np.ndarray, paths: list[list[int]]) -> i
 
 def min_makespan(sc: Scenario, starts: np.ndarray, time_limit: float = 60.0, threads: int = 1,
                  backend: str = "auto", upper: int | None = None, max_horizons: int = 8) -> ExactResult:
-    """Raise the horizon from :func:`lower_bound` until a plan exists (optimal: every smaller one proven
-    infeasible). The climb stops at the first horizon the solver leaves undecided within ``time_limit``, or
-    at ``upper`` (a makespan known feasible, e.g. a planner's plan), or after ``max_horizons``."""
+    """Raise the horizon from :func:`lower_bound` while each is proven infeasible; where the solver leaves
+    one undecided within ``time_limit``, come down from the incumbent (``upper``: a makespan known
+    feasible, e.g. a planner's plan, or the solver's witness) while one step below it is feasible. Optimal
+    when the proven bound meets the incumbent. At most ``max_horizons`` solves."""
     starts = np.asarray(starts, np.int64)
-    lo = lower_bound(sc, starts)
-    res = ExactResult(lower=lo, upper=upper, optimal=False, solve_s=0.0)
-    T = lo
-    while len(res.horizons) < max_horizons and (upper is None or T < upper):
+    res = ExactResult(lower=lower_bound(sc, starts), upper=upper, optimal=False, solve_s=0.0)
+
+    def solve(T: int) -> str:
         status, paths, secs = feasible(sc, starts, T, time_limit, threads, backend)
         res.solve_s += secs
         res.horizons.append({"T": T, "status": status, "seconds": round(secs, 2)})
         if status == "infeasible":
-            res.lower = T + 1
-            T += 1
-            continue
-        if status == "feasible":
+            res.lower = max(res.lower, T + 1)
+        elif status == "feasible":
             assert paths is not None
-            res.upper = check_witness(sc, starts, paths)
-            res.paths = paths
-        break
+            done = check_witness(sc, starts, paths)
+            if res.upper is None or done < res.upper:
+                res.upper, res.paths = done, paths
+        return status
+
+    # up from the bound while each horizon is proven infeasible
+    while len(res.horizons) < max_horizons and (res.upper is None or res.lower < res.upper):
+        if solve(res.lower) != "infeasible":
+            break
+    # then down from the incumbent: one step below it proven infeasible makes it optimal
+    while len(res.horizons) < max_horizons and res.upper is not None and res.lower < res.upper - 1:
+        if solve(res.upper - 1) != "feasible":
+            break
     if res.upper is not None and res.lower >= res.upper:
         res.lower, res.optimal = res.upper, True
     return res
