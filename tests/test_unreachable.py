@@ -111,3 +111,13 @@ def test_experiment_unreachable_key(pocketed, tmp_path):
     pocketed.write_text(POCKETED.replace("SSS#..", "SSS.#."))
     exp2 = parse_experiment(dict(doc, unreachable="ignore"))
     assert exp2.cells()[0].config_hash != first
+
+
+def test_real_maps_experiment_reads_its_stand_ins():
+    from bench.experiment import load_experiment
+
+    exp = load_experiment("real_maps")
+    assert len(exp.test_maps) == 4 and all(m.startswith("reachable:") and m.endswith(".map") for m in exp.test_maps)
+    gms = [load_map(m) for m in exp.test_maps]
+    assert [g.shape for g in gms] == [(32, 32)] * 3 + [(64, 64)]
+    assert gms[-1].dropped > 0 and all(len(g.starts) == 8 for g in gms)  # pockets ignored, corner starts
