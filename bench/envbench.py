@@ -59,6 +59,19 @@ def bench_sim(map_name: str, copies: int, uavs: int, seconds: float, seed: int =
     return _rate(step, copies * uavs, seconds)
 
 
+def bench_sensing(map_name: str, copies: int, uavs: int, seconds: float, sensing: str | int,
+                  rounds: int | None = None) -> tuple[float, float]:
+    """The simulator on the known map and with ``sensing``, timed in interleaved rounds (default: one per
+    0.2 s of ``seconds``, at least 5); the best round of each (other load only ever slows a round down, so
+    the best is the least disturbed), as (known, sensed) agent-steps/s."""
+    rounds = rounds or max(5, int(seconds / 0.2))
+    best = [0.0, 0.0]
+    for _ in range(rounds):
+        for i, s in enumerate(("known", sensing)):
+            best[i] = max(best[i], bench_sim(map_name, copies, uavs, seconds / rounds, sensing=s))
+    return best[0], best[1]
+
+
 def bench_vecenv(map_name: str, copies: int, uavs: int, seconds: float, seed: int = 0) -> float:
     from planners.rl.vec_env import CoverageVecEnv
 
@@ -113,8 +126,9 @@ def _measure(copies: tuple[int, ...], uavs: tuple[int, ...], seconds: float, map
                                    "sim": bench_sim(map_name, n, u, seconds),
                                    "vecenv": bench_vecenv(map_name, n, u, seconds)}
             if sensing != "known":
-                row["sim_sensing"] = bench_sim(map_name, n, u, seconds, sensing=sensing)
-                row["sensing_cost"] = 1.0 - row["sim_sensing"] / row["sim"]
+                known, sensed = bench_sensing(map_name, n, u, seconds, sensing)
+                row["sim_known_best"], row["sim_sensing"] = known, sensed
+                row["sensing_cost"] = 1.0 - sensed / known
             if reference is not None and u == 3:
                 row["reference"] = bench_reference(reference, n, seconds)
                 row["ratio_sim"] = row["sim"] / row["reference"]
@@ -130,7 +144,8 @@ def _fmt(row: dict[str, Any]) -> str:
         s += f"  reference={row['reference']:>12,.0f}  ratio sim/ref={row['ratio_sim']:.2f}"
         s += f" vecenv/ref={row['ratio_vecenv']:.2f}"
     if "sim_sensing" in row:
-        s += f"  sensing={row['sim_sensing']:>12,.0f} (cost {100 * row['sensing_cost']:.1f}%)"
+        s += f"  known/sensing best={row['sim_known_best']:,.0f}/{row['sim_sensing']:,.0f}"
+        s += f" (cost {100 * row['sensing_cost']:.1f}%)"
     return s + "  agent-steps/s"
 
 
@@ -151,14 +166,15 @@ def machine_description() -> dict[str, Any]:
 def to_markdown(res: dict[str, Any]) -> str:
     """The result as a markdown table (what the README shows)."""
     sensed = any("sim_sensing" in r for r in res["rows"])
-    extra = f" simulator, sensing={res.get('sensing')} | sensing cost |" if sensed else ""
+    extra = f" known, best round | sensing={res.get('sensing')}, best round | sensing cost |" if sensed else ""
     lines = ["| copies | UAVs | simulator | VecEnv bridge | reference sketch | simulator / sketch | VecEnv / sketch |"
-             + extra, "| ---: | ---: | ---: | ---: | ---: | ---: | ---: |" + (" ---: | ---: |" if sensed else "")]
+             + extra, "| ---: | ---: | ---: | ---: | ---: | ---: | ---: |" + (" ---: |" * 3 if sensed else "")]
     for r in res["rows"]:
         ref = f"{r['reference']:,.0f}" if "reference" in r else "-"
         rs = f"{r['ratio_sim']:.2f}x" if "reference" in r else "-"
         rv = f"{r['ratio_vecenv']:.2f}x" if "reference" in r else "-"
-        tail = f" {r['sim_sensing']:,.0f} | {100 * r['sensing_cost']:.1f}% |" if "sim_sensing" in r else ""
+        tail = (f" {r['sim_known_best']:,.0f} | {r['sim_sensing']:,.0f} | {100 * r['sensing_cost']:.1f}% |"
+                if "sim_sensing" in r else "")
         lines.append(f"| {r['copies']} | {r['uavs']} | {r['sim']:,.0f} | {r['vecenv']:,.0f} | {ref} | {rs} | {rv} |"
                      + tail)
     m = res["machine"]

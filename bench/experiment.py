@@ -506,6 +506,8 @@ def parse_experiment(data: dict[str, Any], source: str = "<experiment>") -> Expe
                         cfg = probe.env_config(task_map)
                     except (TypeError, ValueError) as exc:
                         raise fail(f"[planners.{spec.variant or spec.name}] env: {exc}") from None
+                    if not cls.supports_sensing(cfg.sensing):  # an unknown map for an offline planner: its
+                        cfg = cfg.replace(sensing="known")  # cells are skipped records with the reason
                     try:
                         cls(cfg, seed=0, **spec.settings)
                         built = True

@@ -170,6 +170,51 @@ def frontier_kernel(covered, coverable, nbrs, cap, out):  # pragma: no cover - c
 
 
 @njit(cache=True, nogil=True)
+def step_reveal_kernel(a, pos, heading, run, covered, n_covered, t, full_step, c_obstacle, c_uav, c_nfz, c_revisit,
+                       c_turns, energy, ret, next_cell, blocked_tbl, action_heading, action_moves, action_idle,
+                       footprint, coverable, nfz, turn_tbl, energy_tbl, r_action, rp, hover_energy, use_e1, use_e2,
+                       use_r2, n_coverable, i_max, HW, belief, truth, H, W, r, every):  # pragma: no cover - compiled
+    """:func:`step_kernel`, then the reveal of every UAV's sensor window, in one call (an unknown map).
+
+    The window before the step was revealed after the previous step (or the reset), so only the cells that
+    a move brings into it are copied: the leading row and/or column of the new window (the same belief as
+    :func:`reveal_kernel` over the whole window, with ``2r + 1`` writes per move instead of ``(2r + 1)^2``);
+    a UAV that did not move reveals nothing new."""
+    B, U = pos.shape
+    old = pos.copy()
+    out = step_kernel(a, pos, heading, run, covered, n_covered, t, full_step, c_obstacle, c_uav, c_nfz, c_revisit,
+                      c_turns, energy, ret, next_cell, blocked_tbl, action_heading, action_moves, action_idle,
+                      footprint, coverable, nfz, turn_tbl, energy_tbl, r_action, rp, hover_energy, use_e1, use_e2,
+                      use_r2, n_coverable, i_max, HW)
+    for b in range(B):
+        for u in range(U):
+            p = pos[b, u]
+            q = old[b, u]
+            if p == q:
+                continue
+            py = p // W
+            px = p - py * W
+            dy = py - q // W
+            dx = px - (q - (q // W) * W)
+            y0 = max(py - r, 0)
+            y1 = min(py + r, H - 1)
+            x0 = max(px - r, 0)
+            x1 = min(px + r, W - 1)
+            if dy != 0:  # the leading row
+                y = py + dy * r
+                if 0 <= y < H:
+                    row = y * W
+                    for x in range(x0, x1 + 1):
+                        belief[b, row + x] = truth[row + x]
+            if dx != 0:  # the leading column
+                x = px + dx * r
+                if 0 <= x < W:
+                    for y in range(y0, y1 + 1):
+                        belief[b, y * W + x] = truth[y * W + x]
+    return out
+
+
+@njit(cache=True, nogil=True)
 def reveal_kernel(pos, belief, truth, H, W, r, mask):  # pragma: no cover - compiled
     """``belief[b, c] = truth[c]`` for every cell ``c`` within Chebyshev distance ``r`` of a UAV of copy ``b``
     (copies with ``mask[b]`` only)."""
@@ -226,3 +271,4 @@ def belief_frontier_kernel(covered, belief, nbrs, cap, nfz_ok, out):  # pragma: 
                     out[b, n] = d
                     q[tail] = n
                     tail += 1
+

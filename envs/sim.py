@@ -526,6 +526,8 @@ class CoverageSim:
 
         sc, rc = self.sc, self.sc.config.reward
         a = np.ascontiguousarray(actions, dtype=np.int64).reshape(self.B, self.U)
+        if self.belief is not None:
+            return self._step_numba_sensed(a)
         reward, terminated, truncated, _ = step_kernel(
             a, self.pos, self.heading, self.run, self.covered, self.n_covered, self.t, self.full_step,
             self.c_obstacle, self.c_uav, self.c_nfz, self.c_revisit, self.c_turns, self.energy, self.ret,
@@ -533,10 +535,20 @@ class CoverageSim:
             sc.coverable, sc.nfz, self._turn_tbl, self._energy_tbl, self._r_action, self._r_params,
             float(self._hover_energy), rc.uses_energy1, rc.uses_energy2, rc.terminal_r2, sc.n_coverable,
             sc.i_max, sc.HW)
-        if self.belief is not None:
-            from envs._kernel import reveal_kernel
+        return StepResult(reward, terminated, truncated)
 
-            reveal_kernel(self.pos, self.belief, sc.truth_codes, sc.H, sc.W, sc.sensing, self._all_copies)
+    def _step_numba_sensed(self, a: np.ndarray) -> StepResult:
+        # the same step and the reveal of every UAV's window, in one compiled call
+        from envs._kernel import step_reveal_kernel
+
+        sc, rc = self.sc, self.sc.config.reward
+        reward, terminated, truncated, _ = step_reveal_kernel(
+            a, self.pos, self.heading, self.run, self.covered, self.n_covered, self.t, self.full_step,
+            self.c_obstacle, self.c_uav, self.c_nfz, self.c_revisit, self.c_turns, self.energy, self.ret,
+            sc.next_cell, sc.blocked, sc.action_heading, sc.action_moves, sc.action_idle, sc.footprint,
+            sc.coverable, sc.nfz, self._turn_tbl, self._energy_tbl, self._r_action, self._r_params,
+            float(self._hover_energy), rc.uses_energy1, rc.uses_energy2, rc.terminal_r2, sc.n_coverable,
+            sc.i_max, sc.HW, self.belief, sc.truth_codes, sc.H, sc.W, sc.sensing, self._all_copies)
         return StepResult(reward, terminated, truncated)
 
     # ---- observations ---------------------------------------------------------------------------

@@ -111,7 +111,7 @@ class FrontierPlanner(_BeliefMoves):
     name = "frontier"
     label = "Frontier (coordinated)"
     sensing_modes = frozenset({"known", "radius"})
-    defaults = {"cost_weight": 0.25, "gain": 1.0, "spread": 3}
+    defaults = {"cost_weight": 0.25, "gain": 1.0, "spread": 6}
     ranges = {"cost_weight": Setting(0.0, 100.0), "gain": Setting(0.0, 100.0), "spread": Setting(0, 64)}
 
     def __init__(self, config: Any, seed: int = 0, **params: Any):

@@ -269,3 +269,39 @@ def test_render_shades_the_cells_not_seen_yet():
     assert tr.unknown[0].sum() > tr.unknown[-1].sum()
     tr_known, _ = trace_episode(make_planner("frontier", EnvConfig(map="E3", n_uavs=3)))
     assert tr_known.unknown == []
+
+
+def test_runner_skips_an_offline_planner_on_an_unknown_map_with_the_reason(tmp_path):
+    import os
+
+    from bench.experiment import parse_experiment
+    from bench.runner import load_records, run_experiment
+
+    exp = parse_experiment({"name": "unk", "test_maps": ["E1"], "uavs": [3], "seeds": [0], "episodes": 1,
+                            "env": {"sensing": 1},
+                            "planners": {"ga": {"budgets": [2]}, "frontier": {}}})
+    run_experiment(exp, out=tmp_path, jobs=1, stream=open(os.devnull, "w"))
+    recs = {r["cell"]["planner"]: r for r in load_records(tmp_path / "runs" / "unk" / "records")}
+    assert recs["ga"]["status"] == "skipped" and "cannot play an unknown map" in recs["ga"]["reason"]
+    assert recs["frontier"]["status"] == "ok" and recs["frontier"]["metrics"]["coverage"] == 1.0
+
+
+def test_unknown_report_summarises_by_planner_and_radius(tmp_path):
+    from bench.unknown_report import summarise, to_markdown
+
+    rows = [{"status": "ok", "planner": "frontier", "variant": v, "test_map": m, "coverage": "1",
+             "full_coverage_rate": "1", "makespan_ratio": str(x), "collisions_uav": "0", "collisions_obstacle": "0",
+             "decision_ms": "1.5"} for v, m, x in (("frontier_r1", "E1", 1.2), ("frontier_r1", "E2", 1.4),
+                                                  ("frontier_known", "E1", 1.1))]
+    import csv
+
+    path = tmp_path / "runs.csv"
+    with open(path, "w", newline="") as f:
+        w = csv.DictWriter(f, fieldnames=list(rows[0]))
+        w.writeheader()
+        w.writerows(rows)
+    out = summarise(path, "unknown")
+    by = {(r["planner"], r["sensing"]): r for r in out}
+    assert by[("frontier", "1")]["runs"] == 2 and by[("frontier", "1")]["makespan_ratio"] == pytest.approx(1.3)
+    assert by[("frontier", "known")]["runs"] == 1
+    assert "| frontier | r = 1 |" in to_markdown(out)

@@ -1,0 +1,153 @@
+"""The unknown-map report (issue 12): each planner against the sensor radius, from an experiment's runs.
+
+``python -m bench.unknown_report [--experiment unknown] [--out results/unknown]`` reads
+``OUT/tables/runs.csv`` (written by ``uavbench report EXPERIMENT --out OUT``), takes every row's sensing from
+the experiment file (the row's variant names a planner entry, whose ``env.sensing`` is the radius; none:
+the known map), and writes
+
+- ``OUT/tables/sensing.md`` / ``.csv``: per planner and radius, over every map and seed, coverage,
+  full-coverage rate, steps / lower bound (the makespan ratio, censored at ``i_max`` when coverage is not
+  full), UAV and obstacle collisions, decision time (every replan included), mean ± the 95% Student-t
+  half-width over runs (one run: one seed on one map, the mean of its episodes);
+- ``OUT/figures/sensing.png``: the same against the radius, one line per planner.
+"""
+
+from __future__ import annotations
+
+import argparse
+import csv
+import math
+from collections.abc import Sequence
+from pathlib import Path
+from typing import Any
+
+from bench.stats import t_interval
+
+METRICS = (("coverage", "Coverage %", 100.0), ("full_coverage_rate", "Full coverage %", 100.0),
+           ("makespan_ratio", "Steps / LB", 1.0), ("collisions_uav", "UAV collisions", 1.0),
+           ("collisions_obstacle", "Obstacle collisions", 1.0), ("decision_ms", "Decision + replan (ms)", 1.0))
+RADII = ("1", "2", "3", "known")
+
+
+def _sensing_of(experiment: str) -> dict[str, tuple[str, str]]:
+    """variant -> (planner, radius) from the experiment file."""
+    from bench.experiment import load_experiment
+
+    exp = load_experiment(experiment)
+    out = {}
+    for spec in exp.planners:
+        env = {**exp.env, **spec.env}
+        out[spec.variant or spec.name] = (spec.name, str(env.get("sensing", "known")))
+    return out
+
+
+def _family(planner: str, radius: str) -> str:
+    # the offline GA is the reference row: it only ever plays the known map
+    return "ga (offline)" if planner == "ga" else planner
+
+
+def summarise(runs_csv: Path, experiment: str) -> list[dict[str, Any]]:
+    """One row per (planner, radius) with the mean and half-width of every metric."""
+    sensing = _sensing_of(experiment)
+    groups: dict[tuple[str, str], list[dict[str, str]]] = {}
+    with open(runs_csv, newline="") as f:
+        for row in csv.DictReader(f):
+            if row.get("status") != "ok":
+                continue
+            key = row.get("variant") or row["planner"]
+            planner, radius = sensing.get(key, (row["planner"], "known"))
+            groups.setdefault((_family(planner, radius), radius), []).append(row)
+    rows = []
+    for (fam, radius), rs in sorted(groups.items(), key=lambda kv: (kv[0][0], RADII.index(kv[0][1])
+                                                                    if kv[0][1] in RADII else 99)):
+        out: dict[str, Any] = {"planner": fam, "sensing": radius, "runs": len(rs),
+                               "maps": len({r["test_map"] for r in rs})}
+        for key, _, scale in METRICS:
+            vals = [float(r[key]) * scale for r in rs if r.get(key) not in (None, "")]
+            m, h = t_interval(vals)
+            out[key], out[key + "_hw"] = m, h
+        rows.append(out)
+    return rows
+
+
+def _fmt(m: float, h: float, digits: int) -> str:
+    if math.isnan(m):
+        return "—"
+    return f"{m:.{digits}f}" if math.isnan(h) else f"{m:.{digits}f} ± {h:.{digits}f}"
+
+
+def to_markdown(rows: list[dict[str, Any]]) -> str:
+    head = "| Planner | Sensing | " + " | ".join(label for _, label, _ in METRICS) + " | Runs |"
+    lines = [head, "|---|---:|" + "---:|" * len(METRICS) + "---:|"]
+    digits = {"coverage": 1, "full_coverage_rate": 0, "makespan_ratio": 2, "collisions_uav": 2,
+              "collisions_obstacle": 2, "decision_ms": 2}
+    for r in rows:
+        cells = [_fmt(r[k], r[k + "_hw"], digits[k]) for k, _, _ in METRICS]
+        radius = "known map" if r["sensing"] == "known" else f"r = {r['sensing']}"
+        lines.append(f"| {r['planner']} | {radius} | " + " | ".join(cells) + f" | {r['runs']} |")
+    return "\n".join(lines) + "\n"
+
+
+def figure(rows: list[dict[str, Any]], path: Path) -> Path:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    shown = [("coverage", "Coverage %"), ("makespan_ratio", "Steps / lower bound"),
+             ("collisions_uav", "UAV collisions / episode"), ("decision_ms", "Decision + replan (ms)")]
+    fig, axes = plt.subplots(1, len(shown), figsize=(4.2 * len(shown), 3.6))
+    fams = sorted({r["planner"] for r in rows})
+    present = [rad for rad in RADII if any(r["sensing"] == rad for r in rows)]
+    xs = {rad: i for i, rad in enumerate(present)}
+    for ax, (key, label) in zip(axes, shown, strict=True):
+        for fam in fams:
+            pts = sorted((xs[r["sensing"]], r[key], r[key + "_hw"]) for r in rows
+                         if r["planner"] == fam and r["sensing"] in xs)
+            if not pts:
+                continue
+            x, y, e = zip(*pts, strict=True)
+            ax.errorbar(x, y, yerr=[0 if math.isnan(v) else v for v in e], marker="o", capsize=3, label=fam)
+        ax.set_xticks(range(len(present)), [f"r={r}" if r != "known" else "known" for r in present])
+        ax.set_title(label)
+        if key == "decision_ms":
+            ax.set_yscale("log")
+        ax.grid(alpha=0.3)
+    axes[0].legend(fontsize=8)
+    fig.suptitle("Unknown maps: each planner against the sensor radius (mean, 95% t interval over runs)")
+    fig.tight_layout()
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    return path
+
+
+def write(experiment: str = "unknown", out: str | Path = "results/unknown") -> list[Path]:
+    out = Path(out)
+    rows = summarise(out / "tables" / "runs.csv", experiment)
+    md = out / "tables" / "sensing.md"
+    md.write_text("### Unknown maps: planners against the sensor radius\n\n"
+                  f"Experiment `{experiment}`; every planner over all its maps and seeds (one run: one seed on one "
+                  "map, the mean of its episodes); mean ± half-width of the 95% Student-t interval over runs. "
+                  "Steps / LB: the makespan ratio (censored at i_max when coverage is not full). Decision time "
+                  "holds every replan of the online planners.\n\n" + to_markdown(rows))
+    cs = out / "tables" / "sensing.csv"
+    with open(cs, "w", newline="") as f:
+        w = csv.DictWriter(f, fieldnames=list(rows[0]))
+        w.writeheader()
+        w.writerows(rows)
+    return [md, cs, figure(rows, out / "figures" / "sensing.png")]
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    p = argparse.ArgumentParser(prog="python -m bench.unknown_report", description=__doc__.split("\n")[0])
+    p.add_argument("--experiment", default="unknown")
+    p.add_argument("--out", default="results/unknown")
+    args = p.parse_args(argv)
+    for path in write(args.experiment, args.out):
+        print(f"wrote {path}")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
