@@ -173,7 +173,7 @@ def frontier_kernel(covered, coverable, nbrs, cap, out):  # pragma: no cover - c
 def step_reveal_kernel(a, pos, heading, run, covered, n_covered, t, full_step, c_obstacle, c_uav, c_nfz, c_revisit,
                        c_turns, energy, ret, next_cell, blocked_tbl, action_heading, action_moves, action_idle,
                        footprint, coverable, nfz, turn_tbl, energy_tbl, r_action, rp, hover_energy, use_e1, use_e2,
-                       use_r2, n_coverable, i_max, HW, belief, truth, H, W, r, every):  # pragma: no cover - compiled
+                       use_r2, n_coverable, i_max, HW, belief, truth, H, W, r):  # pragma: no cover - compiled
     """:func:`step_kernel`, then the reveal of every UAV's sensor window, in one call (an unknown map).
 
     The window before the step was revealed after the previous step (or the reset), so only the cells that

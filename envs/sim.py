@@ -335,14 +335,15 @@ class CoverageSim:
         self.energy = np.zeros((B, U), np.float64)
         self.ret = np.zeros((B, U), np.float64)
         #: the team's shared map per copy in channel-0 codes (free 0, no-fly 1, obstacle 2, unknown 3), only
-        #: with ``sensing`` = a radius (None when the map is known: the truth is every copy's belief)
+        #: with ``sensing`` = a radius (None when the map is known: the truth is every copy's belief). The
+        #: compiled step copies only the cells a move brings into a window, so positions must change only
+        #: through :meth:`step` and :meth:`reset` (which reveals whole windows)
         self.belief: np.ndarray | None = np.full((B, sc.HW), UNKNOWN, np.uint8) if sc.sensed else None
         if sc.sensed:
             r = sc.sensing
             dy, dx = np.meshgrid(np.arange(-r, r + 1), np.arange(-r, r + 1), indexing="ij")
             self._sense_dy, self._sense_dx = dy.ravel(), dx.ravel()
             self._belief_off = (np.arange(B) * sc.HW)[:, None, None]
-            self._all_copies = np.ones(B, np.bool_)
         self._ego_templates: dict[tuple[int, int, np.dtype, bool], np.ndarray] = {}
         self.reset()
 
@@ -548,7 +549,7 @@ class CoverageSim:
             sc.next_cell, sc.blocked, sc.action_heading, sc.action_moves, sc.action_idle, sc.footprint,
             sc.coverable, sc.nfz, self._turn_tbl, self._energy_tbl, self._r_action, self._r_params,
             float(self._hover_energy), rc.uses_energy1, rc.uses_energy2, rc.terminal_r2, sc.n_coverable,
-            sc.i_max, sc.HW, self.belief, sc.truth_codes, sc.H, sc.W, sc.sensing, self._all_copies)
+            sc.i_max, sc.HW, self.belief, sc.truth_codes, sc.H, sc.W, sc.sensing)
         return StepResult(reward, terminated, truncated)
 
     # ---- observations ---------------------------------------------------------------------------
