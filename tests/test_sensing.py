@@ -305,3 +305,18 @@ def test_unknown_report_summarises_by_planner_and_radius(tmp_path):
     assert by[("frontier", "1")]["runs"] == 2 and by[("frontier", "1")]["makespan_ratio"] == pytest.approx(1.3)
     assert by[("frontier", "known")]["runs"] == 1
     assert "| frontier | r = 1 |" in to_markdown(out)
+
+
+@pytest.mark.parametrize("value", [0, -1, "far"])
+def test_experiment_file_refuses_bad_sensing(value):
+    from bench.experiment import ExperimentError, parse_experiment
+
+    with pytest.raises(ExperimentError, match="sensing must be 'known' or a sensor radius"):
+        parse_experiment({"name": "x", "test_maps": ["E1"], "env": {"sensing": value}, "planners": {"frontier": {}}})
+
+
+def test_pettingzoo_refuses_bad_sensing():
+    from envs import parallel_env
+
+    with pytest.raises(ValueError, match="sensing must be 'known' or a sensor radius"):
+        parallel_env(map="E1", sensing=0)
