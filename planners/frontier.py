@@ -54,12 +54,19 @@ class _BeliefMoves(GreedyPlanner):
         self._allowed = allowed
         self.__dict__["_step_cache"] = {}
 
-    def _bfs_all(self, pos: np.ndarray, allowed: np.ndarray) -> tuple[list[np.ndarray], list[np.ndarray]]:
+    def _bfs_all(self, pos: np.ndarray, allowed: np.ndarray, todo: np.ndarray,
+                 fallback: np.ndarray) -> tuple[list[np.ndarray], list[np.ndarray]]:
+        """Each UAV's BFS through ``allowed``; a UAV that reaches none of ``todo`` that way searches again
+        through ``fallback`` (no-fly cells too: a region reached only across a no-fly zone)."""
         dist, first = [], []
         for p in pos:
             a = allowed.copy()
             a[p] = True
             d, f = bfs(self.scenario, int(p), a)
+            if len(todo) and (d[todo] < 0).all():
+                a = fallback.copy()
+                a[p] = True
+                d, f = bfs(self.scenario, int(p), a)
             dist.append(d)
             first.append(f)
         return dist, first
@@ -86,9 +93,7 @@ class BeliefGreedyPlanner(_BeliefMoves):
         open_ = (bel == FREE) | (bel == UNKNOWN)
         todo = np.flatnonzero(((bel == FREE) & ~covered) | (bel == UNKNOWN))
         self._begin(open_ | (bel == NFZ))
-        dist, first = self._bfs_all(pos, open_)
-        if len(todo) and all((d[todo] < 0).all() for d in dist):  # only reachable through a no-fly zone
-            dist, first = self._bfs_all(pos, open_ | (bel == NFZ))
+        dist, first = self._bfs_all(pos, open_, todo, open_ | (bel == NFZ))
         D = np.array([d[todo] for d in dist], np.float64) if len(todo) else np.zeros((U, 0))
         D[D < 0] = np.inf
         target = np.full(U, -1, np.int64)
@@ -147,9 +152,7 @@ class FrontierPlanner(_BeliefMoves):
         is_target = need | ((free | nfz) & near_unknown)
         todo = np.flatnonzero(is_target)
         self._begin(free | nfz)
-        dist, first = self._bfs_all(pos, free)
-        if len(todo) and all((d[todo] < 0).all() for d in dist):  # only reachable through a no-fly zone
-            dist, first = self._bfs_all(pos, free | nfz)
+        dist, first = self._bfs_all(pos, free, todo, free | nfz)
         target = np.full(U, -1, np.int64)
         if len(todo):
             util = need[todo] + self.params["gain"] * self._window_unknown(unknown)[todo]

@@ -320,3 +320,27 @@ def test_pettingzoo_refuses_bad_sensing():
 
     with pytest.raises(ValueError, match="sensing must be 'known' or a sensor radius"):
         parallel_env(map="E1", sensing=0)
+
+
+@pytest.mark.parametrize("name", ["frontier", "greedy"])
+def test_a_uav_walled_in_behind_a_no_fly_zone_leaves_it(name):
+    """rooms:12:12:1: two UAVs finish a region whose only way out is a no-fly cell while a third still has
+    work elsewhere; each UAV must fall back to paths through no-fly cells on its own (no oscillation)."""
+    from bench.evaluate import evaluate
+    from planners import make_planner
+
+    m = evaluate(make_planner(name, EnvConfig(map="rooms:12:12:1", n_uavs=3, sensing=1)), episodes=1).episodes[0]
+    assert m.full_coverage and m.collisions_uav == 0
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("gen", ["random", "maze", "rooms"])
+def test_frontier_covers_generated_maps_at_radius_1(gen):
+    from bench.evaluate import evaluate
+    from planners import make_planner
+
+    for seed in range(10):
+        for side in (12, 16):
+            ref = f"{gen}:{side}:{side}:{seed}"
+            m = evaluate(make_planner("frontier", EnvConfig(map=ref, n_uavs=3, sensing=1)), episodes=1).episodes[0]
+            assert m.full_coverage and m.collisions_uav == 0, ref
