@@ -42,8 +42,10 @@ def _sensing_of(experiment: str) -> dict[str, tuple[str, str]]:
 
 
 def _family(planner: str, radius: str) -> str:
-    # the offline GA is the reference row: it only ever plays the known map
-    return "ga (offline)" if planner == "ga" else planner
+    # the offline planners are the reference rows: they only ever play the known map
+    from planners import PLANNERS
+
+    return f"{planner} (offline)" if planner in PLANNERS and PLANNERS[planner].offline else planner
 
 
 def summarise(runs_csv: Path, experiment: str) -> list[dict[str, Any]]:

@@ -19,6 +19,7 @@ _REGISTRY: dict[str, str] = {
     "frontier": "planners.frontier:FrontierPlanner",
     "ga_online": "planners.online:GAOnlinePlanner",
     "moead_online": "planners.online:MOEADOnlinePlanner",
+    "boustrophedon_online": "planners.online:BoustrophedonOnlinePlanner",
     "ga": "planners.ga:GAPlanner",
     "moead": "planners.moead:MOEADPlanner",
     "boustrophedon": "planners.classical:BoustrophedonPlanner",

@@ -1,7 +1,9 @@
-"""Receding-horizon forms of the tour planners for unknown maps: ``ga_online`` and ``moead_online``.
+"""Receding-horizon forms of the tour planners for unknown maps: ``ga_online``, ``moead_online`` and
+``boustrophedon_online``.
 
-They wrap :class:`planners.ga.GAPlanner` / :class:`planners.moead.MOEADPlanner` unchanged and feed them
-the *belief* instead of the true map. Per copy:
+They wrap :class:`planners.ga.GAPlanner`, :class:`planners.moead.MOEADPlanner` and
+:class:`planners.classical.BoustrophedonPlanner` unchanged and feed them the *belief* instead of the true
+map. Per copy:
 
 1. **plan** on the planning map: known obstacles and no-fly cells as known, every unknown cell free and to
    be covered, cells already covered passable but no longer targets, cells no UAV can reach in the belief
@@ -24,7 +26,6 @@ from typing import Any, ClassVar
 
 import numpy as np
 
-from envs.config import UNKNOWN
 from envs.maps import GridMap
 from envs.sim import IDLE, CoverageSim, Scenario
 from planners.base import OfflinePlanner, Planner
@@ -52,7 +53,8 @@ class OnlineTourPlanner(Planner):
     def __init__(self, config: Any, seed: int = 0, **params: Any):
         super().__init__(config, seed, **params)
         settings = dict(self.params)
-        settings.setdefault("generations", self.online_generations)
+        if "generations" in self.inner.defaults and "generations" not in params:
+            settings["generations"] = self.online_generations
         # the inner planner is built on the known form of the task only to hold its settings; every plan it
         # makes is on a planning scenario built from the belief (its ``scenario`` is replaced each time)
         self.inner_planner = self.inner(config.replace(sensing="known"), seed=seed, **settings)
@@ -63,7 +65,7 @@ class OnlineTourPlanner(Planner):
         cls.inner.check_settings(params)
 
     def _fit(self, budget: int | None) -> None:
-        if budget is not None:
+        if budget is not None and "generations" in self.inner.defaults:
             self.inner_planner.params["generations"] = int(budget)
 
     # ---- the planning map -------------------------------------------------------------------------
@@ -150,10 +152,6 @@ class OnlineTourPlanner(Planner):
             cells[:, k + 1] = plan_sc.next_cell[cells[:, k], actions[:, k]]
         return _Plan(actions, cells, t, codes.copy() if sim.belief is not None else codes)
 
-    @property
-    def unknown_code(self) -> int:
-        return UNKNOWN
-
 
 def _online(inner_cls: type[OfflinePlanner], name: str, label: str, generations: int) -> type[OnlineTourPlanner]:
     cls = type(f"{inner_cls.__name__}Online", (OnlineTourPlanner,), {
@@ -176,5 +174,13 @@ def _moead() -> type[OfflinePlanner]:
     return MOEADPlanner
 
 
+def _boustrophedon() -> type[OfflinePlanner]:
+    from planners.classical import BoustrophedonPlanner
+
+    return BoustrophedonPlanner
+
+
 GAOnlinePlanner = _online(_ga(), "ga_online", "GA online (receding horizon)", 30)
 MOEADOnlinePlanner = _online(_moead(), "moead_online", "MOEA/D online (receding horizon)", 40)
+BoustrophedonOnlinePlanner = _online(_boustrophedon(), "boustrophedon_online",
+                                     "Boustrophedon online (receding horizon)", 0)

@@ -230,7 +230,7 @@ def test_greedy_on_a_known_map_is_the_reference_greedy():
         {k: v for k, v in b.items() if "ms" not in k and k != "plan_s" and k != "fit_s"}
 
 
-@pytest.mark.parametrize("name,budget", [("ga_online", 10), ("moead_online", 5)])
+@pytest.mark.parametrize("name,budget", [("ga_online", 10), ("moead_online", 5), ("boustrophedon_online", 0)])
 def test_online_tour_planners_replan_on_the_belief(name, budget):
     from bench.evaluate import evaluate
     from planners import make_planner
