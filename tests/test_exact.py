@@ -91,3 +91,17 @@ def test_cached_table_is_consistent():
         assert row["optimal"] == (row["lower"] == row["upper"])
         if row["witness"] is not None:
             assert check_witness(sc, sc.fixed_starts, row["witness"]) == row["upper"]
+
+
+def test_planbench_reports_the_gap_to_the_best_bound():
+    from bench import planbench
+
+    bounds = planbench.best_bounds()
+    if ("E3", 3) not in bounds:
+        pytest.skip("results/optimum.json not written yet")
+    rec = {"planner": "ga", "map": "E3", "n_uavs": 3, "plan_s": 0.1, "plan_cpu_s": 0.1, "coverage": 1.0,
+           "makespan_ratio": 1.2, "steps": 2 * bounds[("E3", 3)]["lower"], "lower_bound": 29, "collisions_uav": 0,
+           "collisions_obstacle": 0, "n_evals": 1, "decision_ms": 0.0}
+    (row,) = planbench.summarize_main([rec, dict(rec)])
+    assert row["steps_over_bound_mean"] == 2.0 and row["bound_is_optimum"] == bounds[("E3", 3)]["optimal"]
+    assert "2.000 (" in planbench.render_main([row])
