@@ -824,7 +824,7 @@ def report_markdown(ctx: Context, tables: list[Table], figs: list[Path], out: Pa
     starts = sorted(r["manifest"].get("started", "") for r in ok)
     ends = sorted(r["manifest"].get("finished", "") for r in ok)
     seeds = sorted({r["cell"]["seed"] for r in ok})
-    in_records = _unique(r["cell"]["planner"] for r in ctx.records)
+    in_records = _unique(r["cell"].get("variant") or r["cell"]["planner"] for r in ctx.records)  # variants by key
     missing = [p for p in ctx.declared if p not in in_records]
     skipped = [r for r in ctx.records if r.get("status") == "skipped"]
     if ctx.source == "runs.csv":
@@ -874,8 +874,9 @@ def report_markdown(ctx: Context, tables: list[Table], figs: list[Path], out: Pa
     lines += [STUDIES_BEGIN, studies_markdown(out), STUDIES_END, ""]
     lines += ["## Differences from the paper", "",
               "- The paper trains for 1020 minutes (Table 4); here every learner trains for the budget stated "
-              "above so that the whole benchmark runs on a 2-core machine in under 45 minutes, so its coverage "
-              "is not expected to reach the paper's.",
+              "above so that the whole benchmark runs on a 2-core machine in under 45 minutes. Whether a row "
+              "reaches the paper's coverage at that budget is what Table 3 measures: it depends on the setting "
+              "(a row's label says which; docs/rl.md has the recipe and its ablation), not on the budget alone.",
               "- The paper's Table 5 does not state the GA/MOEA-D population, generations or hardware; "
               "ours are in the budget line, measured on the hardware above.",
               "- The paper reports single numbers; we report a mean and a 95% CI over seeds, and aggregates "

@@ -38,6 +38,7 @@ def test_a_variant_is_its_own_row_with_its_own_training(tmp_path):
     assert main(["report", str(path), "--out", str(out)]) == 0
     table3 = (out / "tables" / "table3.md").read_text()
     assert "PPO (masked)" in table3 and "| PPO |" in table3
+    assert "Not in these records" not in (out / "REPORT.md").read_text()  # a variant's rows are its records
     recs = [json.loads(p.read_text()) for p in (out / "runs" / "variants").rglob("*.json")
             if not p.name.startswith(".")]
     masked = [r for r in recs if r.get("cell", {}).get("variant") == "ppo_masked"]
