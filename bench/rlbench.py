@@ -283,7 +283,8 @@ def cmd_bench_rl(args: argparse.Namespace) -> int:
         print(f"latency ({args.planner}, {args.uavs} UAVs, {args.map}, {args.threads} thread; best median of "
               f"{args.rounds} rounds): raw torch {lat['raw_torch_us']:.1f} us, raw numpy "
               f"{lat.get('raw_numpy_us', nan):.1f} us (from the canvas {lat.get('raw_numpy_canvas_us', nan):.1f} "
-              f"us; {lat.get('raw_numpy_canvas_uncompiled_us', nan):.1f} us uncompiled), observe {lat['observe_us']:.1f} us, full act {lat['act_us']:.1f} us against "
+              f"us; {lat.get('raw_numpy_canvas_uncompiled_us', nan):.1f} us uncompiled), observe "
+              f"{lat['observe_us']:.1f} us, full act {lat['act_us']:.1f} us against "
               f"{lat.get('act_via_observe_us', nan):.1f} us via the observation array")
     if args.what in ("all", "throughput"):
         sketch = None if args.no_reference else Path(args.reference) if args.reference else DEFAULT_SKETCH

@@ -139,7 +139,8 @@ def final_selection(planner: Any, vs: ValidationSet, best_path: Path, log_path: 
     if kept == "final":
         planner.save(best_path)
     final = {"episodes": again.episodes, "seed": again.seed, "kept": kept,
-             **{k: {"timesteps": int(t), **{m: v for m, v in s.items() if m != "tasks"}} for k, (t, s) in cands.items()}}
+             **{k: {"timesteps": int(t), **{m: v for m, v in sc.items() if m != "tasks"}}
+                for k, (t, sc) in cands.items()}}
     log = json.loads(log_path.read_text()) if log_path.exists() else {}
     log["final"] = final
     if kept == "final":
