@@ -282,6 +282,9 @@ class SB3Planner(Planner):
     """Base of the SB3-backed planners (see the module doc for the settings)."""
 
     learns = True
+    #: a policy acts on what it observes: on an unknown map that is the team's belief (unknown cells read 3 in
+    #: channel 0), so it plays either; one trained on belief observations (``--sensing R``) knows what 3 means
+    sensing_modes: ClassVar[frozenset[str]] = frozenset({"known", "radius"})
     defaults: ClassVar[dict[str, Any]] = dict(COMMON)
     #: algorithm hyper-parameter names passed through to the SB3 constructor
     algo_keys: ClassVar[tuple[str, ...]] = ()

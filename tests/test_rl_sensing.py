@@ -1,0 +1,31 @@
+"""Learners on unknown maps: they train and act on the team's belief (unknown cells in channel 0)."""
+
+import numpy as np
+
+from envs.config import UNKNOWN, EnvConfig
+from envs.sim import CoverageSim
+from planners import PLANNERS, make_planner
+
+
+def test_learners_declare_unknown_maps():
+    for name in ("ppo", "a2c", "pg", "recurrent_ppo"):
+        assert PLANNERS[name].supports_sensing(1) and PLANNERS[name].supports_sensing("known")
+
+
+def test_a_policy_trained_on_beliefs_sees_unknown_cells_and_acts(tmp_path):
+    cfg = EnvConfig(map="E2", sensing=1)
+    p = make_planner("ppo", cfg, seed=0, n_copies=2, n_steps=8, mask=True, frontier=True, frontier_step=True,
+                     dest_head=2, ego_radius=5, channels=[4, 8, 8], features_dim=16)
+    p.fit(96)
+    q = make_planner("ppo", cfg).load(p.save(tmp_path / "m.zip"))
+    assert q.trained_on["sensing"] == 1
+    sim = CoverageSim(q.config, 1, seed=0)
+    sim.reset(seed=0)
+    obs = sim.observe()
+    assert (obs[:, :, 0] == UNKNOWN).any()  # the policy's input holds unseen cells
+    na = q._numpy_actor()
+    flat = obs.reshape(-1, *obs.shape[2:])
+    np.testing.assert_allclose(na.from_canvas(*sim.ego_canvas(q.config.ego_radius, np.float32)),
+                               q.logits(flat)[0].detach().numpy(), rtol=1e-5, atol=2e-5)
+    a, _ = q.act(sim)
+    assert a.shape == (1, 3)
