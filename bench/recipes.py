@@ -37,7 +37,7 @@ MAX_RECIPE_BYTES = 1 << 20
 KEYS: dict[str, type | tuple[type, ...]] = {
     "description": str, "planner": str, "map": str, "uavs": int, "actions": int, "reward": str, "mode": str,
     "seed": int, "timesteps": int, "max_minutes": (int, float), "threads": int, "settings": dict,
-    "validation": dict,
+    "validation": dict, "sensing": (str, int),
 }
 VALIDATION_KEYS: dict[str, type | tuple[type, ...]] = {"maps": list, "uavs": list, "episodes": int, "every": int,
                                                        "seed": int, "final_episodes": int}
@@ -58,6 +58,7 @@ class Recipe:
     actions: int = 4
     reward: str | None = None
     mode: str = "centralized"
+    sensing: str | int | None = None
     seed: int = 0
     max_minutes: float | None = None
     threads: int = 1
@@ -113,6 +114,13 @@ def load_recipe(ref: str | Path) -> Recipe:
             raise RecipeError(f"{src}: {key}: missing (a recipe names its planner and its agent-step budget)")
     if data["timesteps"] < 1:
         raise RecipeError(f"{src}: timesteps: must be >= 1, got {data['timesteps']}")
+    if "sensing" in data:
+        from envs.config import parse_sensing
+
+        try:
+            data["sensing"] = parse_sensing(data["sensing"])
+        except ValueError as exc:
+            raise RecipeError(f"{src}: sensing: {exc}") from None
     mm = data.get("max_minutes")
     if mm is not None and not 0 < mm < 1e6:
         raise RecipeError(f"{src}: max_minutes: must be > 0, got {mm}")

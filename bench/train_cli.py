@@ -258,7 +258,7 @@ def _earlier_legs(path: Path) -> list[dict[str, Any]]:
 
 #: what a recipe sets, and the parser's defaults it replaces (a flag given explicitly must agree with it)
 _RECIPE_TASK = {"map": ("map", "E1"), "uavs": ("uavs", 3), "actions": ("actions", 4), "reward": ("reward", None),
-                "mode": ("mode", "centralized"), "seed": ("seed", 0)}
+                "mode": ("mode", "centralized"), "seed": ("seed", 0), "sensing": ("sensing", None)}
 
 
 def _apply_recipe(args: argparse.Namespace) -> Any:
@@ -271,7 +271,9 @@ def _apply_recipe(args: argparse.Namespace) -> Any:
         raise UsageError(f"--planner {args.planner} conflicts with recipe {recipe.name} ({recipe.planner})")
     args.planner = recipe.planner
     for key, (attr, default) in _RECIPE_TASK.items():
-        given, wanted = getattr(args, attr), getattr(recipe, key)
+        given, wanted = getattr(args, attr, default), getattr(recipe, key)
+        if wanted is None:  # a task key the recipe leaves open (sensing): the command's value stands
+            continue
         if given != default and given != wanted:
             raise UsageError(f"--{attr.replace('_', '-')} {given} conflicts with recipe {recipe.name} ({wanted})")
         setattr(args, attr, wanted)

@@ -98,3 +98,18 @@ def test_final_selection_rescores_the_best_checkpoint_and_the_final_policy(tmp_p
     recipe.write_text(TINY + "final_episodes = -1\n")
     assert main(["train", "--recipe", str(recipe), "--out", str(tmp_path / "bad"), "--no-progress"]) == 2
     assert not (tmp_path / "bad").exists()
+
+
+def test_a_recipe_may_fix_the_sensing_and_the_command_must_agree(tmp_path, capsys):
+    recipe = tmp_path / "s.toml"
+    recipe.write_text(TINY.replace('map = "E1"', 'map = "E1"\nsensing = 1'))
+    assert load_recipe(str(recipe)).sensing == 1
+    assert main(["train", "--recipe", str(recipe), "--sensing", "2", "--out", str(tmp_path / "a")]) == 2
+    assert "conflicts with recipe" in capsys.readouterr().err
+    recipe.write_text(TINY.replace('map = "E1"', 'map = "E1"\nsensing = "far"'))
+    assert main(["train", "--recipe", str(recipe), "--out", str(tmp_path / "b")]) == 2
+    assert "sensing" in capsys.readouterr().err and not (tmp_path / "b").exists()
+    recipe.write_text(TINY)  # a recipe that leaves the sensing open takes the command's
+    out = tmp_path / "c"
+    assert main(["train", "--recipe", str(recipe), "--sensing", "1", "--out", str(out), "--no-progress"]) == 0
+    assert read_meta(out / "model.zip")["config"]["sensing"] == 1

@@ -29,3 +29,13 @@ def test_a_policy_trained_on_beliefs_sees_unknown_cells_and_acts(tmp_path):
                                q.logits(flat)[0].detach().numpy(), rtol=1e-5, atol=2e-5)
     a, _ = q.act(sim)
     assert a.shape == (1, 3)
+
+
+def test_the_shipped_default_on_an_unknown_map_is_the_belief_model():
+    from planners.rl.sb3_planners import MODEL_DIR
+
+    known = make_planner("ppo", EnvConfig(map="E1")).default_model_path()
+    unknown = make_planner("ppo", EnvConfig(map="E1", sensing=2)).default_model_path()
+    assert known.name == "ppo_E1_3uav.zip"
+    want = "ppo_E1_3uav_sensing1.zip" if (MODEL_DIR / "ppo_E1_3uav_sensing1.zip").exists() else "ppo_E1_3uav.zip"
+    assert unknown.name == want

@@ -640,6 +640,12 @@ class SB3Planner(Planner):
         return model
 
     def default_model_path(self) -> Path:
+        """The shipped model: on an unknown map the one trained on beliefs (``NAME_E1_3uav_sensing1.zip``)
+        when there is one, else the known-map model."""
+        if self.config.sensing != "known":
+            belief = MODEL_DIR / f"{self.name}_E1_3uav_sensing1.zip"
+            if belief.exists():
+                return belief
         return MODEL_DIR / f"{self.name}_E1_3uav.zip"
 
     def load_default(self) -> SB3Planner:
