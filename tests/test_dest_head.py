@@ -18,6 +18,15 @@ def _tiny(name, actions=4, **kw):
     return p
 
 
+def _assert_numpy_and_canvas_equal_torch(p, sim):
+    obs = sim.observe()
+    flat = obs.reshape(-1, *obs.shape[2:])
+    lt = p.logits(flat)[0].detach().numpy()
+    na = p._numpy_actor()
+    np.testing.assert_allclose(na(flat), lt, atol=1e-5)
+    np.testing.assert_allclose(na.from_canvas(*sim.ego_canvas(p.config.ego_radius, np.float32)), lt, atol=1e-5)
+
+
 def test_the_score_is_one_convolution_read_at_every_destination():
     torch.manual_seed(0)
     head = DestinationScore(5, 8, layers=1)
@@ -45,12 +54,7 @@ def test_numpy_and_canvas_logits_equal_torch(name, actions, mask):
     assert any(n.startswith("dest.") for n, _ in p.model.policy.named_parameters())
     sim = CoverageSim(p.config, 4, seed=1)
     sim.reset()
-    obs = sim.observe()
-    flat = obs.reshape(-1, *obs.shape[2:])
-    lt = p.logits(flat)[0].detach().numpy()
-    na = p._numpy_actor()
-    np.testing.assert_allclose(na(flat), lt, atol=1e-5)
-    np.testing.assert_allclose(na.from_canvas(*sim.ego_canvas(p.config.ego_radius, np.float32)), lt, atol=1e-5)
+    _assert_numpy_and_canvas_equal_torch(p, sim)
 
 
 def test_the_head_is_trained_and_reloads(tmp_path):
@@ -110,12 +114,7 @@ def test_frontier_step_bias_is_learnt_equal_in_numpy_and_reloads(tmp_path, dest_
     sim.reset()
     for _ in range(3):  # some covered cells, so the distances vary round the UAVs
         sim.step(np.random.default_rng(0).integers(0, 4, (4, 3)))
-    obs = sim.observe()
-    flat = obs.reshape(-1, *obs.shape[2:])
-    lt = p.logits(flat)[0].detach().numpy()
-    na = p._numpy_actor()
-    np.testing.assert_allclose(na(flat), lt, atol=1e-5)
-    np.testing.assert_allclose(na.from_canvas(*sim.ego_canvas(p.config.ego_radius, np.float32)), lt, atol=1e-5)
+    _assert_numpy_and_canvas_equal_torch(p, sim)
     q = make_planner("ppo", EnvConfig(map="E3")).load(p.save(tmp_path / "m.zip"))
     assert q.params["frontier_step"] and torch.equal(q.model.policy.step_bias, step)
 
