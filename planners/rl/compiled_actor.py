@@ -85,7 +85,7 @@ if HAVE_NUMBA:
     def actor_kernel(canvas, origin, I, F, convs, lins, patch, mask, dests, step, out):  # pragma: no cover
         """Logits of every window origin into ``out`` (n, A). ``convs`` rows: (taps offset, O, K, weights
         offset, C); ``lins``: (weights, K, M, bias, kind); ``patch``: (taps, P, weights) or P = 0; ``mask``:
-        (on, offsets, moves); ``dests``: (taps, O, K, weights, C, bias); ``step``: (on, offsets, weights)."""
+        (on, offsets, moves, logit); ``dests``: (taps, O, K, weights, C, bias); ``step``: (on, offsets, weights)."""
         n = origin.shape[0]
         A = out.shape[1]
         rows = canvas.reshape(1, canvas.shape[0])  # the convolutions index their source by (sample, column)
@@ -115,7 +115,7 @@ if HAVE_NUMBA:
             for s in range(n):
                 for a in range(A):
                     if I[mask[2] + a] and canvas[origin[s] + I[mask[1] + a]] == 2.0:
-                        out[s, a] += np.float32(-1e8)
+                        out[s, a] += F[mask[3]]
         nd = dests.shape[0]
         if nd > 0:
             z = _conv(rows, origin, I, dests[0, 0], dests[0, 1], dests[0, 2], F, dests[0, 3], dests[0, 4],
@@ -145,7 +145,8 @@ class CompiledActor:
         convs_m += [(pk.i(i), *i.shape, pk.f(w), w.shape[1]) for i, w in convs]
         lins_m = [(pk.f(w), *w.shape, pk.f(b), KINDS[k]) for w, b, k in layers]
         patch_m = (pk.i(ptaps), ptaps.size, pk.f(wpatch)) if ptaps is not None and wpatch is not None else (0, 0, 0)
-        mask_m = (1, pk.i(nb), pk.i(moves.astype(np.intp))) if nb is not None else (0, 0, 0)
+        mask_m = (1, pk.i(nb), pk.i(moves.astype(np.intp)), pk.f(np.array([mask_logit]))) if nb is not None \
+            else (0, 0, 0, 0)
         dest_m = [(pk.i(i), *i.shape, pk.f(w), w.shape[1], pk.f(b)) for i, w, b in (dest[1] if dest else [])]
         if dest is not None:  # the first layer reads the canvas by offsets
             dest_m[0] = (pk.i(dest[0]), *dest[0].shape, *dest_m[0][3:])

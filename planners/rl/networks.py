@@ -661,11 +661,8 @@ class NumpyActor:
         if self.mask_view == "full":
             raise ValueError("from_canvas reads ego windows; this policy masks full-map observations")
         if self.mask_view is not None:  # channel 0 of the canvas round each window's centre
-            _, _, Hp, Wp = canvas.shape
-            r = self.obs_shape[1] // 2
-            off, moves = move_offsets(self.n_actions)
-            nb = (r + off[:, 0]) * Wp + (r + off[:, 1])
-            out = self._mask(out, (np.take(canvas, origin.reshape(-1, 1) + nb) == 2) & moves)
+            nb, _ = self._move_offsets_on_canvas(canvas.shape)
+            out = self._mask(out, (np.take(canvas, origin.reshape(-1, 1) + nb) == 2) & move_offsets(self.n_actions)[1])
         if self._dest is not None:
             key = (-2, *canvas.shape)
             dtaps = self._canvas_taps.get(key)
@@ -674,10 +671,7 @@ class NumpyActor:
                 dtaps = self._canvas_taps[key] = crop_taps[self._dest[1][0][0]]  # the first layer's taps
             out += self._dest_scores(first=np.take(canvas, origin.reshape(-1, 1, 1) + dtaps))
         if self._step is not None:  # the frontier channel (4) at each window's centre and move destinations
-            _, _, Hp, Wp = canvas.shape
-            r = self.obs_shape[1] // 2
-            off, _ = move_offsets(self.n_actions)
-            at = 4 * Hp * Wp + (r + np.concatenate([[0], off[:, 0]])) * Wp + r + np.concatenate([[0], off[:, 1]])
+            _, at = self._move_offsets_on_canvas(canvas.shape)
             d = np.take(canvas, origin.reshape(-1, 1) + at)
             out += self._step[np.clip(d[:, 1:] - d[:, :1], -1, 1).astype(np.intp) + 1]
         return out
@@ -686,10 +680,8 @@ class NumpyActor:
         """The compiled actor's arrays for canvases of ``shape``: the tap offsets of ``from_canvas``."""
         from planners.rl.compiled_actor import CompiledActor
 
-        _, _, Hp, Wp = shape
-        r = self.obs_shape[1] // 2
-        off, moves = move_offsets(self.n_actions)
-        nb = (r + off[:, 0]) * Wp + (r + off[:, 1])
+        nb, step_at = self._move_offsets_on_canvas(shape)
+        moves = move_offsets(self.n_actions)[1]
         if self.mask_view == "full":
             raise ValueError("from_canvas reads ego windows; this policy masks full-map observations")
         dest = None
@@ -697,13 +689,19 @@ class NumpyActor:
             crop_taps = self._patch_on_canvas(shape, self._dest[0])
             plan = self._dest[1]
             dest = (crop_taps[plan[0][0]], [(idx, w, b) for idx, w, b, _ in plan])
-        step_at = None
-        if self._step is not None:
-            step_at = 4 * Hp * Wp + (r + np.concatenate([[0], off[:, 0]])) * Wp + r + np.concatenate([[0], off[:, 1]])
         return CompiledActor(self._taps_on_canvas(shape), self.convs[0][2], [(i, w) for i, _, w, _ in self.convs[1:]],
                              self.layers, self._patch_on_canvas(shape) if self.patch else None, self._w_patch,
-                             nb if self.mask_view is not None else None, moves, MASK_LOGIT, dest, step_at,
-                             self._step, self.n_actions)
+                             nb if self.mask_view is not None else None, moves, MASK_LOGIT, dest,
+                             step_at if self._step is not None else None, self._step, self.n_actions)
+
+    def _move_offsets_on_canvas(self, shape: tuple[int, ...]) -> tuple[np.ndarray, np.ndarray]:
+        """Flat canvas offsets from a window's origin: of each move's destination in channel 0 (the mask),
+        and of the window centre then each destination in channel 4 (the frontier-step bias)."""
+        _, _, Hp, Wp = shape
+        r = self.obs_shape[1] // 2
+        off, _ = move_offsets(self.n_actions)
+        nb = (r + off[:, 0]) * Wp + (r + off[:, 1])
+        return nb, 4 * Hp * Wp + np.concatenate([[r * Wp + r], nb])
 
     def _canvas_offsets(self, y: np.ndarray, x: np.ndarray, k: np.ndarray, shape: tuple[int, ...]) -> np.ndarray:
         """Flat canvas offsets, from a window's origin, of window cells (y, x) in observation channel k: off
