@@ -4,7 +4,7 @@ A study is an experiment file ``bench/experiments/study_*.toml`` (the ordinary s
 ``uavbench run``) plus an entry of :data:`STUDIES` here that says
 
 - which **variants** to run beside the file's planners: the same planner table with some settings changed
-  (PPO decentralized, one value of a one-factor sweep, PPO with random-map augmentation). An experiment
+  (PPO decentralized, one value of a one-factor sweep, PPO with a new generated map every episode). An experiment
   holds one table per planner, so each variant is expanded into an experiment of its own with the *same
   name*: all of a study's records share one folder, and a variant cell equal to a base cell (the centre of
   a sweep) has the same config hash and runs once;
@@ -58,7 +58,7 @@ from bench.runner_cli import add_run_args
 MAPS_DIR = EXPERIMENTS_DIR / "maps"
 #: generated maps the studies use: (file name, height, width, seed); `uavbench studies maps` rewrites them
 MAPS: tuple[tuple[str, int, int, int], ...] = (
-    # held out: seeds no training (augmentation uses random:12:12:1..3) ever sees
+    # held out: seeds no training names (per-episode maps draw theirs from 2^31)
     ("random12x12_s1001.txt", 12, 12, 1001), ("random12x12_s1002.txt", 12, 12, 1002),
     ("random12x12_s1003.txt", 12, 12, 1003), ("random16x16_s1004.txt", 16, 16, 1004),
     # time against map size
@@ -70,6 +70,15 @@ MAPS: tuple[tuple[str, int, int, int], ...] = (
 #: the study records of 2026-12-13 (ppo 2,750, recurrent_ppo 2,060; a2c and pg scaled from paper.toml's
 #: ratios), rounded down; only for `studies list` estimates
 RATES = {"ppo": 2500.0, "a2c": 4000.0, "pg": 3000.0, "recurrent_ppo": 1800.0}
+#: the recipe's network (15x15 window, 8-16-16 CNN; docs/rl.md) trains ~2x faster per agent-step: session 5's
+#: rerun of study_learning, study_lstm and study_uavs with it took 22.5 min with 2 jobs, evaluation included,
+#: where :data:`RATES` estimated 43 min of training alone
+RECIPE_SPEEDUP = 2.0
+
+
+def _rate(planner: str, settings: dict[str, Any]) -> float:
+    small = int(settings.get("ego_radius", 11)) <= 7 and list(settings.get("channels", [16, 32, 32])) == [8, 16, 16]
+    return RATES.get(planner, 500.0) * (RECIPE_SPEEDUP if small else 1.0)
 
 METRIC_LABELS = {
     "coverage": "coverage %", "steps": "steps to full coverage\n(censored at the step limit)",
@@ -223,8 +232,8 @@ STUDIES: dict[str, Study] = {s.name: s for s in (
         Fig("heldout_coverage", "beyond the paper", "Coverage on maps no policy trained on", "coverage",
             "test_map", kind="bar", groups=("augment",),
             claim="(not in the paper: it tests only on E2 and E3 after training on E1)"),
-    ), variants=(Variant("augment", "ppo", {"train_maps": ["random:12:12:1", "random:12:12:2", "random:12:12:3"]},
-                         "+ random-map augmentation"),)),
+    ), variants=(Variant("augment", "ppo", {"episode_maps": ["random:10-24", "maze:10-24", "rooms:12-24"]},
+                         "+ a new generated map every episode"),)),
     Study("study_scaling", (
         Fig("scaling_decision_time", "beyond the paper", "Time per joint decision against map size",
             "decision_ms", "map_cells", panels="uavs", logx=True, logy=True,
@@ -307,20 +316,22 @@ def combined(study: Study, path: Path | None = None) -> StudyRun:
 
 def estimate(study: Study, path: Path | None = None, run: StudyRun | None = None) -> dict[str, Any]:
     """Cells, trainings and training agent-steps of a study (per planner), and its estimated worker-seconds
-    of training at :data:`RATES` (evaluation and non-learners not counted)."""
+    of training at :data:`RATES` (x :data:`RECIPE_SPEEDUP` for the recipe's network; evaluation and non-learners
+    not counted)."""
     from planners import PLANNERS
 
     cells = {c.config_hash: c for c in (run or combined(study, path)).cells()}
     trainings: dict[str, int] = {}
     steps: dict[str, int] = {}
     seen: set[str] = set()
+    worker_s = 0.0
     for c in cells.values():
         if not PLANNERS[c.planner].learns or c.train_hash in seen:
             continue
         seen.add(c.train_hash)
         trainings[c.planner] = trainings.get(c.planner, 0) + 1
         steps[c.planner] = steps.get(c.planner, 0) + int(c.budget or 100_000)
-    worker_s = sum(n / RATES.get(p, 500.0) for p, n in steps.items())
+        worker_s += int(c.budget or 100_000) / _rate(c.planner, c.settings)
     return {"cells": len(cells), "trainings": trainings, "agent_steps": steps, "worker_s": worker_s}
 
 
@@ -801,7 +812,7 @@ def _cmd(args: argparse.Namespace) -> int:
             print(f"{s.name}\t{e['cells']} cells\ttrainings: {steps}\t~{e['worker_s'] / 60:.0f} worker-min of "
                   f"training\tfigures: {', '.join(f.stem for f in s.figures) or '-'}")
         print(f"total ~{total / 60:.0f} worker-min of training (~{total / 120:.0f} min with 2 jobs; evaluation "
-              f"and non-learners not counted; rates {RATES} agent-steps/s)")
+              f"and non-learners not counted; rates {RATES} agent-steps/s, x{RECIPE_SPEEDUP} for the recipe's network)")
         return 0
     if args.action == "run":
         from bench.runner import run_experiment
