@@ -39,3 +39,24 @@ def test_the_shipped_default_on_an_unknown_map_is_the_belief_model():
     assert known.name == "ppo_E1_3uav.zip"
     want = "ppo_E1_3uav_sensing1.zip" if (MODEL_DIR / "ppo_E1_3uav_sensing1.zip").exists() else "ppo_E1_3uav.zip"
     assert unknown.name == want
+
+
+def test_a_known_map_model_is_refused_on_an_unknown_map_in_one_line(tmp_path):
+    import pytest
+
+    p = make_planner("ppo", EnvConfig(map="E1"), seed=0, n_copies=2, n_steps=8, ego_radius=5,
+                     channels=[4, 8, 8], features_dim=16)
+    p.fit(48)
+    path = p.save(tmp_path / "known.zip")
+    with pytest.raises(ValueError, match="trained on known maps and cannot play an unknown map") as exc:
+        make_planner("ppo", EnvConfig(map="E1", sensing=2)).load(path)
+    assert "\n" not in str(exc.value)
+    make_planner("ppo", EnvConfig(map="E1")).load(path)  # the known map still loads it
+
+
+def test_a_belief_model_plays_the_known_map_too(tmp_path):
+    p = make_planner("ppo", EnvConfig(map="E1", sensing=1), seed=0, n_copies=2, n_steps=8, ego_radius=5,
+                     channels=[4, 8, 8], features_dim=16)
+    p.fit(48)
+    q = make_planner("ppo", EnvConfig(map="E1")).load(p.save(tmp_path / "belief.zip"))
+    assert q.trained_on["sensing"] == 1

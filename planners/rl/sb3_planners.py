@@ -571,6 +571,12 @@ class SB3Planner(Planner):
                 raise ValueError(f"{source} uses the full-map view of a {trained.H}x{trained.W} map and cannot "
                                  f"run on the {self.scenario.H}x{self.scenario.W} map {self.config.map!r} "
                                  f"(train with --set view=ego to run on any map size)")
+        # a known-map policy has never seen an unknown cell (channel 0 = 3): on a belief it acts on inputs
+        # outside everything it trained on, so refuse it rather than report its numbers as RL's
+        if self.config.sensing != "known" and cfg.get("sensing", "known") == "known":
+            raise ValueError(f"{source} was trained on known maps and cannot play an unknown map (sensing="
+                             f"{self.config.sensing}); train on beliefs with --sensing R (e.g. `uavbench train "
+                             f"--recipe ppo_uavbench_sensing1`) and pass --model")
         if meta["params"]["mode"] == "decentralized" and int(cfg["n_uavs"]) != self.config.n_uavs:
             raise ValueError(f"{source} is decentralized (one network per UAV) for {cfg['n_uavs']} UAVs and "
                              f"cannot fly {self.config.n_uavs}")
