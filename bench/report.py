@@ -42,6 +42,7 @@ import numpy as np
 from bench import stats as st
 from bench.atomic import atomic_write, write_bytes, write_text
 from bench.runner import load_records, records_path
+from bench.unknown_report import UNKNOWN_BEGIN, UNKNOWN_END, report_section
 
 #: the paper's numbers (../shared/paper/multi-uav-exploration.tex): Table 3 coverage % (trained on E1),
 #: Table 4 (PPO, 3 UAVs, E1): execution time per decision and training time, Table 5 planning time
@@ -872,6 +873,9 @@ def report_markdown(ctx: Context, tables: list[Table], figs: list[Path], out: Pa
             rel = f.relative_to(out)
             lines += [f"![{f.stem}]({rel.as_posix()})", ""]
     lines += [STUDIES_BEGIN, studies_markdown(out), STUDIES_END, ""]
+    unknown = report_section(out)
+    if unknown:
+        lines += [UNKNOWN_BEGIN, unknown, UNKNOWN_END, ""]
     lines += ["## Differences from the paper", "",
               "- The paper trains for 1020 minutes (Table 4); here every learner trains for the budget stated "
               "above so that the whole benchmark runs on a 2-core machine in under 45 minutes. Whether a row "

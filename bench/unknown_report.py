@@ -21,6 +21,7 @@ from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
+from bench.atomic import atomic_write, write_text
 from bench.stats import t_interval
 
 METRICS = (("coverage", "Coverage %", 100.0), ("full_coverage_rate", "Full coverage %", 100.0),
@@ -118,27 +119,90 @@ def figure(rows: list[dict[str, Any]], path: Path) -> Path:
     axes[0].legend(fontsize=8)
     fig.suptitle("Unknown maps: each planner against the sensor radius (mean, 95% t interval over runs)")
     fig.tight_layout()
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
-    return path
+    from bench.report import _save
+
+    return _save(fig, path)
 
 
 def write(experiment: str = "unknown", out: str | Path = "results/unknown") -> list[Path]:
     out = Path(out)
     rows = summarise(out / "tables" / "runs.csv", experiment)
     md = out / "tables" / "sensing.md"
-    md.write_text("### Unknown maps: planners against the sensor radius\n\n"
+    write_text(md, "### Unknown maps: planners against the sensor radius\n\n"
                   f"Experiment `{experiment}`; every planner over all its maps and seeds (one run: one seed on one "
                   "map, the mean of its episodes); mean ± half-width of the 95% Student-t interval over runs. "
                   "Steps / LB: the makespan ratio (censored at i_max when coverage is not full). Decision time "
                   "holds every replan of the online planners.\n\n" + to_markdown(rows))
     cs = out / "tables" / "sensing.csv"
-    with open(cs, "w", newline="") as f:
-        w = csv.DictWriter(f, fieldnames=list(rows[0]))
+
+    def rows_csv(fh: Any) -> None:
+        w = csv.DictWriter(fh, fieldnames=list(rows[0]))
         w.writeheader()
         w.writerows(rows)
+
+    atomic_write(cs, rows_csv)
     return [md, cs, figure(rows, out / "figures" / "sensing.png")]
+
+
+UNKNOWN_BEGIN, UNKNOWN_END = "<!-- unknown -->", "<!-- /unknown -->"
+
+
+def _lead(rows: list[dict[str, str]]) -> str:
+    """One computed line: the learner against the frontier baseline at each radius both played."""
+    by = {(r["planner"], r["sensing"]): r for r in rows}
+    parts = []
+    for rad in RADII[:-1]:
+        ppo, fr = by.get(("ppo", rad)), by.get(("frontier", rad))
+        if ppo and fr:
+            parts.append(f"r = {rad}: PPO {float(ppo['full_coverage_rate']):.0f}% of runs fully covered "
+                         f"in {float(ppo['makespan_ratio']):.2f} x LB, frontier {float(fr['full_coverage_rate']):.0f}% "
+                         f"in {float(fr['makespan_ratio']):.2f} x LB")
+    if not parts:
+        return ""
+    return "Learner against the classical online baseline (mean over runs): " + "; ".join(parts) + "."
+
+
+def report_section(report_dir: str | Path, sub: str = "unknown") -> str:
+    """results/REPORT.md's section on unknown maps, from ``REPORT_DIR/SUB/tables/sensing.{md,csv}`` (written by
+    this module); empty when that experiment has not been reported there."""
+    base = Path(report_dir) / sub
+    md, cs = base / "tables" / "sensing.md", base / "tables" / "sensing.csv"
+    if not (md.exists() and cs.exists()):
+        return ""
+    with open(cs, newline="") as f:
+        rows = list(csv.DictReader(f))
+    body = "\n".join(line for line in md.read_text().splitlines() if not line.startswith("### ")).strip()
+    lines = ["## Unknown maps: planners against the sensor radius", "",
+             f"From [{sub}/REPORT.md]({sub}/REPORT.md) (`uavbench run {sub} --out {base.as_posix()}`, "
+             f"`uavbench report {sub} --out {base.as_posix()}`, then `python -m bench.unknown_report --out "
+             f"{base.as_posix()}`; docs/unknown.md). The offline rows plan with the whole map in hand.", "",
+             body, ""]
+    lead = _lead(rows)
+    if lead:
+        lines += [lead, ""]
+    if (base / "figures" / "sensing.png").exists():
+        lines += [f"![sensing]({sub}/figures/sensing.png)", "",
+                  f"Files: [sensing.csv]({sub}/tables/sensing.csv), [sensing.md]({sub}/tables/sensing.md)", ""]
+    return "\n".join(lines)
+
+
+def refresh_report(report_dir: str | Path, sub: str = "unknown") -> Path | None:
+    """Rewrite the unknown-maps section of ``REPORT_DIR/REPORT.md`` (if both exist), before its differences."""
+    rep = Path(report_dir) / "REPORT.md"
+    section = report_section(report_dir, sub)
+    if not rep.exists() or not section:
+        return None
+    text = rep.read_text()
+    block = f"{UNKNOWN_BEGIN}\n{section}\n{UNKNOWN_END}"
+    if UNKNOWN_BEGIN in text and UNKNOWN_END in text:
+        head, rest = text.split(UNKNOWN_BEGIN, 1)
+        text = head + block + rest.split(UNKNOWN_END, 1)[1]
+    elif "## Differences from the paper" in text:
+        head, rest = text.split("## Differences from the paper", 1)
+        text = f"{head}{block}\n\n## Differences from the paper{rest}"
+    else:
+        text = f"{text.rstrip()}\n\n{block}\n"
+    return write_text(rep, text)
 
 
 def main(argv: Sequence[str] | None = None) -> int:
@@ -148,6 +212,10 @@ def main(argv: Sequence[str] | None = None) -> int:
     args = p.parse_args(argv)
     for path in write(args.experiment, args.out):
         print(f"wrote {path}")
+    out = Path(args.out)
+    rep = refresh_report(out.parent, out.name)  # results/REPORT.md carries the section too
+    if rep:
+        print(f"updated the unknown-maps section of {rep}")
     return 0
 
 

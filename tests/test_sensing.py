@@ -307,6 +307,34 @@ def test_unknown_report_summarises_by_planner_and_radius(tmp_path):
     assert "| frontier | r = 1 |" in to_markdown(out)
 
 
+
+def test_unknown_section_goes_into_the_main_report_once(tmp_path):
+    import csv
+
+    from bench.unknown_report import UNKNOWN_BEGIN, refresh_report, report_section, write
+
+    rows = [{"status": "ok", "planner": p, "variant": v, "test_map": "E1", "coverage": "1",
+             "full_coverage_rate": str(f), "makespan_ratio": str(x), "collisions_uav": "0",
+             "collisions_obstacle": "0", "decision_ms": "1.5"}
+            for p, v, f, x in (("frontier", "frontier_r1", 1, 1.5), ("ppo", "ppo_r1", 0.5, 2.0))]
+    (tmp_path / "unknown" / "tables").mkdir(parents=True)
+    with open(tmp_path / "unknown" / "tables" / "runs.csv", "w", newline="") as f:
+        w = csv.DictWriter(f, fieldnames=list(rows[0]))
+        w.writeheader()
+        w.writerows(rows)
+    assert report_section(tmp_path) == ""  # nothing summarised yet: no section
+    write("unknown", tmp_path / "unknown")
+    section = report_section(tmp_path)
+    assert "| frontier | r = 1 |" in section and "![sensing](unknown/figures/sensing.png)" in section
+    assert "r = 1: PPO 50% of runs fully covered in 2.00 x LB, frontier 100% in 1.50 x LB" in section
+    rep = tmp_path / "REPORT.md"
+    rep.write_text("# r\n\n## Differences from the paper\n\n- x\n")
+    refresh_report(tmp_path)
+    refresh_report(tmp_path)
+    text = rep.read_text()
+    assert text.count(UNKNOWN_BEGIN) == 1 and text.index(UNKNOWN_BEGIN) < text.index("## Differences")
+
+
 @pytest.mark.parametrize("value", [0, -1, "far"])
 def test_experiment_file_refuses_bad_sensing(value):
     from bench.experiment import ExperimentError, parse_experiment
