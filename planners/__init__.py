@@ -23,6 +23,7 @@ _REGISTRY: dict[str, str] = {
     "ga": "planners.ga:GAPlanner",
     "moead": "planners.moead:MOEADPlanner",
     "boustrophedon": "planners.classical:BoustrophedonPlanner",
+    "darp": "planners.darp:DARPPlanner",
     "ppo": "planners.rl.sb3_planners:PPOPlanner",
     "a2c": "planners.rl.sb3_planners:A2CPlanner",
     "recurrent_ppo": "planners.rl.sb3_planners:RecurrentPPOPlanner",

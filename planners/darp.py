@@ -1,0 +1,497 @@
+"""``darp``: a classical planner for large maps: a balanced partition of the map among the UAVs (in the
+spirit of DARP, Kapoutsis et al. 2017) and one coverage walk per part.
+
+1. **Partition** (:func:`grow_regions`): every UAV grows its part from its start, breadth-first (so a part
+   holds the cells nearest its start that nobody took first); the UAV whose part is smallest against its
+   quota takes its next cell. Cells are handed out until every passable cell reachable from a start has an
+   owner; a UAV walled in by the others' parts stops growing. So every part is connected (through its own
+   cells only) and holds its start; no-fly cells are owned too (to be crossed) but do not count.
+2. **Walk** (:func:`region_walk`): each UAV covers its part alone, never leaving it: it steps to the
+   neighbouring cell of its part still to be seen with the fewest such neighbours of its own (Warnsdorff's
+   rule: walls and corners first, so no single cells are left behind), keeping its heading on ties; with
+   none next to it, it flies to the nearest such cell of its part by breadth-first search (outside no-fly
+   cells where it can).
+3. **Balance**: the walks' lengths (the part's cells plus the detours) set new quotas, ``quota *= (mean /
+   length) ** 0.5``, and the partition is grown again, ``rounds`` times; the partition with the shortest
+   makespan is flown (DARP's iterative re-weighting, on walk lengths instead of cell counts).
+
+Parts are disjoint and no walk leaves its part, so no two UAVs ever meet or swap, no move is blocked and
+no UAV waits: the plan is collision-free without a scheduler. Memory is a few ``(U, H*W)`` arrays (no
+node tables), so it plans a 256x256 map with 64 UAVs (see docs/evolutionary.md).
+"""
+
+from __future__ import annotations
+
+from collections import deque
+from dataclasses import dataclass
+from typing import Any, ClassVar
+
+import numpy as np
+from numba import njit
+
+from envs.sim import IDLE
+from planners.base import OfflinePlanner, Setting
+from planners.tours import _safe
+
+
+@njit(cache=True, nogil=True)
+def _grow(nbr, passable, counts, stems, quota, owner, sizes, queues):  # pragma: no cover - compiled
+    """Balanced breadth-first region growing (see :func:`grow_regions`). ``stems`` (U, K), -1 padded:
+    the cells each part starts with, seed end first; fills ``owner`` and ``sizes``."""
+    U, K = stems.shape
+    HW, M = nbr.shape
+    owner[:] = -1
+    seen = np.zeros((U, HW), np.bool_)
+    head = np.zeros(U, np.int64)
+    tail = np.zeros(U, np.int64)
+    sizes[:] = 0
+    for u in range(U):
+        for k in range(K):
+            s = stems[u, k]
+            if s >= 0 and owner[s] < 0:
+                owner[s] = u
+                sizes[u] += counts[s]
+                seen[u, s] = True
+    for u in range(U):
+        for k in range(K):
+            s = stems[u, k]
+            if s < 0 or owner[s] != u:
+                continue
+            for m in range(M):
+                n = nbr[s, m]
+                if n >= 0 and passable[n] and not seen[u, n] and owner[n] < 0:
+                    seen[u, n] = True
+                    queues[u, tail[u]] = n
+                    tail[u] += 1
+    while True:
+        best = -1
+        best_r = 0.0
+        for u in range(U):
+            while head[u] < tail[u] and owner[queues[u, head[u]]] >= 0:  # taken by another part meanwhile
+                head[u] += 1
+            if head[u] < tail[u]:
+                r = sizes[u] / quota[u]
+                if best < 0 or r < best_r:
+                    best, best_r = u, r
+        if best < 0:
+            return
+        u = best
+        c = queues[u, head[u]]
+        head[u] += 1
+        owner[c] = u
+        sizes[u] += counts[c]
+        for m in range(M):
+            n = nbr[c, m]
+            if n >= 0 and passable[n] and not seen[u, n] and owner[n] < 0:
+                seen[u, n] = True
+                queues[u, tail[u]] = n
+                tail[u] += 1
+
+
+@njit(cache=True, nogil=True)
+def _label(nbr, passable, seeds, label, dist, queue):  # pragma: no cover - compiled
+    """Multi-source BFS: ``label[c]`` = index of the nearest seed (ties: the first to reach), ``dist[c]``
+    its steps (-1 and -1: not reached)."""
+    label[:] = -1
+    dist[:] = -1
+    qh, qt = 0, 0
+    for i in range(len(seeds)):
+        s = seeds[i]
+        if label[s] < 0:
+            label[s] = i
+            dist[s] = 0
+            queue[qt] = s
+            qt += 1
+    M = nbr.shape[1]
+    while qh < qt:
+        c = queue[qh]
+        qh += 1
+        for m in range(M):
+            n = nbr[c, m]
+            if n >= 0 and passable[n] and label[n] < 0:
+                label[n] = label[c]
+                dist[n] = dist[c] + 1
+                queue[qt] = n
+                qt += 1
+
+
+@njit(cache=True, nogil=True)
+def _walk(nbr, heading_of, owner, u, start, need, nfz, footprint, path, queue, prev):  # pragma: no cover
+    """UAV ``u``'s coverage walk of its part (see :func:`region_walk`); ``need`` (HW + 1,) is cleared as
+    cells are seen. Returns the number of cells written to ``path`` (the start excluded)."""
+    HW, M = nbr.shape
+    F = footprint.shape[1]
+    for k in range(F):
+        need[footprint[start, k]] = False
+    left = 0
+    for c in range(HW):
+        if need[c] and owner[c] == u:
+            left += 1
+    n_path = 0
+    cur = start
+    head_dir = -1
+    mark = np.full(HW, -1, np.int64)
+    stamp = 0
+    while left > 0:
+        # a neighbour of the part still to be seen, the one with the fewest such neighbours first
+        best = -1
+        best_key = 0
+        for m in range(M):
+            n = nbr[cur, m]
+            if n < 0 or owner[n] != u or not need[n]:
+                continue
+            deg = 0
+            for m2 in range(M):
+                x = nbr[n, m2]
+                if x >= 0 and x != cur and owner[x] == u and need[x]:
+                    deg += 1
+            key = deg * 2 + (0 if heading_of[m] == head_dir else 1)
+            if best < 0 or key < best_key:
+                best, best_key = n, key
+        if best >= 0:
+            for m in range(M):
+                if nbr[cur, m] == best:
+                    head_dir = heading_of[m]
+                    break
+            steps_to = 1
+            path[n_path] = best
+        else:
+            # the nearest cell still to be seen, by BFS through the part (outside no-fly cells, then through)
+            found = -1
+            for avoid in (True, False):
+                stamp += 1
+                mark[cur] = stamp
+                prev[cur] = -1
+                qh, qt = 0, 1
+                queue[0] = cur
+                while qh < qt and found < 0:
+                    c = queue[qh]
+                    qh += 1
+                    for m in range(M):
+                        n = nbr[c, m]
+                        if n < 0 or owner[n] != u or mark[n] == stamp or (avoid and nfz[n]):
+                            continue
+                        mark[n] = stamp
+                        prev[n] = c
+                        if need[n]:
+                            found = n
+                            break
+                        queue[qt] = n
+                        qt += 1
+                if found >= 0:
+                    break
+            if found < 0:  # nothing left that the part can reach (cannot happen: parts are connected)
+                return n_path
+            steps_to = 0
+            c = found
+            while c != cur:
+                steps_to += 1
+                c = prev[c]
+            c = found
+            for i in range(steps_to - 1, -1, -1):
+                path[n_path + i] = c
+                c = prev[c]
+            last = path[n_path + steps_to - 2] if steps_to > 1 else cur
+            for m in range(M):
+                if nbr[last, m] == found:
+                    head_dir = heading_of[m]
+                    break
+        for i in range(n_path, n_path + steps_to):
+            c = path[i]
+            for k in range(F):
+                x = footprint[c, k]
+                if need[x]:
+                    need[x] = False
+                    if owner[x] == u:
+                        left -= 1
+        n_path += steps_to
+        cur = path[n_path - 1]
+    return n_path
+
+
+class Graph:
+    """The move graph of a scenario: ``nbr[c, m]`` = the cell move ``m`` leads to (-1: blocked)."""
+
+    def __init__(self, sc: Any):
+        self.sc = sc
+        self.moves = [a for a in range(sc.n_actions) if sc.action_moves[a]]
+        cells = np.arange(sc.HW)
+        nxt = sc.next_cell[:, self.moves]
+        self.passable = ~sc.obstacle
+        self.nbr = np.ascontiguousarray(np.where((nxt != cells[:, None]) & self.passable[:, None], nxt, -1), np.int64)
+        self.heading = np.asarray(sc.action_heading[self.moves], np.int64)
+
+    def actions(self, walk: np.ndarray, start: int) -> np.ndarray:
+        """The actions that fly ``walk`` (a path of neighbouring cells) from ``start``."""
+        cells = np.concatenate([[start], walk]).astype(np.int64)
+        hit = self.nbr[cells[:-1]] == cells[1:, None]  # (len, M): the move that reaches the next cell
+        if not hit.any(1).all():
+            raise AssertionError("walk has a step between cells that are not neighbours")
+        return np.asarray(self.moves, np.int64)[hit.argmax(1)]
+
+
+def label(g: Graph, seeds: Any, allowed: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
+    """(HW,) index of the nearest of ``seeds`` and (HW,) steps to it through ``allowed`` cells (default:
+    passable), -1 where none is reached."""
+    lab = np.empty(g.sc.HW, np.int64)
+    dist = np.empty(g.sc.HW, np.int64)
+    _label(g.nbr, g.passable if allowed is None else allowed, np.atleast_1d(np.asarray(seeds, np.int64)), lab, dist,
+           np.empty(g.sc.HW, np.int64))
+    return lab, dist
+
+
+def spread_seeds(g: Graph, starts: np.ndarray, k: int, lloyd: int = 3) -> np.ndarray:
+    """``k`` cells spread over the coverable cells the starts reach: farthest-point sampling by steps (the
+    first the cell farthest from the starts), then ``lloyd`` rounds moving each seed to the cell of its
+    nearest-seed region closest to the region's centroid."""
+    sc = g.sc
+    _, d0 = label(g, starts)
+    cand = np.flatnonzero(sc.coverable & (d0 >= 0))
+    if len(cand) == 0:
+        return np.asarray(starts[:k], np.int64)
+    seeds = [int(cand[np.argmax(d0[cand])])]
+    while len(seeds) < min(k, len(cand)):
+        _, d = label(g, seeds)
+        seeds.append(int(cand[np.argmax(d[cand])]))
+    rc = np.stack(np.divmod(cand, sc.W), 1).astype(np.float64)
+    for _ in range(lloyd):
+        lab, _ = label(g, seeds)
+        lc = lab[cand]
+        new = []
+        for i in range(len(seeds)):
+            mine = np.flatnonzero(lc == i)
+            if len(mine) == 0:
+                new.append(seeds[i])
+                continue
+            centre = rc[mine].mean(0)
+            new.append(int(cand[mine[np.argmin(((rc[mine] - centre) ** 2).sum(1))]]))
+        if new == seeds or len(set(new)) < len(new):
+            break
+        seeds = new
+    return np.asarray(seeds, np.int64)
+
+
+def match_seeds(g: Graph, starts: np.ndarray, seeds: np.ndarray) -> np.ndarray:
+    """(U,) the seed of each UAV: the matching of least total steps from the starts (Hungarian); -1 for a
+    UAV left without one (fewer seeds than UAVs)."""
+    from scipy.optimize import linear_sum_assignment
+
+    to_seed = np.stack([label(g, s)[1][starts] for s in seeds], 1).astype(np.float64)  # (U, seeds)
+    to_seed[to_seed < 0] = 1e9
+    rows, cols = linear_sum_assignment(to_seed)
+    out = np.full(len(starts), -1, np.int64)
+    out[rows] = seeds[cols]
+    return out
+
+
+def shortest_path(g: Graph, a: int, b: int, allowed: np.ndarray) -> list[int] | None:
+    """Cells of a shortest path from ``a`` to ``b`` through ``allowed`` cells, ``a`` excluded (None: none)."""
+    allowed = allowed.copy()
+    allowed[a] = True
+    _, d = label(g, b, allowed)
+    if d[a] < 0:
+        return None
+    path, c = [], a
+    while d[c] > 0:
+        c = int(next(n for n in g.nbr[c] if n >= 0 and allowed[n] and d[n] == d[c] - 1))
+        path.append(c)
+    return path
+
+
+def grow_regions(g: Graph, stem: Any, quota: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """(HW,) owner UAV of every cell (-1: obstacle or unreachable) and (U,) coverable cells per part,
+    grown from the ``stem`` cells of each UAV (:func:`_grow`)."""
+    sc = g.sc
+    arr = np.asarray(stem, np.int64).reshape(len(stem), -1)
+    U = len(arr)
+    owner = np.empty(sc.HW, np.int64)
+    sizes = np.empty(U, np.int64)
+    queues = np.empty((U, sc.HW), np.int32)
+    _grow(g.nbr, g.passable, sc.coverable.astype(np.int64), arr, np.asarray(quota, np.float64), owner, sizes, queues)
+    return owner, sizes
+
+
+def region_walk(g: Graph, owner: np.ndarray, u: int, start: int) -> np.ndarray:
+    """UAV ``u``'s walk (cells, the start excluded) that sees every coverable cell of its part."""
+    sc = g.sc
+    need = np.zeros(sc.HW + 1, np.bool_)
+    need[: sc.HW] = sc.coverable & (owner == u)
+    n_part = int((owner == u).sum())
+    path = np.empty(max(4 * n_part + 4, 16), np.int64)  # a walk never passes 2 x its part (a spanning tree)
+    queue = np.empty(sc.HW, np.int64)
+    prev = np.empty(sc.HW, np.int64)
+    n = _walk(g.nbr, g.heading, owner, u, int(start), need, sc.nfz, sc.footprint, path, queue, prev)
+    return path[:n].copy()
+
+
+@dataclass
+class Flight:
+    """Walks flown together: actions and what happened on the way."""
+
+    actions: np.ndarray  #: (U, T) int, IDLE only once a UAV's walk is done
+    waits: int  #: steps some UAV held its cell or stepped aside for another
+    forced: int  #: steps some UAV could neither move nor hold (the simulator counts a collision)
+
+
+def fly(g: Graph, starts: np.ndarray, walks: list[np.ndarray], limit: int) -> Flight:
+    """Fly each UAV along its walk (a path of neighbouring cells), step by step, without UAV collisions:
+    moves are committed in rounds (the longest walk first, a fixed order; a UAV held 3 steps or more goes first), a
+    move only into a cell no committed UAV will occupy, that no undecided UAV stands on, never a swap. A
+    UAV that cannot advance holds its cell (hover, or a blocked move where a wall or the border is next to
+    it); one in the way of another, or with nowhere to hold, steps aside and comes back. A UAV whose walk is
+    done lands (IDLE); a walk into a landed UAV goes round it."""
+    sc = g.sc
+    U = len(starts)
+    nxt_cell = sc.next_cell
+    hover = [a for a in range(sc.n_actions) if sc.action_hover[a]]
+    pos = [int(c) for c in starts]
+    todo = [deque(int(c) for c in w) for w in walks]
+    acts: list[list[int]] = [[] for _ in range(U)]
+    landed = [False] * U
+    stuck = [0] * U
+    waits = forced = 0
+    rank = {u: i for i, u in enumerate(sorted(range(U), key=lambda v: (-len(walks[v]), v)))}  # fixed: no livelock
+
+    def action(c: int, n: int) -> int:
+        for m, a in enumerate(g.moves):
+            if g.nbr[c, m] == n:
+                return a
+        raise AssertionError("not a neighbour")
+
+    def hold(c: int) -> int | None:
+        if hover:
+            return hover[0]
+        for a in g.moves:
+            if nxt_cell[c, a] == c:
+                return a
+        return None
+
+    for _t in range(limit):
+        for u in range(U):
+            if not landed[u] and not todo[u]:
+                landed[u] = True
+        if all(landed):
+            break
+        here = {pos[v] for v in range(U) if landed[v]}
+        for u in range(U):  # a walk into a landed UAV: skip its cell, go round it
+            if landed[u] or not todo[u] or todo[u][0] not in here:
+                continue
+            while todo[u] and todo[u][0] in here:
+                todo[u].popleft()
+            if todo[u]:
+                allowed = g.passable.copy()
+                allowed[list(here)] = False
+                path = shortest_path(g, pos[u], todo[u][0], allowed)
+                if path is not None:
+                    todo[u].popleft()
+                    todo[u].extendleft(reversed(path))
+        nxt = [pos[u] if landed[u] else -1 for u in range(U)]
+        choice = [IDLE] * U
+        order = sorted((u for u in range(U) if not landed[u] and todo[u]),
+                       key=lambda u: (0 if stuck[u] >= 3 else 1, rank[u]))
+        undecided = list(order)
+
+        while undecided:
+            progress = True
+            while progress:
+                progress = False
+                for u in list(undecided):
+                    n = todo[u][0]
+                    if _safe(u, n, pos, nxt, undecided):
+                        choice[u], nxt[u] = action(pos[u], n), n
+                        undecided.remove(u)
+                        progress = True
+            if not undecided:
+                break
+            u = undecided.pop()  # the lowest priority UAV left yields
+            p = pos[u]
+            pushed = any(todo[v] and todo[v][0] == p for v in range(U) if v != u and not landed[v])
+            h = hold(p)
+            if h is not None and not pushed and stuck[u] < 2:
+                choice[u], nxt[u] = h, p
+            else:
+                side = [n for n in g.nbr[p] if n >= 0 and _safe(u, int(n), pos, nxt, undecided)]
+                # step aside, away from the cells the others want, then come back
+                wanted = {todo[v][0] for v in range(U) if v != u and not landed[v] and todo[v]}
+                side.sort(key=lambda n: (int(n) in wanted, int(n)))
+                if side:
+                    n = int(side[0])
+                    choice[u], nxt[u] = action(p, n), n
+                    todo[u].appendleft(p)
+                elif h is not None:
+                    choice[u], nxt[u] = h, p
+                else:  # boxed in with nowhere to hold: the simulator counts what happens
+                    choice[u], nxt[u] = g.moves[0], p
+                    forced += 1
+            waits += 1
+        for u in range(U):
+            if landed[u]:
+                acts[u].append(IDLE)
+                continue
+            n = nxt[u]
+            acts[u].append(choice[u])
+            stuck[u] = stuck[u] + 1 if n == pos[u] else 0
+            if todo[u] and n == todo[u][0]:
+                todo[u].popleft()
+            pos[u] = n
+    T = max((len(a) for a in acts), default=0)
+    out = np.full((U, max(T, 1)), IDLE, np.int64)
+    for u in range(U):
+        out[u, : len(acts[u])] = acts[u]
+    # trailing columns where every UAV idles carry nothing
+    while out.shape[1] > 1 and (out[:, -1] == IDLE).all():
+        out = out[:, :-1]
+    return Flight(out, waits, forced)
+
+
+class DARPPlanner(OfflinePlanner):
+    """Balanced partition grown from the starts (DARP-style) + one Warnsdorff coverage walk per part."""
+
+    name = "darp"
+    label = "DARP-style partition + walks (classical)"
+    defaults: ClassVar[dict[str, Any]] = {"rounds": 8, "seeds": True, "step": 0.5}
+    ranges: ClassVar[dict[str, Setting]] = {"rounds": Setting(1, 1000), "step": Setting(0.0, 4.0)}
+
+    def _plan(self, starts: np.ndarray) -> np.ndarray:
+        sc = self.scenario
+        g = Graph(sc)
+        U = len(starts)
+        if self.params["seeds"]:  # parts grown round seeds spread over the map, each UAV flies to its own
+            seed = match_seeds(g, starts, spread_seeds(g, starts, U))
+        else:  # parts grown round the starts
+            seed = np.asarray(starts, np.int64)
+        grow_from = np.where(seed >= 0, seed, starts)
+        quota = np.ones(U)
+        best: tuple[int, int, list[np.ndarray], np.ndarray] | None = None
+        history = []
+        free = g.passable & ~sc.nfz
+        for r in range(int(self.params["rounds"])):
+            owner, sizes = grow_regions(g, grow_from, quota)
+            walks = []
+            for u in range(U):
+                mine = owner == u
+                _, d = label(g, starts[u])
+                cells = np.flatnonzero(mine & (d >= 0))
+                if len(cells) == 0:
+                    walks.append(np.zeros(0, np.int64))
+                    continue
+                entry = int(cells[np.argmin(d[cells])])  # the cell of its part nearest the UAV
+                way = shortest_path(g, int(starts[u]), entry, free | mine) or shortest_path(
+                    g, int(starts[u]), entry, g.passable) or []
+                walks.append(np.concatenate([np.asarray(way, np.int64), region_walk(g, owner, u, entry)]))
+            lengths = np.array([len(w) for w in walks], np.float64)
+            span = int(lengths.max(initial=0))
+            history.append(span)
+            if best is None or span < best[0]:
+                best = (span, r, walks, sizes)
+            active = lengths > 0
+            if not active.any() or lengths[active].min() == span:
+                break
+            gain = (lengths[active].mean() / np.maximum(lengths, 1)) ** float(self.params["step"])
+            quota = np.where(active, quota * gain, quota)
+        assert best is not None
+        span, r, walks, sizes = best
+        flight = fly(g, starts, walks, max(sc.i_max, span + 1) * 2)
+        self.info.update(n_evals=len(history), round=r, makespans=history, part_sizes=[int(s) for s in sizes],
+                         planned_makespan=span, waits=flight.waits, forced=flight.forced)
+        return flight.actions
