@@ -31,7 +31,7 @@ import numpy as np
 from envs.config import UNKNOWN
 from envs.sim import CoverageSim
 from planners.base import Setting
-from planners.reference import GreedyPlanner, bfs
+from planners.reference import GreedyPlanner, assign_nearest, bfs
 
 FREE, NFZ, OBSTACLE = 0, 1, 2
 
@@ -89,24 +89,11 @@ class BeliefGreedyPlanner(_BeliefMoves):
         return out, None
 
     def _decide_belief(self, pos: np.ndarray, covered: np.ndarray, bel: np.ndarray) -> np.ndarray:
-        U = len(pos)
         open_ = (bel == FREE) | (bel == UNKNOWN)
         todo = np.flatnonzero(((bel == FREE) & ~covered) | (bel == UNKNOWN))
         self._begin(open_ | (bel == NFZ))
         dist, first = self._bfs_all(pos, open_, todo, open_ | (bel == NFZ))
-        D = np.array([d[todo] for d in dist], np.float64) if len(todo) else np.zeros((U, 0))
-        D[D < 0] = np.inf
-        target = np.full(U, -1, np.int64)
-        free_u, free_c = np.ones(U, bool), np.ones(D.shape[1], bool)
-        for _ in range(min(U, D.shape[1])):
-            M = np.where(free_u[:, None] & free_c[None, :], D, np.inf)
-            u, c = (int(v) for v in np.unravel_index(int(np.argmin(M)), M.shape))
-            if not np.isfinite(M[u, c]):
-                break
-            target[u], free_u[u], free_c[c] = todo[c], False, False
-        for u in map(int, np.flatnonzero(target < 0)):
-            if D.shape[1] and np.isfinite(D[u]).any():
-                target[u] = todo[int(np.argmin(D[u]))]
+        target = assign_nearest(dist, todo)
         return self._commit(pos, target, dist, first)
 
 

@@ -14,10 +14,10 @@
 
 from __future__ import annotations
 
-from collections import deque
 from typing import Any
 
 import numpy as np
+from numba import njit
 
 from envs.sim import CoverageSim, Scenario
 from planners.base import Planner
@@ -34,29 +34,99 @@ class RandomPlanner(Planner):
         return self.rng.integers(0, self.scenario.n_actions, (sim.B, sim.U)), None
 
 
+@njit(cache=True, nogil=True)
+def _bfs_first(nxt, move_ids, source, allowed, dist, first, queue):  # pragma: no cover - compiled
+    """The loop of :func:`bfs`: FIFO order, moves in action order, so the same first moves as ever."""
+    dist[:] = -1
+    first[:] = -1
+    dist[source] = 0
+    queue[0] = source
+    head, tail = 0, 1
+    M = nxt.shape[1]
+    while head < tail:
+        c = queue[head]
+        head += 1
+        dc = dist[c] + 1
+        fc = first[c]
+        for k in range(M):
+            n = nxt[c, k]
+            if dist[n] < 0 and allowed[n]:
+                dist[n] = dc
+                first[n] = move_ids[k] if fc < 0 else fc
+                queue[tail] = n
+                tail += 1
+
+
 def bfs(sc: Scenario, source: int, allowed: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """Distances and first moves from ``source`` over cells where ``allowed`` (flat bool).
 
     Returns ``dist`` (HW,) (-1 unreachable) and ``first`` (HW,): the action to take at ``source`` to follow
-    a shortest path to each cell (-1 for the source and unreachable cells).
+    a shortest path to each cell (-1 for the source and unreachable cells). Compiled (numba); the move
+    tables are built once per scenario.
     """
-    dist = np.full(sc.HW, -1, np.int64)
-    first = np.full(sc.HW, -1, np.int64)
-    dist[source] = 0
-    q = deque([source])
-    moves = [a for a in range(sc.n_actions) if sc.action_moves[a]]
-    nxt = sc.next_cell
-    while q:
-        c = q.popleft()
-        dc = dist[c] + 1
-        fc = first[c]
-        for a in moves:
-            n = nxt[c, a]
-            if dist[n] < 0 and allowed[n]:
-                dist[n] = dc
-                first[n] = a if fc < 0 else fc
-                q.append(n)
+    tables = sc.__dict__.get("_bfs_tables")
+    if tables is None:
+        moves = np.array([a for a in range(sc.n_actions) if sc.action_moves[a]], np.int64)
+        tables = sc.__dict__["_bfs_tables"] = (np.ascontiguousarray(sc.next_cell[:, moves], np.int64), moves,
+                                               np.empty(sc.HW, np.int64))
+    nxt, moves, queue = tables
+    dist = np.empty(sc.HW, np.int64)
+    first = np.empty(sc.HW, np.int64)
+    _bfs_first(nxt, moves, int(source), np.ascontiguousarray(allowed, np.bool_), dist, first, queue)
     return dist, first
+
+
+@njit(cache=True, nogil=True)
+def _match(D, target):  # pragma: no cover - compiled
+    """:func:`assign_nearest` on column indices: ``target[u]`` = the column of UAV ``u`` (-1: none)."""
+    U, n = D.shape
+    inf = np.inf
+    free_c = np.ones(n, np.bool_)
+    free_u = np.ones(U, np.bool_)
+    best_v = np.full(U, inf)
+    best_c = np.full(U, -1, np.int64)
+    for u in range(U):  # each row's smallest free entry, the first on ties (row-major argmin order)
+        for c in range(n):
+            if D[u, c] < best_v[u]:
+                best_v[u], best_c[u] = D[u, c], c
+    for _ in range(min(U, n)):
+        u = -1
+        for w in range(U):
+            if free_u[w] and (u < 0 or best_v[w] < best_v[u]):
+                u = w
+        if u < 0 or not best_v[u] < inf:
+            break
+        c = best_c[u]
+        target[u] = c
+        free_u[u] = False
+        free_c[c] = False
+        for w in range(U):  # rows whose best column was just taken look again
+            if free_u[w] and best_c[w] == c:
+                best_v[w], best_c[w] = inf, -1
+                for k in range(n):
+                    if free_c[k] and D[w, k] < best_v[w]:
+                        best_v[w], best_c[w] = D[w, k], k
+    for u in range(U):  # no cell of its own left: head for the nearest anyway
+        if target[u] < 0:
+            b, bv = -1, inf
+            for c in range(n):
+                if D[u, c] < bv:
+                    b, bv = c, D[u, c]
+            target[u] = b
+
+
+def assign_nearest(dist: list[np.ndarray], todo: np.ndarray) -> np.ndarray:
+    """(U,) target cell per UAV (-1: none): the (UAV, cell of ``todo``) pair with the fewest steps first, no
+    cell twice (ties: the lowest UAV, then the first cell); a UAV left without one heads for its nearest
+    cell anyway. ``dist[u]``: UAV ``u``'s BFS distances (-1: unreachable)."""
+    U = len(dist)
+    target = np.full(U, -1, np.int64)
+    if len(todo) == 0:
+        return target
+    D = np.array([d[todo] for d in dist], np.float64)
+    D[D < 0] = np.inf
+    _match(D, target)
+    return np.where(target >= 0, todo[np.maximum(target, 0)], -1)
 
 
 class GreedyPlanner(Planner):
@@ -85,19 +155,7 @@ class GreedyPlanner(Planner):
                 d, f = bfs(sc, int(pos[u]), ~sc.obstacle)
             dist.append(d)
             first.append(f)
-        D = np.array([d[todo] for d in dist], np.float64) if len(todo) else np.zeros((U, 0))
-        D[D < 0] = np.inf
-        target = np.full(U, -1, np.int64)
-        free_u, free_c = np.ones(U, bool), np.ones(D.shape[1], bool)
-        for _ in range(min(U, D.shape[1])):  # assign the closest (UAV, cell) pair first
-            M = np.where(free_u[:, None] & free_c[None, :], D, np.inf)
-            u, c = (int(v) for v in np.unravel_index(int(np.argmin(M)), M.shape))
-            if not np.isfinite(M[u, c]):
-                break
-            target[u], free_u[u], free_c[c] = todo[c], False, False
-        for u in map(int, np.flatnonzero(target < 0)):  # no cell of its own left: head for the nearest anyway
-            if D.shape[1] and np.isfinite(D[u]).any():
-                target[u] = todo[int(np.argmin(D[u]))]
+        target = assign_nearest(dist, todo)
         return self._commit(pos, target, dist, first)
 
     def _commit(self, pos: np.ndarray, target: np.ndarray, dist: list[np.ndarray],
@@ -179,5 +237,7 @@ class GreedyPlanner(Planner):
     def _dist_to(self, t: int) -> tuple[np.ndarray, np.ndarray]:
         cache = self.__dict__.setdefault("_dcache", {})
         if t not in cache:
+            if len(cache) >= 4 * self.scenario.U + 16:  # bounded: two (H*W,) arrays an entry (1 MB at 256x256)
+                del cache[next(iter(cache))]
             cache[t] = bfs(self.scenario, t, ~self.scenario.obstacle)
         return cache[t]
