@@ -14,9 +14,9 @@ from numba import njit
 
 @njit(cache=True, nogil=True)
 def step_kernel(a, pos, heading, run, covered, n_covered, t, full_step, c_obstacle, c_uav, c_nfz, c_revisit,
-                c_turns, energy, ret, next_cell, blocked_tbl, action_heading, action_moves, action_idle, footprint,
-                coverable, nfz, turn_tbl, energy_tbl, r_action, rp, hover_energy, use_e1, use_e2, use_r2,
-                n_coverable, i_max, HW):  # pragma: no cover - compiled
+                c_turns, c_wait, energy, ret, next_cell, blocked_tbl, action_heading, action_moves, action_idle,
+                action_wait, footprint, coverable, nfz, turn_tbl, energy_tbl, r_action, rp, hover_energy, use_e1,
+                use_e2, use_r2, n_coverable, i_max, HW):  # pragma: no cover - compiled
     B, U = a.shape
     A = next_cell.shape[1]
     F = footprint.shape[1]
@@ -117,6 +117,7 @@ def step_kernel(a, pos, heading, run, covered, n_covered, t, full_step, c_obstac
             c_nfz[b, u] += entered
             c_revisit[b, u] += revisit[u]
             c_turns[b, u] += turn > 0
+            c_wait[b, u] += action_wait[aa] and not blk
             energy[b, u] += e
         t[b] += 1
         term = n_covered[b] == n_coverable
@@ -171,9 +172,9 @@ def frontier_kernel(covered, coverable, nbrs, cap, out):  # pragma: no cover - c
 
 @njit(cache=True, nogil=True)
 def step_reveal_kernel(a, pos, heading, run, covered, n_covered, t, full_step, c_obstacle, c_uav, c_nfz, c_revisit,
-                       c_turns, energy, ret, next_cell, blocked_tbl, action_heading, action_moves, action_idle,
-                       footprint, coverable, nfz, turn_tbl, energy_tbl, r_action, rp, hover_energy, use_e1, use_e2,
-                       use_r2, n_coverable, i_max, HW, belief, truth, H, W, r):  # pragma: no cover - compiled
+                       c_turns, c_wait, energy, ret, next_cell, blocked_tbl, action_heading, action_moves, action_idle,
+                       action_wait, footprint, coverable, nfz, turn_tbl, energy_tbl, r_action, rp, hover_energy, use_e1,
+                       use_e2, use_r2, n_coverable, i_max, HW, belief, truth, H, W, r):  # pragma: no cover - compiled
     """:func:`step_kernel`, then the reveal of every UAV's sensor window, in one call (an unknown map).
 
     The window before the step was revealed after the previous step (or the reset), so only the cells that
@@ -183,9 +184,9 @@ def step_reveal_kernel(a, pos, heading, run, covered, n_covered, t, full_step, c
     B, U = pos.shape
     old = pos.copy()
     out = step_kernel(a, pos, heading, run, covered, n_covered, t, full_step, c_obstacle, c_uav, c_nfz, c_revisit,
-                      c_turns, energy, ret, next_cell, blocked_tbl, action_heading, action_moves, action_idle,
-                      footprint, coverable, nfz, turn_tbl, energy_tbl, r_action, rp, hover_energy, use_e1, use_e2,
-                      use_r2, n_coverable, i_max, HW)
+                      c_turns, c_wait, energy, ret, next_cell, blocked_tbl, action_heading, action_moves, action_idle,
+                      action_wait, footprint, coverable, nfz, turn_tbl, energy_tbl, r_action, rp, hover_energy, use_e1,
+                      use_e2, use_r2, n_coverable, i_max, HW)
     for b in range(B):
         for u in range(U):
             p = pos[b, u]

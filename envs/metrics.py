@@ -8,7 +8,8 @@ steps                  episode length in steps
 lower_bound            makespan lower bound for the episode's starts (:meth:`Scenario.lower_bound`)
 makespan_ratio         full_coverage_step / lower_bound; censored at i_max / lower_bound when
                        coverage is not full, so the mean over episodes is always defined
-collisions_obstacle    blocked moves (obstacle or map border), summed over UAVs
+collisions_obstacle    blocked moves (obstacle or map border), summed over UAVs: crashes, never a declared wait
+waits                  declared holds (``WAIT``) that held the UAV in place: a planner waiting on purpose
 collisions_uav         UAV-UAV conflicts (same cell or swap), counted per UAV involved
 nfz_entries            moves from outside into a no-fly zone
 revisits               steps that end on an already covered cell (an idle UAV is not counted)
@@ -27,7 +28,7 @@ import numpy as np
 
 #: metrics averaged over episodes in a summary, in table order
 SUMMARY_KEYS = ("coverage", "full_coverage_rate", "steps", "makespan_ratio", "collisions_obstacle",
-                "collisions_uav", "nfz_entries", "revisits", "turns", "energy", "episode_return")
+                "collisions_uav", "waits", "nfz_entries", "revisits", "turns", "energy", "episode_return")
 
 
 @dataclass
@@ -47,6 +48,7 @@ class EpisodeMetrics:
     energy_per_uav: list[float] = field(default_factory=list)
     episode_return: float = 0.0
     return_per_uav: list[float] = field(default_factory=list)
+    waits: int = 0
 
     def to_dict(self) -> dict[str, Any]:
         return asdict(self)

@@ -12,7 +12,7 @@ import numpy as np
 
 from envs.config import EnvConfig
 from envs.metrics import EpisodeMetrics
-from envs.sim import ACTION_HEADINGS, HEADINGS, IDLE, CoverageSim, Scenario
+from envs.sim import ACTION_HEADINGS, HEADINGS, IDLE, WAIT, CoverageSim, Scenario
 
 
 def as_scenario(task: Scenario | EnvConfig) -> Scenario:
@@ -30,8 +30,8 @@ def rollout(task: Scenario | EnvConfig, actions: np.ndarray, starts: Sequence[in
     actions = np.asarray(actions, np.int64)
     if actions.ndim != 2 or actions.shape[0] != sc.U:
         raise ValueError(f"actions must have shape (n_uavs={sc.U}, T), got {actions.shape}")
-    if actions.size and (actions.max() >= sc.n_actions or actions.min() < IDLE):
-        raise ValueError(f"actions must lie in -1..{sc.n_actions - 1}")
+    if actions.size and (actions.max() >= sc.n_actions or actions.min() < WAIT):
+        raise ValueError(f"actions must lie in -2..{sc.n_actions - 1} (WAIT -2, IDLE -1)")
     sim = CoverageSim(sc, 1, seed=seed)
     if starts is not None:
         sim.reset(starts=np.asarray(starts, np.int64))

@@ -4,7 +4,10 @@ Mechanics (paper section 3), per step and per copy:
 
 1. Each UAV takes an action: a move to one of 4 (N/E/S/W) or 8 (+diagonals) neighbours, or hover
    (5-action set). ``IDLE`` (-1) is accepted too: it is what a finished offline plan does (stay, no
-   penalty, hover energy); no policy can choose it.
+   penalty, hover energy); no policy can choose it. ``WAIT`` (-2), a planner's declared hold, is accepted
+   too: the UAV stays where a stay is possible (a hover in the 5-action set, else a cell next to an
+   obstacle or the border, where a blocked move holds it), counted in ``waits`` and rewarded as a hover;
+   where no stay is possible it is a blocked move like any other (an obstacle collision).
 2. A move off the map or into an obstacle is blocked: the UAV stays; an obstacle collision is counted.
 3. Two UAVs that would end in the same cell, or swap cells, collide: both stay, both are counted. This is
    repeated until no conflict is left (a UAV that stays can block another one).
@@ -40,6 +43,8 @@ from envs.maps import GridMap, check_starts, load_map
 from envs.metrics import EpisodeMetrics
 
 IDLE = -1
+#: a declared hold (see the module docstring): a wait, not a collision, wherever the UAV can stay
+WAIT = -2
 
 # 8 headings clockwise from north; index = heading id
 HEADINGS = np.array([(-1, 0), (-1, 1), (0, 1), (1, 1), (1, 0), (1, -1), (0, -1), (-1, -1)])
@@ -93,15 +98,17 @@ class Scenario:
 
     # ---- tables ---------------------------------------------------------------------------------
     def _build_move_tables(self) -> None:
-        """NEXT[cell, a] / BLOCKED[cell, a] for a in actions + IDLE (last column)."""
+        """NEXT[cell, a] / BLOCKED[cell, a] for a in actions + WAIT + IDLE (the last two columns)."""
         heads = ACTION_HEADINGS[self.n_actions]
-        A = len(heads) + 1
-        self.action_heading = np.array(list(heads) + [-1], np.int64)
+        A = len(heads) + 2
+        self.action_heading = np.array(list(heads) + [-1, -1], np.int64)
         self.action_moves = self.action_heading >= 0
         self.action_hover = np.zeros(A, bool)
         self.action_hover[: len(heads)] = self.action_heading[: len(heads)] < 0
         self.action_idle = np.zeros(A, bool)
-        self.action_idle[-1] = True
+        self.action_idle[IDLE] = True
+        self.action_wait = np.zeros(A, bool)
+        self.action_wait[WAIT] = True
         rr, cc = np.divmod(np.arange(self.HW), self.W)
         nxt = np.repeat(np.arange(self.HW)[:, None], A, 1)
         blocked = np.zeros((self.HW, A), bool)
@@ -115,6 +122,9 @@ class Scenario:
             ok = inb & ~self.obstacle[cell]
             nxt[:, a] = np.where(ok, cell, np.arange(self.HW))
             blocked[:, a] = ~ok
+        # WAIT stays put; it is a blocked move (a collision) only where the UAV cannot hold: no hover in the
+        # set and no obstacle or border next to it
+        blocked[:, WAIT] = not self.action_hover.any() and ~blocked[:, : len(heads)].any(1)
         self.next_cell, self.blocked = nxt, blocked
         # turn class (0..4 in 45-degree steps) indexed [previous heading + 1, heading + 1]
         turn = np.zeros((9, 9), np.int64)
@@ -332,6 +342,7 @@ class CoverageSim:
         self.c_nfz = np.zeros((B, U), np.int64)
         self.c_revisit = np.zeros((B, U), np.int64)
         self.c_turns = np.zeros((B, U), np.int64)
+        self.c_wait = np.zeros((B, U), np.int64)
         self.energy = np.zeros((B, U), np.float64)
         self.ret = np.zeros((B, U), np.float64)
         #: the team's shared map per copy in channel-0 codes (free 0, no-fly 1, obstacle 2, unknown 3), only
@@ -352,7 +363,7 @@ class CoverageSim:
         rc, e = sc.config.reward, sc.config.energy
         f32 = np.float32
         self._r_straight = np.array([0.0, 0.0, rc.straight2, rc.straight3], f32)
-        self._r_action = (rc.move * sc.action_moves + rc.hover * sc.action_hover).astype(f32)
+        self._r_action = (rc.move * sc.action_moves + rc.hover * (sc.action_hover | sc.action_wait)).astype(f32)
         self._r_obstacle, self._r_revisit, self._r_nfz = f32(rc.obstacle), f32(rc.revisit), f32(rc.nfz)
         self._r_uav, self._r_reversal, self._r_new = f32(rc.uav), f32(rc.reversal), f32(rc.new_cell_weight)
         # [(previous heading + 1) * 9 + (heading + 1)]: turn class and energy of a move (-1: none yet)
@@ -398,7 +409,8 @@ class CoverageSim:
         self.run[idx] = 0
         self.t[idx] = 0
         self.full_step[idx] = np.where(self.n_covered[idx] == sc.n_coverable, 0, -1)
-        for arr in (self.c_obstacle, self.c_uav, self.c_nfz, self.c_revisit, self.c_turns, self.energy, self.ret):
+        for arr in (self.c_obstacle, self.c_uav, self.c_nfz, self.c_revisit, self.c_turns, self.c_wait, self.energy,
+                    self.ret):
             arr[idx] = 0
         if self.belief is not None:
             self.belief[idx] = UNKNOWN
@@ -426,14 +438,14 @@ class CoverageSim:
 
     # ---- the step -------------------------------------------------------------------------------
     def step(self, actions: np.ndarray) -> StepResult:
-        """Advance every copy by one step. ``actions``: (B, U) ints in ``0..n_actions-1`` or ``IDLE``.
+        """Advance every copy by one step. ``actions``: (B, U) ints in ``0..n_actions-1``, ``IDLE`` or ``WAIT``.
 
         A copy whose episode has ended must be :meth:`reset` before it is stepped again.
         """
         if self.backend == "numba":
             return self._step_numba(actions)
         sc, B, U = self.sc, self.B, self.U
-        a = np.asarray(actions).reshape(B, U)  # IDLE (-1) indexes the last column of every table
+        a = np.asarray(actions).reshape(B, U)  # IDLE (-1) and WAIT (-2) index the last two columns of every table
         cur = self.pos
         tgt = sc.next_cell[cur, a]
         blocked = sc.blocked[cur, a]
@@ -516,6 +528,7 @@ class CoverageSim:
         self.c_nfz += entered
         self.c_revisit += revisit
         self.c_turns += turn > 0
+        self.c_wait += sc.action_wait[a] & ~blocked
         self.energy += energy
         self.ret += r
         if self.belief is not None:
@@ -531,8 +544,8 @@ class CoverageSim:
             return self._step_numba_sensed(a)
         reward, terminated, truncated, _ = step_kernel(
             a, self.pos, self.heading, self.run, self.covered, self.n_covered, self.t, self.full_step,
-            self.c_obstacle, self.c_uav, self.c_nfz, self.c_revisit, self.c_turns, self.energy, self.ret,
-            sc.next_cell, sc.blocked, sc.action_heading, sc.action_moves, sc.action_idle, sc.footprint,
+            self.c_obstacle, self.c_uav, self.c_nfz, self.c_revisit, self.c_turns, self.c_wait, self.energy, self.ret,
+            sc.next_cell, sc.blocked, sc.action_heading, sc.action_moves, sc.action_idle, sc.action_wait, sc.footprint,
             sc.coverable, sc.nfz, self._turn_tbl, self._energy_tbl, self._r_action, self._r_params,
             float(self._hover_energy), rc.uses_energy1, rc.uses_energy2, rc.terminal_r2, sc.n_coverable,
             sc.i_max, sc.HW)
@@ -545,8 +558,8 @@ class CoverageSim:
         sc, rc = self.sc, self.sc.config.reward
         reward, terminated, truncated, _ = step_reveal_kernel(
             a, self.pos, self.heading, self.run, self.covered, self.n_covered, self.t, self.full_step,
-            self.c_obstacle, self.c_uav, self.c_nfz, self.c_revisit, self.c_turns, self.energy, self.ret,
-            sc.next_cell, sc.blocked, sc.action_heading, sc.action_moves, sc.action_idle, sc.footprint,
+            self.c_obstacle, self.c_uav, self.c_nfz, self.c_revisit, self.c_turns, self.c_wait, self.energy, self.ret,
+            sc.next_cell, sc.blocked, sc.action_heading, sc.action_moves, sc.action_idle, sc.action_wait, sc.footprint,
             sc.coverable, sc.nfz, self._turn_tbl, self._energy_tbl, self._r_action, self._r_params,
             float(self._hover_energy), rc.uses_energy1, rc.uses_energy2, rc.terminal_r2, sc.n_coverable,
             sc.i_max, sc.HW, self.belief, sc.truth_codes, sc.H, sc.W, sc.sensing)
@@ -719,6 +732,7 @@ class CoverageSim:
             nfz_entries=int(self.c_nfz[b].sum()),
             revisits=int(self.c_revisit[b].sum()),
             turns=int(self.c_turns[b].sum()),
+            waits=int(self.c_wait[b].sum()),
             energy=float(self.energy[b].sum()),
             energy_per_uav=[float(v) for v in self.energy[b]],
             episode_return=float(self.ret[b].sum()),

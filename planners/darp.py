@@ -29,7 +29,7 @@ from typing import Any, ClassVar
 import numpy as np
 from numba import njit
 
-from envs.sim import IDLE
+from envs.sim import IDLE, WAIT
 from planners.base import OfflinePlanner, Setting
 from planners.tours import _safe
 
@@ -337,8 +337,8 @@ def fly(g: Graph, starts: np.ndarray, walks: list[np.ndarray], limit: int) -> Fl
     """Fly each UAV along its walk (a path of neighbouring cells), step by step, without UAV collisions:
     moves are committed in rounds (the longest walk first, a fixed order; a UAV held 3 steps or more goes first), a
     move only into a cell no committed UAV will occupy, that no undecided UAV stands on, never a swap. A
-    UAV that cannot advance holds its cell (hover, or a blocked move where a wall or the border is next to
-    it); one in the way of another, or with nowhere to hold, steps aside and comes back. A UAV whose walk is
+    UAV that cannot advance holds its cell (``WAIT``: a hover, or a stay where a wall or the border is next
+    to it); one in the way of another, or with nowhere to hold, steps aside and comes back. A UAV whose walk is
     done lands (IDLE); a walk into a landed UAV goes round it."""
     sc = g.sc
     U = len(starts)
@@ -358,33 +358,45 @@ def fly(g: Graph, starts: np.ndarray, walks: list[np.ndarray], limit: int) -> Fl
                 return a
         raise AssertionError("not a neighbour")
 
-    def hold(c: int) -> int | None:
-        if hover:
-            return hover[0]
-        for a in g.moves:
-            if nxt_cell[c, a] == c:
-                return a
-        return None
+    def hold(c: int) -> int | None:  # a declared hold: a hover, or a stay against a wall or the border
+        return WAIT if hover or any(nxt_cell[c, a] == c for a in g.moves) else None
 
     for _t in range(limit):
-        for u in range(U):
-            if not landed[u] and not todo[u]:
+        for u in range(U):  # walk done: land, unless on a cell another walk still crosses: park first
+            if landed[u] or todo[u]:
+                continue
+            busy = {c for v in range(U) if v != u for c in todo[v]} | {pos[v] for v in range(U) if v != u}
+            if pos[u] not in busy:
+                landed[u] = True
+                continue
+            allowed = g.passable.copy()
+            allowed[[pos[v] for v in range(U) if landed[v]]] = False
+            _, d = label(g, pos[u], allowed)
+            spots = [c for c in np.flatnonzero(d >= 0)[np.argsort(d[d >= 0], kind="stable")] if int(c) not in busy]
+            way = shortest_path(g, pos[u], int(spots[0]), allowed) if spots else None
+            if way:
+                todo[u].extend(way)
+            else:  # nowhere to park: land here (the others go round, below)
                 landed[u] = True
         if all(landed):
             break
         here = {pos[v] for v in range(U) if landed[v]}
-        for u in range(U):  # a walk into a landed UAV: skip its cell, go round it
+        for u in range(U):  # a walk into a landed UAV: skip its cell, go round it (when there is a way)
             if landed[u] or not todo[u] or todo[u][0] not in here:
                 continue
-            while todo[u] and todo[u][0] in here:
-                todo[u].popleft()
-            if todo[u]:
-                allowed = g.passable.copy()
-                allowed[list(here)] = False
-                path = shortest_path(g, pos[u], todo[u][0], allowed)
-                if path is not None:
+            k = 0
+            while k < len(todo[u]) and todo[u][k] in here:
+                k += 1
+            if k == len(todo[u]):
+                todo[u].clear()
+                continue
+            allowed = g.passable.copy()
+            allowed[list(here)] = False
+            path = shortest_path(g, pos[u], todo[u][k], allowed)
+            if path is not None:
+                for _ in range(k + 1):
                     todo[u].popleft()
-                    todo[u].extendleft(reversed(path))
+                todo[u].extendleft(reversed(path))
         nxt = [pos[u] if landed[u] else -1 for u in range(U)]
         choice = [IDLE] * U
         order = sorted((u for u in range(U) if not landed[u] and todo[u]),

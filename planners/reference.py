@@ -8,8 +8,8 @@
    two UAVs chase the same cell (a UAV left without one heads for the nearest uncovered cell anyway);
 3. moves are committed in rounds: a UAV may step into a cell no committed UAV will occupy and that no
    uncommitted UAV stands on (it might stay); a swap is never allowed. A UAV whose shortest-path step is
-   taken tries its other moves by distance to its target, then hovers (5 actions), then bumps a wall
-   (4/8 actions, which counts an obstacle collision but never a UAV collision).
+   taken tries its other moves by distance to its target, then holds its cell (``WAIT``: a hover with 5
+   actions, a stay against a wall with 4/8: a wait, never a collision).
 """
 
 from __future__ import annotations
@@ -19,7 +19,7 @@ from typing import Any
 import numpy as np
 from numba import njit
 
-from envs.sim import CoverageSim, Scenario
+from envs.sim import WAIT, CoverageSim, Scenario
 from planners.base import Planner
 
 
@@ -199,11 +199,10 @@ class GreedyPlanner(Planner):
                             undecided.discard(u)
                             progress = True
                         break
-        for u in sorted(undecided):  # stay put safely: hover, or bump a wall
+        for u in sorted(undecided):  # stay put safely: a declared hold (a hover, or against a wall)
             p = int(pos[u])
-            stay = hover + [a for a in range(sc.n_actions) if sc.action_moves[a] and sc.next_cell[p, a] == p]
-            if stay:
-                decided[u], nxt[u] = stay[0], p
+            if hover or any(sc.next_cell[p, a] == p for a in moves):
+                decided[u], nxt[u] = WAIT, p
             else:  # boxed in by UAVs on every side: take the least bad move
                 for a in prefs[u]:
                     n = int(sc.next_cell[p, a])

@@ -28,8 +28,9 @@ Objectives per genome (all minimised; legs are shortest-path lengths, so they ig
 target of its tour not covered yet (targets seen on the way are skipped), preferring shortest-path moves
 that keep its heading. Moves are committed in rounds by a fixed priority (the longest tour first): a move
 is taken only into a cell no committed UAV will occupy, that no undecided UAV stands on, and never as a
-swap. A UAV that cannot move waits: hover (5 actions), else a sideways step, else a blocked move against a
-wall or the border (counted as an obstacle collision by the simulator), else a step back; a UAV that a
+swap. A UAV that cannot move waits: a declared hold (``WAIT``: a hover with 5 actions), else a sideways
+step, else a hold against a wall or the border (``WAIT``: the simulator counts a wait, not a collision),
+else a step back; a UAV that a
 higher-priority one wants to pass steps aside first. So the flown plan has no UAV collisions unless a UAV
 is boxed in on every side (then one is counted). A UAV whose tour is done lands (``IDLE`` for the rest of
 the episode, never before), and others route around it.
@@ -45,7 +46,7 @@ import numpy as np
 from numba import njit
 from scipy.sparse import csr_matrix
 
-from envs.sim import IDLE, Scenario
+from envs.sim import IDLE, WAIT, Scenario
 
 BIG = 10**6  #: distance of an unreachable pair
 #: the most bytes the distance and next-hop tables of one :class:`TourModel` may take (3 bytes per
@@ -933,8 +934,8 @@ class Schedule:
     actions: np.ndarray  #: (U, T) int, IDLE only after a UAV has finished
     full_step: int | None  #: the step at which every coverable cell was covered (None: not reached)
     covered: int  #: coverable cells covered
-    waits: int  #: steps some UAV could not advance (hover, bump, detour)
-    bumps: int  #: blocked moves used as a wait (obstacle collisions)
+    waits: int  #: steps some UAV could not advance (a hold or a detour)
+    bumps: int  #: holds against a wall or the border (``WAIT`` without a hover in the action set)
     forced: int  #: steps some UAV was boxed in and had to collide
 
     @property
@@ -1142,11 +1143,12 @@ def schedule(model: TourModel, orders: list[list[int]]) -> Schedule:
             options: list[tuple[int, int]] = []
             side = [(a, n) for d, a, n in others[u] if d <= 0]
             back = [(a, n) for d, a, n in others[u] if d > 0]
-            stay = [(a, p) for a in hover] + [(a, p) for a in moves if nc[p, a] == p]
+            # a declared hold (WAIT): a hover, or a stay against a wall or the border (not a collision)
+            stay = [(WAIT, p)] if hover or any(nc[p, a] == p for a in moves) else []
             if pushed or stuck[u] >= 2:  # make room: any move before waiting in place
                 options = side + back + stay
             else:
-                options = stay[:len(hover)] + side + stay + back
+                options = (stay if hover else []) + side + stay + back
             undecided.remove(u)
             for a, n in options:
                 if n == p or _safe(u, n, pos, nxt, undecided):
@@ -1158,7 +1160,7 @@ def schedule(model: TourModel, orders: list[list[int]]) -> Schedule:
                 choice[u], nxt[u] = a, p
                 forced += 1
             waits += 1
-            if nxt[u] == p and choice[u] not in hover:
+            if choice[u] == WAIT and not hover:
                 bumps += 1
         # apply
         for u in range(U):
