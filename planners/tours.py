@@ -50,8 +50,12 @@ from envs.sim import IDLE, WAIT, Scenario
 
 BIG = 10**6  #: distance of an unreachable pair
 #: the most bytes the distance and next-hop tables of one :class:`TourModel` may take (3 bytes per
-#: node x cell): beyond it the tour planners refuse the task with one line (about a 150 x 150 open map)
+#: node x cell, after grouping targets into blocks): beyond it the tour planners refuse the task with one
+#: line (no map of up to 256 x 256 needs that)
 MAX_TABLE_BYTES = 2 * 2**30
+#: past this many bytes of per-cell node tables the targets are grouped into blocks (planners/blocks.py):
+#: maps up to about 128 x 128 keep one target per cell, larger ones plan on blocks of k x k cells
+BLOCK_TABLE_BYTES = 768 * 2**20
 
 
 # =========================================================================================================
@@ -310,10 +314,25 @@ def _bfs_big(nbr: np.ndarray, allowed: np.ndarray, src: int, queue: np.ndarray) 
     return dist
 
 
+def table_dtype(sc: Scenario) -> Any:
+    """The distance type of the node tables: uint16 while no shortest path can reach its sentinel (65535)."""
+    return np.uint16 if int(np.count_nonzero(~sc.obstacle)) < np.iinfo(np.uint16).max else np.uint32
+
+
+def node_bytes(sc: Scenario, n_targets: int) -> int:
+    """Bytes of the distance and next-hop tables of ``n_targets`` targets and the starts."""
+    return (n_targets + sc.U) * sc.HW * (np.dtype(table_dtype(sc)).itemsize + 1)
+
+
 def table_bytes(sc: Scenario) -> int:
     """Bytes of the distance and next-hop tables of a :class:`TourModel` on this scenario (at most: every
-    coverable cell a target)."""
-    return (sc.n_coverable + sc.U) * sc.HW * 3
+    coverable cell a target; in blocks where those would pass :data:`BLOCK_TABLE_BYTES`)."""
+    n = sc.n_coverable
+    if node_bytes(sc, n) > BLOCK_TABLE_BYTES:
+        from planners.blocks import block_count
+
+        n = block_count(sc, np.flatnonzero(sc.coverable))
+    return node_bytes(sc, n)
 
 
 def check_size(sc: Scenario, planner: str) -> None:
@@ -412,17 +431,27 @@ class TourModel:
         seen = np.zeros(HW + 1, bool)
         seen[sc.footprint[self.starts].ravel()] = True
         self.targets = np.flatnonzero(sc.coverable & ~seen[:HW])
+        #: None, or the targets grouped into blocks (a map whose per-cell tables would pass
+        #: :data:`BLOCK_TABLE_BYTES`): then the targets are the blocks' centre cells (planners/blocks.py)
+        self.blocks: Any = None
+        if node_bytes(sc, len(self.targets)) > BLOCK_TABLE_BYTES:
+            from planners.blocks import Blocks
+
+            self.blocks = Blocks.build(sc, self.targets, self.starts)
+            self.targets = self.blocks.reps
         self.N = len(self.targets)
         self.target_of = np.full(HW, -1, np.int64)  # cell -> target index (-1: not a target)
         self.target_of[self.targets] = np.arange(self.N)
         nb = np.stack([sc.next_cell[self.targets, a] for a in moves], 1)  # (N, n_moves) neighbour cells
         self.nbr = np.where(nb != self.targets[:, None], self.target_of[nb], -1)  # neighbour targets or -1
+        if self.blocks is not None:  # neighbours of a block: the blocks one block side away
+            self.nbr = self.blocks.neighbours(moves)
         self.L = self.N + self.U - 1  #: genome length
         # node space: targets 0..N-1, then the starts N..N+U-1
         self.node_cell = np.concatenate([self.targets, self.starts])
         self.node_of = np.full(HW, -1, np.int64)  # cell -> node index (-1: not a node)
         self.node_of[self.node_cell] = np.arange(len(self.node_cell))
-        self._dtype = np.uint16 if HW < np.iinfo(np.uint16).max else np.uint32
+        self._dtype = table_dtype(sc)
         self._sentinel = int(np.iinfo(self._dtype).max)
         #: (nodes, HW): steps from each cell to each node; (nodes, HW) uint8: the move index towards it
         self.F, self.H = self._tables(self.node_cell)
@@ -958,7 +987,10 @@ def _safe(u: int, n: int, pos: list[int], nxt: list[int], undecided: list[int]) 
 
 
 def schedule(model: TourModel, orders: list[list[int]]) -> Schedule:
-    """Fly per-UAV target orders step by step under the simulator's rules without UAV collisions."""
+    """Fly per-UAV target orders step by step under the simulator's rules without UAV collisions (orders
+    of blocks: :meth:`planners.blocks.Blocks.schedule`)."""
+    if model.blocks is not None:
+        return model.blocks.schedule(model, orders)
     sc = model.sc
     U, HW = model.U, sc.HW
     cell_dist = model.dist
