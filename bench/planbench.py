@@ -13,6 +13,9 @@ Two tables, each a product of axes with one record per cell (rendering is a sepa
 3. **large** (``--large``, issue 15): 64x64 generated maps (``random``, ``rooms``, ``maze``, seed 1) with 8
    UAVs, one seed: plan time and steps of each planner beside ``greedy``'s (an online planner: its
    episode takes about a minute there).
+4. **huge** (``--huge``, issue 15): 256x256 generated maps (seed 1, ``--huge-uavs`` start cells, 16 by
+   default) and ``--huge-maps``; every planner in a fresh process, so each record has the peak resident
+   memory of its own process (``resource.getrusage``) beside plan time, process wall time and steps.
 
 Every flown plan is executed in the shared simulator by :func:`bench.evaluate.evaluate`, so the metrics are
 the ones every planner gets. The machine (CPU count, load average before and after) is printed with the
@@ -22,6 +25,7 @@ tables because timings on a shared machine are noisy.
     python -m bench.planbench --json           # one JSON record per line, then the summaries
     python -m bench.planbench --quick          # 2 seeds, 1 repeat, sizes 12/24, UAVs 3/8
     python -m bench.planbench --large --skip main --skip scaling   # the 64x64 table only
+    python -m bench.planbench --huge --skip main --skip scaling    # the 256x256 table only (minutes)
 """
 
 from __future__ import annotations
@@ -43,8 +47,10 @@ from envs.config import EnvConfig
 from envs.maps import random_map
 from planners import PLANNERS
 
-MAIN_PLANNERS = ("ga", "moead", "boustrophedon", "greedy")
-SCALING_PLANNERS = ("ga", "moead", "boustrophedon")
+MAIN_PLANNERS = ("ga", "moead", "boustrophedon", "darp", "greedy")
+SCALING_PLANNERS = ("ga", "moead", "boustrophedon", "darp")
+HUGE_MAPS = ("random", "rooms", "maze")
+HUGE_SIDE = 256
 LARGE_MAPS = ("random:64:64:1", "rooms:64:64:1", "maze:64:64:1")
 LARGE_UAVS = 8
 #: the targets of issue 4 (plan time in seconds, makespan ratio)
@@ -92,7 +98,8 @@ def run_one(name: str, cfg: EnvConfig, seed: int, repeats: int) -> dict[str, Any
         "plan_s_all": [round(t, 4) for t in wall],
         "decision_ms": res.decision_ms, "coverage": m.coverage, "full_coverage": m.full_coverage,
         "steps": m.steps, "lower_bound": m.lower_bound, "makespan_ratio": m.makespan_ratio,
-        "collisions_uav": m.collisions_uav, "collisions_obstacle": m.collisions_obstacle, "energy": m.energy,
+        "collisions_uav": m.collisions_uav, "collisions_obstacle": m.collisions_obstacle, "waits": m.waits,
+        "energy": m.energy,
         "n_evals": res.info.get("n_evals", 0),
     }
     for k in ("hypervolume", "front_size", "generations", "population"):
@@ -158,6 +165,58 @@ def render_large(recs: list[dict[str, Any]]) -> str:
             vs = f", greedy {greedy[m]}" if m in greedy and name != "greedy" else ""
             cells.append(f"{plan}; {r['steps']} steps{vs}; {r['makespan_ratio']:.2f} LB; cov {r['coverage']:.2f}")
         lines.append(f"| {name} | " + " | ".join(cells) + " |")
+    return "\n".join(lines)
+
+
+def huge_cell(name: str, path: str, uavs: int) -> dict[str, Any]:
+    """One record of the huge table, measured in this process (run it in a fresh one: the peak resident
+    memory ``ru_maxrss`` is the process's)."""
+    import resource
+
+    t0 = time.perf_counter()
+    rec = run_one(name, EnvConfig(map=path, n_uavs=uavs, actions=4), 0, 1)
+    rec["process_wall_s"] = round(time.perf_counter() - t0, 2)
+    rec["peak_rss_mb"] = round(resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024, 1)  # KB on Linux
+    rec["map"] = Path(path).stem
+    return rec
+
+
+def huge_table(planners: tuple[str, ...], maps: tuple[str, ...], uavs: int, emit: Any) -> list[dict[str, Any]]:
+    """Each planner x 256x256 map in a fresh ``python -m bench.planbench --cell`` process."""
+    import subprocess
+
+    from envs.maps import GENERATORS
+
+    out = []
+    with tempfile.TemporaryDirectory() as tmp:
+        for kind in maps:
+            path = Path(tmp) / f"{kind}{HUGE_SIDE}_s1.txt"
+            path.write_text(GENERATORS[kind](HUGE_SIDE, HUGE_SIDE, 1, n_starts=uavs).to_text())
+            for name in planners:
+                cmd = [sys.executable, "-m", "bench.planbench", "--cell", name, str(path), str(uavs)]
+                run = subprocess.run(cmd, capture_output=True, text=True, check=False)
+                if run.returncode != 0:
+                    why = (run.stderr.strip().splitlines() or ["no output"])[-1]
+                    rec: dict[str, Any] = {"planner": name, "map": path.stem, "n_uavs": uavs, "error": why}
+                else:
+                    rec = json.loads(run.stdout.strip().splitlines()[-1])
+                emit({"table": "huge", **rec})
+                out.append(rec)
+    return out
+
+
+def render_huge(recs: list[dict[str, Any]]) -> str:
+    lines = ["| planner | map | UAVs | plan s, wall (CPU) | process wall s | peak memory MB | steps | makespan / LB | "
+             "coverage | UAV coll. | obstacle coll. | waits |", "|" + "---|" * 12]
+    for r in recs:
+        if "error" in r:
+            lines.append(f"| {r['planner']} | {r['map']} | {r['n_uavs']} | refused: {r['error']} |" + " |" * 8)
+            continue
+        plan = (f"online, {r['decision_ms']:.1f} ms/step" if r["plan_s"] == 0
+                else f"{r['plan_s']:.1f} ({r['plan_cpu_s']:.1f})")
+        lines.append(f"| {r['planner']} | {r['map']} | {r['n_uavs']} | {plan} | {r['process_wall_s']:.1f} | "
+                     f"{r['peak_rss_mb']:.0f} | {r['steps']} | {r['makespan_ratio']:.2f} | {r['coverage']:.3f} | "
+                     f"{r['collisions_uav']} | {r['collisions_obstacle']} | {r['waits']} |")
     return "\n".join(lines)
 
 
@@ -274,9 +333,28 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--planners", default=",".join(MAIN_PLANNERS), help="comma-separated planner names")
     ap.add_argument("--skip", choices=("main", "scaling"), action="append", default=[], help="skip a table")
     ap.add_argument("--large", action="store_true", help="also the 64x64 table with 8 UAVs (greedy: minutes)")
+    ap.add_argument("--huge", action="store_true",
+                    help="also the 256x256 table (every planner in its own process, peak memory; minutes)")
+    ap.add_argument("--huge-uavs", type=int, default=16, help="UAVs of the huge table (default 16, at most 64)")
+    ap.add_argument("--huge-maps", default=",".join(HUGE_MAPS), help="generators of the huge table")
+    ap.add_argument("--cell", nargs=3, metavar=("PLANNER", "MAP", "UAVS"), help=argparse.SUPPRESS)
     ap.add_argument("--quick", action="store_true", help="2 seeds, 1 repeat, sizes 12/24 and UAVs 3/8")
     ap.add_argument("--out", help="also write all records and summaries to this JSON file")
     a = ap.parse_args(argv)
+    if a.cell:  # one huge-table record in this (fresh) process
+        try:
+            print(json.dumps(huge_cell(a.cell[0], a.cell[1], int(a.cell[2])), sort_keys=True))
+        except ValueError as e:
+            print(f"planbench: error: {e}", file=sys.stderr)
+            return 2
+        return 0
+    huge_maps = tuple(m for m in a.huge_maps.split(",") if m)
+    from envs.maps import GENERATORS
+
+    if not 1 <= a.huge_uavs <= 64 or any(m not in GENERATORS for m in huge_maps):
+        print(f"planbench: error: --huge-uavs must be 1..64 and --huge-maps among {', '.join(GENERATORS)}",
+              file=sys.stderr)
+        return 2
     planners = tuple(p for p in a.planners.split(",") if p)
     for p in planners:
         if p not in PLANNERS:
@@ -298,11 +376,13 @@ def main(argv: list[str] | None = None) -> int:
     scal_recs = ([] if "scaling" in a.skip else
                  scaling_table(sseeds, sizes, uavs, tuple(p for p in planners if p in SCALING_PLANNERS), emit))
     large_recs = large_table(planners, emit) if a.large else []
+    huge_recs = huge_table(planners, huge_maps, a.huge_uavs, emit) if a.huge else []
     after = machine()
     summary = {"machine_before": before, "load_avg_after": after["load_avg_1_5_15"],
                "wall_s": round(time.perf_counter() - t0, 1),
                "main": summarize_main(main_recs) if main_recs else [],
-               "scaling": summarize_scaling(scal_recs) if scal_recs else [], "large": large_recs}
+               "scaling": summarize_scaling(scal_recs) if scal_recs else [], "large": large_recs,
+               "huge": huge_recs}
     if a.json:
         print(json.dumps({"table": "summary", **summary}, sort_keys=True))
     else:
@@ -320,9 +400,13 @@ def main(argv: list[str] | None = None) -> int:
         if large_recs:
             print(f"\nLarge: 64x64 generated maps, {LARGE_UAVS} UAVs, 4 actions, seed 0; plan time wall (CPU)\n")
             print(render_large(large_recs))
+        if huge_recs:
+            print(f"\nHuge: {HUGE_SIDE}x{HUGE_SIDE} generated maps (seed 1), {a.huge_uavs} UAVs on the first free "
+                  "cells, 4 actions, seed 0; each planner in a fresh process\n")
+            print(render_huge(huge_recs))
     if a.out:
-        Path(a.out).write_text(json.dumps({"records": main_recs + scal_recs + large_recs, **summary}, indent=1,
-                                          sort_keys=True))
+        records = main_recs + scal_recs + large_recs + huge_recs
+        Path(a.out).write_text(json.dumps({"records": records, **summary}, indent=1, sort_keys=True))
     return 0
 
 
