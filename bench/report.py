@@ -380,13 +380,31 @@ _ALL_COLUMNS = (("coverage", "Coverage %", 100, 1), ("quality", "Quality score",
                 ("fit_s", "Training/fit (s)", 1, 2))
 
 
+def optimum_cell(bounds: dict[tuple[str, int], dict[str, Any]], r: Row) -> tuple[str, Any, Any]:
+    """The cached exact result for a row's task (``results/optimum.json``, ``python -m planners.exact``):
+    markdown text, the steps (optimum or best proven bound) and whether they are the optimum; "—" when the
+    task was not solved (other map, UAVs or action set)."""
+    b = bounds.get((r.test_map, r.uavs))
+    if b is None or r.actions != b.get("actions", 4):
+        return "—", "", ""
+    if b.get("optimal"):
+        return f"{b['upper']} (optimum)", b["upper"], True
+    return f"≥ {b['lower']} (bound)", b["lower"], False
+
+
 def table_planners(rows: list[Row], ctx: Context) -> Table:
+    from bench.planbench import best_bounds
+
     how = ctx.stats
-    header = ["Planner", "Trained on", "Map", "Budget"] + [t for _, t, _, _ in _ALL_COLUMNS] + ["Runs"]
+    bounds = best_bounds()
+    titles = [t for _, t, _, _ in _ALL_COLUMNS]
+    at = titles.index("Steps") + 1  # the optimum (or best proven bound) beside each planner's steps
+    header = ["Planner", "Trained on", "Map", "Budget"] + titles[:at] + ["Optimum or bound"] + titles[at:] + ["Runs"]
     csv_header = ["planner", "label", "train_map", "map", "uavs", "actions", "reward", "budget", "budget_unit",
                   "n_seeds"]
     for m, _, _, _ in _ALL_COLUMNS:
         csv_header += est_cols(m, how)
+    csv_header += ["optimum_or_bound_steps", "is_optimum"]
     md, cs = [], []
     for r in rows:
         line = [r.label + _setting_label(r, ctx.vary_setting), r.train_map or "—", r.test_map, r.budget_text()]
@@ -396,12 +414,17 @@ def table_planners(rows: list[Row], ctx: Context) -> Table:
             e = r.est(m, how)
             line.append(fmt_est(e, scale=scale, fixed=fixed) if e.mean or fixed is not None else "0")
             crow += est_csv(e)
+        text, steps, is_opt = optimum_cell(bounds, r)
+        line.insert(4 + at, text)
+        crow += [steps, is_opt]
         line.append(str(r.n))
         md.append(line)
         cs.append(crow)
     caption = [f"Every planner x map x metric, {ctx.interval_words} (each run: one seed, the mean of "
                f"{ctx.episodes} episodes). Collisions, NFZ entries and energy are per episode, summed over UAVs. "
-               f"Quality score: {QUALITY_WORDS}",
+               f"Quality score: {QUALITY_WORDS} Optimum or bound: the fewest steps to full coverage of the task "
+               "(collisions ignored) from the exact solver (`python -m planners.exact`, results/optimum.json), or "
+               "the best bound it proved where it found no optimum; — where the task was not solved.",
                ctx.budget_line(), ctx.hardware_line()]
     return Table("planners", "All planners x maps x metrics", caption, header, md, csv_header, cs)
 

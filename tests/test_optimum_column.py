@@ -1,0 +1,20 @@
+"""The optimum (or best proven bound) of results/optimum.json beside each planner's steps in the report
+(issue 15)."""
+
+from bench.planbench import best_bounds
+from bench.report import Row, optimum_cell
+
+
+def _row(test_map, uavs=3, actions=4):
+    return Row(planner="ga", label="GA", train_map=None, test_map=test_map, uavs=uavs, actions=actions,
+               reward="shaped", budget=None, budget_unit="", offline=True, learns=False)
+
+
+def test_optimum_or_bound_per_task():
+    bounds = best_bounds()
+    assert optimum_cell(bounds, _row("E3")) == ("33 (optimum)", 33, True)
+    text, steps, is_opt = optimum_cell(bounds, _row("E1"))
+    assert text == f"≥ {steps} (bound)" and not is_opt and steps >= 41
+    assert optimum_cell(bounds, _row("E1", uavs=5))[0] == "—"  # not solved: another UAV count
+    assert optimum_cell(bounds, _row("E3", actions=8))[0] == "—"
+    assert optimum_cell({}, _row("E3"))[0] == "—"
