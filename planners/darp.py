@@ -35,11 +35,22 @@ from planners.tours import _safe
 
 
 @njit(cache=True, nogil=True)
+def _push(nbr, passable, owner, seen, queues, tail, u, c):  # pragma: no cover - compiled
+    """Queue for part ``u`` the free neighbours of ``c`` it has not queued yet."""
+    for m in range(nbr.shape[1]):
+        n = nbr[c, m]
+        if n >= 0 and passable[n] and not seen[u, n] and owner[n] < 0:
+            seen[u, n] = True
+            queues[u, tail[u]] = n
+            tail[u] += 1
+
+
+@njit(cache=True, nogil=True)
 def _grow(nbr, passable, counts, stems, quota, owner, sizes, queues):  # pragma: no cover - compiled
     """Balanced breadth-first region growing (see :func:`grow_regions`). ``stems`` (U, K), -1 padded:
     the cells each part starts with, seed end first; fills ``owner`` and ``sizes``."""
     U, K = stems.shape
-    HW, M = nbr.shape
+    HW = nbr.shape[0]
     owner[:] = -1
     seen = np.zeros((U, HW), np.bool_)
     head = np.zeros(U, np.int64)
@@ -57,12 +68,7 @@ def _grow(nbr, passable, counts, stems, quota, owner, sizes, queues):  # pragma:
             s = stems[u, k]
             if s < 0 or owner[s] != u:
                 continue
-            for m in range(M):
-                n = nbr[s, m]
-                if n >= 0 and passable[n] and not seen[u, n] and owner[n] < 0:
-                    seen[u, n] = True
-                    queues[u, tail[u]] = n
-                    tail[u] += 1
+            _push(nbr, passable, owner, seen, queues, tail, u, s)
     while True:
         best = -1
         best_r = 0.0
@@ -80,12 +86,7 @@ def _grow(nbr, passable, counts, stems, quota, owner, sizes, queues):  # pragma:
         head[u] += 1
         owner[c] = u
         sizes[u] += counts[c]
-        for m in range(M):
-            n = nbr[c, m]
-            if n >= 0 and passable[n] and not seen[u, n] and owner[n] < 0:
-                seen[u, n] = True
-                queues[u, tail[u]] = n
-                tail[u] += 1
+        _push(nbr, passable, owner, seen, queues, tail, u, c)
 
 
 @njit(cache=True, nogil=True)
