@@ -457,6 +457,61 @@ def fly(g: Graph, starts: np.ndarray, walks: list[np.ndarray], limit: int) -> Fl
     return Flight(out, waits, forced)
 
 
+@dataclass
+class Partition:
+    """The partition :func:`partition_walks` keeps and its walks."""
+
+    owner: np.ndarray  #: (HW,) the UAV owning each cell (-1: none)
+    sizes: np.ndarray  #: (U,) coverable cells per part
+    walks: list[np.ndarray]  #: per UAV: the flight to its part, then the part's walk
+    span: int  #: the longest walk
+    round: int  #: the balancing round it came from
+    history: list[int]  #: the longest walk of every round
+
+
+def partition_walks(g: Graph, starts: np.ndarray, rounds: int = 8, step: float = 0.5,
+                    seeds: bool = True) -> Partition:
+    """Steps 1-4 of the module docstring: seeds, the balanced partition, each UAV's flight to its part and
+    walk of it, ``rounds`` of re-weighting; the partition with the shortest longest walk."""
+    sc = g.sc
+    U = len(starts)
+    if seeds:  # parts grown round seeds spread over the map, each UAV flies to its own
+        seed = match_seeds(g, starts, spread_seeds(g, starts, U))
+    else:  # parts grown round the starts
+        seed = np.asarray(starts, np.int64)
+    grow_from = np.where(seed >= 0, seed, starts)
+    quota = np.ones(U)
+    best: Partition | None = None
+    history: list[int] = []
+    free = g.passable & ~sc.nfz
+    for r in range(rounds):
+        owner, sizes = grow_regions(g, grow_from, quota)
+        walks = []
+        for u in range(U):
+            mine = owner == u
+            _, d = label(g, starts[u])
+            cells = np.flatnonzero(mine & (d >= 0))
+            if len(cells) == 0:
+                walks.append(np.zeros(0, np.int64))
+                continue
+            entry = int(cells[np.argmin(d[cells])])  # the cell of its part nearest the UAV
+            way = shortest_path(g, int(starts[u]), entry, free | mine) or shortest_path(
+                g, int(starts[u]), entry, g.passable) or []
+            walks.append(np.concatenate([np.asarray(way, np.int64), region_walk(g, owner, u, entry)]))
+        lengths = np.array([len(w) for w in walks], np.float64)
+        span = int(lengths.max(initial=0))
+        history.append(span)
+        if best is None or span < best.span:
+            best = Partition(owner, sizes, walks, span, r, history)
+        active = lengths > 0
+        if not active.any() or lengths[active].min() == span:
+            break
+        gain = (lengths[active].mean() / np.maximum(lengths, 1)) ** step
+        quota = np.where(active, quota * gain, quota)
+    assert best is not None
+    return best
+
+
 class DARPPlanner(OfflinePlanner):
     """Balanced partition grown from the starts (DARP-style) + one Warnsdorff coverage walk per part."""
 
@@ -468,43 +523,10 @@ class DARPPlanner(OfflinePlanner):
     def _plan(self, starts: np.ndarray) -> np.ndarray:
         sc = self.scenario
         g = Graph(sc)
-        U = len(starts)
-        if self.params["seeds"]:  # parts grown round seeds spread over the map, each UAV flies to its own
-            seed = match_seeds(g, starts, spread_seeds(g, starts, U))
-        else:  # parts grown round the starts
-            seed = np.asarray(starts, np.int64)
-        grow_from = np.where(seed >= 0, seed, starts)
-        quota = np.ones(U)
-        best: tuple[int, int, list[np.ndarray], np.ndarray] | None = None
-        history = []
-        free = g.passable & ~sc.nfz
-        for r in range(int(self.params["rounds"])):
-            owner, sizes = grow_regions(g, grow_from, quota)
-            walks = []
-            for u in range(U):
-                mine = owner == u
-                _, d = label(g, starts[u])
-                cells = np.flatnonzero(mine & (d >= 0))
-                if len(cells) == 0:
-                    walks.append(np.zeros(0, np.int64))
-                    continue
-                entry = int(cells[np.argmin(d[cells])])  # the cell of its part nearest the UAV
-                way = shortest_path(g, int(starts[u]), entry, free | mine) or shortest_path(
-                    g, int(starts[u]), entry, g.passable) or []
-                walks.append(np.concatenate([np.asarray(way, np.int64), region_walk(g, owner, u, entry)]))
-            lengths = np.array([len(w) for w in walks], np.float64)
-            span = int(lengths.max(initial=0))
-            history.append(span)
-            if best is None or span < best[0]:
-                best = (span, r, walks, sizes)
-            active = lengths > 0
-            if not active.any() or lengths[active].min() == span:
-                break
-            gain = (lengths[active].mean() / np.maximum(lengths, 1)) ** float(self.params["step"])
-            quota = np.where(active, quota * gain, quota)
-        assert best is not None
-        span, r, walks, sizes = best
-        flight = fly(g, starts, walks, max(sc.i_max, span + 1) * 2)
-        self.info.update(n_evals=len(history), round=r, makespans=history, part_sizes=[int(s) for s in sizes],
-                         planned_makespan=span, waits=flight.waits, forced=flight.forced)
+        p = self.params
+        part = partition_walks(g, starts, int(p["rounds"]), float(p["step"]), bool(p["seeds"]))
+        flight = fly(g, starts, part.walks, max(sc.i_max, part.span + 1) * 2)
+        self.info.update(n_evals=len(part.history), round=part.round, makespans=part.history,
+                         part_sizes=[int(s) for s in part.sizes], planned_makespan=part.span, waits=flight.waits,
+                         forced=flight.forced)
         return flight.actions
