@@ -122,6 +122,26 @@ class Blocks:
             self._graph = Graph(self.sc)
         return self._graph
 
+    def partition_genome(self, model: Any) -> np.ndarray:
+        """A genome from ``darp``'s partition (:func:`planners.darp.partition_walks`): each block goes to the
+        UAV whose part holds its centre, in the order that UAV's walk first enters the block."""
+        from planners.darp import partition_walks
+        from planners.tours import join_orders
+
+        part = partition_walks(self.graph(), model.starts)
+        n = len(self.reps)
+        owner = part.owner[self.reps]
+        first = np.full(n, np.iinfo(np.int64).max)
+        for u, walk in enumerate(part.walks):
+            b = self.block_of[walk]
+            mine = (b >= 0) & (owner[np.maximum(b, 0)] == u)
+            idx = np.flatnonzero(mine)
+            np.minimum.at(first, b[idx], idx)
+        orders: list[list[int]] = [[] for _ in range(model.U)]
+        for b in np.lexsort((np.arange(n), first)):  # by first entry; never entered (a footprint saw it): last
+            orders[int(owner[b]) if owner[b] >= 0 else 0].append(int(b))
+        return join_orders(orders, n)
+
     def walks(self, model: Any, orders: list[list[int]]) -> list[np.ndarray]:
         """Each UAV's cell walk for its tour of block centres (see the module docstring)."""
         from planners.darp import _walk

@@ -24,7 +24,8 @@ survival). Every ``normalise_every`` generations the 4 best genomes are also re-
 lets the tour length see what the flight skips.
 
 Flown plan: the ``final_check`` best genomes, and the greedy flight's tours of the first population
-(``greedy_seed``), are timed collision-free by :func:`planners.tours.schedule`; the one that reaches full
+(``greedy_seed``; on a map planned on blocks also ``darp``'s partition as tours of blocks, which is seeded
+too), are timed collision-free by :func:`planners.tours.schedule`; the one that reaches full
 coverage first is flown (ties: fewer forced collisions, then less energy, then the better fitness).
 
 DEAP supplies the toolbox (the operator registry) and the statistics/logbook (``self.logbook``). Its own
@@ -184,6 +185,10 @@ class GAPlanner(OfflinePlanner):
             seeds = np.concatenate([tm.greedy_genome()[None], seeds])[:P]
         if int(p["n_insertion"]):
             seeds = np.concatenate([seeds, tm.insertion_genomes(rng, int(p["n_insertion"]), jitter=2.0)])[:P]
+        anchor = None
+        if tm.blocks is not None:  # a map on blocks: darp's partition as tours of blocks, seeded and flown too
+            anchor = tm.normalise(tm.blocks.partition_genome(tm))
+            seeds = np.concatenate([seeds[: P - 1], anchor[None]])
         G = np.concatenate([seeds, tb.mutate(seeds[np.arange(P - len(seeds)) % len(seeds)])])
         G = np.stack([tm.normalise(g) for g in G])
         greedy_g = G[0].copy() if p["greedy_seed"] else None  # flown at the end too: never worse than it
@@ -218,6 +223,8 @@ class GAPlanner(OfflinePlanner):
         cand = G[order]
         if greedy_g is not None and not (cand == greedy_g).all(1).any():  # the greedy flight's tours, last
             cand = np.concatenate([cand, greedy_g[None]])
+        if anchor is not None and not (cand == anchor).all(1).any():
+            cand = np.concatenate([cand, anchor[None]])
         _, ev = tb.evaluate(cand)
         best, best_key = None, None
         for j, g in enumerate(cand):

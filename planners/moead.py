@@ -240,6 +240,8 @@ class MOEADPlanner(OfflinePlanner):
 
         p = self.params
         tm = TourModel(self.scenario, starts)
+        # a map on blocks: darp's partition as tours of blocks, in the first population and flown at the end
+        anchor = tm.normalise(tm.blocks.partition_genome(tm)) if tm.blocks is not None else None
         seed = int(np.random.SeedSequence([self.seed, *(int(s) for s in starts)]).generate_state(1)[0])
         if tm.N < 2:
             sch = schedule(tm, tm.decode(np.arange(tm.L)))
@@ -268,6 +270,8 @@ class MOEADPlanner(OfflinePlanner):
                 seeds = tm.seed_genomes(random_state, min(int(p["n_seeds"]), n_samples))
                 if p["greedy_seed"]:
                     seeds = np.concatenate([tm.greedy_genome()[None], seeds])[:n_samples]
+                if anchor is not None:
+                    seeds = np.concatenate([seeds[: n_samples - 1], anchor[None]])
                 rest = seeds[np.arange(n_samples - len(seeds)) % len(seeds)]
                 G = np.concatenate([seeds, mutate_batch(rest, random_state, 3, nbr=tm.nbr, guided=0.8)])
                 return np.stack([tm.normalise(g) for g in G])  # each in the order it is flown
@@ -328,6 +332,9 @@ class MOEADPlanner(OfflinePlanner):
             if not (cand == g0).all(1).any():
                 cand = np.concatenate([cand, g0[None]])
                 cand_f = np.concatenate([cand_f, planner.objectives(tm, g0[None])[0]])
+        if anchor is not None and not (cand == anchor).all(1).any():
+            cand = np.concatenate([cand, anchor[None]])
+            cand_f = np.concatenate([cand_f, planner.objectives(tm, anchor[None])[0]])
         best, best_key, best_j = None, None, -1
         for j, g in enumerate(cand):
             sch = schedule(tm, tm.decode(g))

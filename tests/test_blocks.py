@@ -52,3 +52,16 @@ def test_256_maps_fit_the_tour_planners():
     assert tours.node_bytes(sc, sc.n_coverable) > tours.MAX_TABLE_BYTES  # one node per cell would not fit
     assert tours.table_bytes(sc) <= tours.BLOCK_TABLE_BYTES  # blocks do
     tours.check_size(sc, "ga")
+
+
+@pytest.mark.parametrize("planner", ["ga", "moead"])
+def test_search_on_blocks_never_slower_than_darps_partition(small_budget, planner):
+    cfg = EnvConfig(map="random:24:24:2", n_uavs=6, i_max=600)
+    p = make_planner(planner, cfg, generations=5)
+    starts = p.scenario.fixed_starts
+    tm = TourModel(p.scenario, starts)
+    anchor = tm.normalise(tm.blocks.partition_genome(tm))
+    assert sorted(anchor[anchor < tm.N].tolist()) == list(range(tm.N))  # every block once
+    base = tours.schedule(tm, tm.decode(anchor)).full_step
+    e = evaluate(p, episodes=1).episodes[0]
+    assert e.full_coverage and e.steps <= base
