@@ -31,7 +31,7 @@ from numba import njit
 
 from envs.sim import IDLE, WAIT
 from planners.base import OfflinePlanner, Setting
-from planners.tours import _safe
+from planners.tours import _safe, bfs_sources
 
 
 @njit(cache=True, nogil=True)
@@ -87,33 +87,6 @@ def _grow(nbr, passable, counts, stems, quota, owner, sizes, queues):  # pragma:
         owner[c] = u
         sizes[u] += counts[c]
         _push(nbr, passable, owner, seen, queues, tail, u, c)
-
-
-@njit(cache=True, nogil=True)
-def _label(nbr, passable, seeds, label, dist, queue):  # pragma: no cover - compiled
-    """Multi-source BFS: ``label[c]`` = index of the nearest seed (ties: the first to reach), ``dist[c]``
-    its steps (-1 and -1: not reached)."""
-    label[:] = -1
-    dist[:] = -1
-    qh, qt = 0, 0
-    for i in range(len(seeds)):
-        s = seeds[i]
-        if label[s] < 0:
-            label[s] = i
-            dist[s] = 0
-            queue[qt] = s
-            qt += 1
-    M = nbr.shape[1]
-    while qh < qt:
-        c = queue[qh]
-        qh += 1
-        for m in range(M):
-            n = nbr[c, m]
-            if n >= 0 and passable[n] and label[n] < 0:
-                label[n] = label[c]
-                dist[n] = dist[c] + 1
-                queue[qt] = n
-                qt += 1
 
 
 @njit(cache=True, nogil=True)
@@ -236,8 +209,8 @@ def label(g: Graph, seeds: Any, allowed: np.ndarray | None = None) -> tuple[np.n
     passable), -1 where none is reached."""
     lab = np.empty(g.sc.HW, np.int64)
     dist = np.empty(g.sc.HW, np.int64)
-    _label(g.nbr, g.passable if allowed is None else allowed, np.atleast_1d(np.asarray(seeds, np.int64)), lab, dist,
-           np.empty(g.sc.HW, np.int64))
+    bfs_sources(g.nbr, g.passable if allowed is None else allowed, np.atleast_1d(np.asarray(seeds, np.int64)), dist,
+                np.empty(g.sc.HW, np.int64), lab)
     return lab, dist
 
 

@@ -77,14 +77,24 @@ def _graph(sc: Scenario, allowed: np.ndarray) -> csr_matrix:
 
 
 @njit(cache=True, nogil=True)
-def _bfs(nbr, allowed, src, dist, queue):  # pragma: no cover - compiled
-    """Breadth-first distances from ``src`` over cells where ``allowed`` (-1: not reached)."""
+def bfs_sources(nbr, allowed, seeds, dist, queue, label):  # pragma: no cover - compiled
+    """Breadth-first steps from the nearest of ``seeds`` over cells where ``allowed`` (the seeds count as
+    reached whatever they hold; -1: not reached), and, unless ``label`` is empty, ``label[c]`` = the index
+    of that seed (ties: the first to reach it)."""
     dist[:] = -1
-    if not allowed[src]:
-        return
-    dist[src] = 0
-    head, tail = 0, 1
-    queue[0] = src
+    with_label = len(label) > 0
+    if with_label:
+        label[:] = -1
+    tail = 0
+    for i in range(len(seeds)):
+        s = seeds[i]
+        if dist[s] < 0:
+            dist[s] = 0
+            if with_label:
+                label[s] = i
+            queue[tail] = s
+            tail += 1
+    head = 0
     M = nbr.shape[1]
     while head < tail:
         c = queue[head]
@@ -93,8 +103,20 @@ def _bfs(nbr, allowed, src, dist, queue):  # pragma: no cover - compiled
             n = nbr[c, m]
             if n >= 0 and allowed[n] and dist[n] < 0:
                 dist[n] = dist[c] + 1
+                if with_label:
+                    label[n] = label[c]
                 queue[tail] = n
                 tail += 1
+
+
+@njit(cache=True, nogil=True)
+def _bfs(nbr, allowed, src, dist, queue):  # pragma: no cover - compiled
+    """Breadth-first distances from ``src`` over cells where ``allowed`` (-1: not reached; all -1 when
+    ``src`` itself is not allowed)."""
+    if not allowed[src]:
+        dist[:] = -1
+        return
+    bfs_sources(nbr, allowed, np.full(1, src, np.int64), dist, queue, np.empty(0, np.int64))
 
 
 @njit(cache=True, nogil=True)
