@@ -120,6 +120,18 @@ def test_reinforce_monte_carlo_returns():
     assert valid[:30].all() and not valid[30:].any()  # the unfinished episode waits for its end
 
 
+def test_reinforce_minibatch_steps_take_one_step_per_minibatch_and_are_seeded():
+    kw = {**TINY, "n_steps": 160}  # > E1's step limit: every rollout holds ended episodes
+    one = make_planner("pg", EnvConfig(map="E1"), seed=3, **kw).fit(960).model
+    many = [make_planner("pg", EnvConfig(map="E1"), seed=3, minibatch_steps=True, batch_size=96, **kw).fit(960)
+            for _ in range(2)]
+    assert one._n_updates == 1
+    assert many[0].model._n_updates > one._n_updates  # several steps per rollout, not one
+    for a, b in zip(many[0].model.policy.state_dict().values(), many[1].model.policy.state_dict().values(),
+                    strict=True):
+        assert torch.equal(a, b)  # same seed, same minibatch order, same weights
+
+
 def test_decentralized_networks_learn_only_from_their_own_uav():
     from planners.rl.networks import split_agent_tag
 

@@ -727,9 +727,9 @@ class PGPlanner(SB3Planner):
     name = "pg"
     label = "PG (REINFORCE)"
     defaults: ClassVar[dict[str, Any]] = {**COMMON, "n_steps": 512, "baseline": True, "learning_rate": 1e-3,
-                                          "normalize_advantage": True, "batch_size": 4096}
+                                          "normalize_advantage": True, "batch_size": 4096, "minibatch_steps": False}
     algo_keys = ("learning_rate", "n_steps", "gamma", "ent_coef", "vf_coef", "max_grad_norm", "baseline",
-                 "normalize_advantage", "batch_size")
+                 "normalize_advantage", "batch_size", "minibatch_steps")
 
     def algo_class(self) -> Any:
         from planners.rl.pg import REINFORCE
