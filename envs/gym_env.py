@@ -41,7 +41,7 @@ class CoverageEnv(gymnasium.Env):
         return (self._obs(), float(res.reward[0].sum()), bool(res.terminated[0]), bool(res.truncated[0]), info)
 
     def render(self) -> np.ndarray | str | None:
-        from bench.render import frame_ansi, frame_rgb
+        from envs.render import frame_ansi, frame_rgb
 
         if self.render_mode == "ansi":
             return frame_ansi(self.sim)

@@ -135,7 +135,7 @@ class CoverageParallelEnv(ParallelEnv):
         if self.render_mode is None:
             gymnasium.logger.warn("render() called without a render_mode")
             return None
-        from bench.render import frame_ansi, frame_rgb
+        from envs.render import frame_ansi, frame_rgb
 
         if self.render_mode == "ansi":
             return frame_ansi(self.sim)
