@@ -235,9 +235,7 @@ def _evaluate_cell(planner: Any, c: Cell, group: Group, fit_s: float, train_info
         metrics["unreachable_cells"] = summary["unreachable_cells"]
     rec = _base_record(c, group, "ok", started)
     rec["metrics"] = metrics
-    rec["episodes"] = [{k: getattr(e, k) for k in ("coverage", "full_coverage", "steps", "makespan_ratio",
-                                                   "energy", "collisions_obstacle", "collisions_uav",
-                                                   "nfz_entries", "episode_return")} for e in res.episodes]
+    rec["episodes"] = [{k: getattr(e, k) for k in _EPISODE_KEYS} for e in res.episodes]
     rec["timings"] = {"fit_s": fit_s, "eval_wall_s": eval_wall, "eval_cpu_s": eval_cpu, "n_decisions": n_dec,
                       "n_plans": n_plans}
     rec["info"] = _jsonable({**train_info, **planner.info})
@@ -255,7 +253,7 @@ def _evaluate_cell(planner: Any, c: Cell, group: Group, fit_s: float, train_info
 #: Unset or 0: skipped. It is not part of the config hash, so finished records are not rerun for it.
 ABSOLUTE_ENV = "UAVBENCH_ABSOLUTE"
 _EPISODE_KEYS = ("coverage", "full_coverage", "steps", "makespan_ratio", "energy", "collisions_obstacle",
-                 "collisions_uav", "nfz_entries", "episode_return")
+                 "collisions_uav", "waits", "nfz_entries", "episode_return")
 
 
 def absolute_metric(planner: Any, c: Cell) -> dict[str, Any] | None:
