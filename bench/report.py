@@ -41,6 +41,7 @@ import numpy as np
 
 from bench import stats as st
 from bench.atomic import atomic_write, write_bytes, write_text
+from bench.markdown import refresh_section
 from bench.runner import load_records, records_path
 from bench.unknown_report import UNKNOWN_BEGIN, UNKNOWN_END, report_section
 
@@ -968,20 +969,7 @@ def studies_markdown(out: Path) -> str:
 
 def refresh_studies_section(out: str | Path) -> Path | None:
     """Rewrite the studies section of ``OUT/REPORT.md`` (if there is a report) from ``OUT/STUDIES.md``."""
-    rep = Path(out) / "REPORT.md"
-    if not rep.exists():
-        return None
-    text = rep.read_text()
-    block = f"{STUDIES_BEGIN}\n{studies_markdown(Path(out))}\n{STUDIES_END}"
-    if STUDIES_BEGIN in text and STUDIES_END in text:
-        head, rest = text.split(STUDIES_BEGIN, 1)
-        text = head + block + rest.split(STUDIES_END, 1)[1]
-    elif "## Differences from the paper" in text:
-        head, rest = text.split("## Differences from the paper", 1)
-        text = f"{head}{block}\n\n## Differences from the paper{rest}"
-    else:
-        text = f"{text.rstrip()}\n\n{block}\n"
-    return write_text(rep, text)
+    return refresh_section(Path(out) / "REPORT.md", STUDIES_BEGIN, STUDIES_END, studies_markdown(Path(out)))
 
 
 RUNS_COLUMNS = ["id", "status", "planner", "train_map", "test_map", "uavs", "actions", "reward", "budget", "seed",

@@ -188,21 +188,12 @@ def report_section(report_dir: str | Path, sub: str = "unknown") -> str:
 
 def refresh_report(report_dir: str | Path, sub: str = "unknown") -> Path | None:
     """Rewrite the unknown-maps section of ``REPORT_DIR/REPORT.md`` (if both exist), before its differences."""
-    rep = Path(report_dir) / "REPORT.md"
+    from bench.markdown import refresh_section
+
     section = report_section(report_dir, sub)
-    if not rep.exists() or not section:
+    if not section:
         return None
-    text = rep.read_text()
-    block = f"{UNKNOWN_BEGIN}\n{section}\n{UNKNOWN_END}"
-    if UNKNOWN_BEGIN in text and UNKNOWN_END in text:
-        head, rest = text.split(UNKNOWN_BEGIN, 1)
-        text = head + block + rest.split(UNKNOWN_END, 1)[1]
-    elif "## Differences from the paper" in text:
-        head, rest = text.split("## Differences from the paper", 1)
-        text = f"{head}{block}\n\n## Differences from the paper{rest}"
-    else:
-        text = f"{text.rstrip()}\n\n{block}\n"
-    return write_text(rep, text)
+    return refresh_section(Path(report_dir) / "REPORT.md", UNKNOWN_BEGIN, UNKNOWN_END, section)
 
 
 def main(argv: Sequence[str] | None = None) -> int:
