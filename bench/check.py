@@ -29,7 +29,8 @@ import numpy as np
 from bench.atomic import write_text
 from bench.experiment import load_experiment
 from bench.report import Row, aggregate
-from bench.runner import git_commit, load_records, machine, package_versions, records_path, run_experiment
+from bench.results.provenance import git_commit, machine, package_versions
+from bench.runner import load_records, records_path, run_experiment
 from bench.stats import t_half_width, t_interval
 
 #: checked metrics and the smallest difference of means that may fail them (absolute, in the metric's unit)

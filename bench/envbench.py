@@ -18,7 +18,6 @@ from __future__ import annotations
 
 import importlib.util
 import os
-import platform
 import sys
 import time
 from pathlib import Path
@@ -26,6 +25,7 @@ from typing import Any
 
 import numpy as np
 
+from bench.results.provenance import machine_description
 from envs.config import EnvConfig
 from envs.sim import CoverageSim
 
@@ -147,20 +147,6 @@ def _fmt(row: dict[str, Any]) -> str:
         s += f"  known/sensing best={row['sim_known_best']:,.0f}/{row['sim_sensing']:,.0f}"
         s += f" (cost {100 * row['sensing_cost']:.1f}%)"
     return s + "  agent-steps/s"
-
-
-def machine_description() -> dict[str, Any]:
-    """CPU model, core count, Python and numpy versions: stated beside every timing."""
-    cpu = platform.processor() or platform.machine()
-    try:
-        for line in Path("/proc/cpuinfo").read_text().splitlines():
-            if line.startswith("model name"):
-                cpu = line.split(":", 1)[1].strip()
-                break
-    except OSError:
-        pass
-    return {"cpu": cpu, "cores": os.cpu_count(), "python": platform.python_version(), "numpy": np.__version__,
-            "platform": platform.platform()}
 
 
 def to_markdown(res: dict[str, Any]) -> str:

@@ -29,13 +29,9 @@ to a Ray cluster (``pip install uavbench[ray]``). Either way the driver writes t
 from __future__ import annotations
 
 import contextlib
-import functools
 import json
 import math
 import os
-import platform
-import socket
-import subprocess
 import sys
 import time
 import traceback
@@ -43,18 +39,15 @@ from collections.abc import Callable, Iterable, Iterator
 from concurrent.futures import FIRST_COMPLETED, Future, ProcessPoolExecutor, wait
 from dataclasses import dataclass, field
 from datetime import UTC, datetime
-from importlib import metadata
 from pathlib import Path
 from typing import Any, TextIO
 
 from bench.atomic import write_text
 from bench.cli import dumps
 from bench.experiment import Cell, Experiment
+from bench.results.provenance import git_commit, machine, package_versions
 
 SCHEMA = 1
-REPO = Path(__file__).resolve().parents[1]
-_PACKAGES = ("uavbench", "numpy", "torch", "stable-baselines3", "sb3-contrib", "gymnasium", "pymoo", "deap",
-             "ray")
 
 
 # ---- groups of cells that share one training ----------------------------------------------------------
@@ -87,39 +80,6 @@ def make_groups(exp: Experiment, cells: Iterable[Cell]) -> list[Group]:
         key = c.train_hash if learns else c.config_hash
         groups.setdefault(key, Group([], exp.name, learns)).cells.append(c)
     return list(groups.values())
-
-
-# ---- provenance ---------------------------------------------------------------------------------------
-@functools.cache
-def git_commit() -> dict[str, Any]:
-    def git(*args: str) -> str:
-        return subprocess.run(["git", *args], cwd=REPO, capture_output=True, text=True, timeout=10).stdout.strip()
-
-    try:
-        return {"commit": git("rev-parse", "HEAD") or None,
-                "dirty": bool(git("status", "--porcelain", "--untracked-files=no"))}
-    except (OSError, subprocess.SubprocessError):
-        return {"commit": None, "dirty": None}
-
-
-@functools.cache
-def package_versions() -> dict[str, str | None]:
-    out: dict[str, str | None] = {"python": platform.python_version()}
-    for name in _PACKAGES:
-        try:
-            out[name] = metadata.version(name)
-        except metadata.PackageNotFoundError:
-            out[name] = None
-    return out
-
-
-@functools.cache
-def machine() -> dict[str, Any]:
-    from bench.envbench import machine_description
-
-    m = machine_description()
-    m["host"] = socket.gethostname()
-    return m
 
 
 # ---- one group, in a worker ---------------------------------------------------------------------------

@@ -52,7 +52,8 @@ from bench import cli
 from bench.atomic import atomic_write, write_bytes, write_text
 from bench.experiment import EXPERIMENTS_DIR, Experiment, ExperimentError, parse_experiment
 from bench.report import mean_ci, refresh_studies_section
-from bench.runner import REPO, load_records, records_path
+from bench.results.provenance import REPO
+from bench.runner import load_records, records_path
 from bench.runner_cli import add_run_args
 
 MAPS_DIR = EXPERIMENTS_DIR / "maps"
