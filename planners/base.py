@@ -11,7 +11,6 @@ ask what a planner can do instead of checking its class.
 
 from __future__ import annotations
 
-import math
 import numbers
 import time
 from abc import ABC, abstractmethod
@@ -23,6 +22,9 @@ import numpy as np
 
 from envs.config import EnvConfig
 from envs.sim import IDLE, CoverageSim, Scenario
+from planners.settings import PlannerSettings, Setting, check_setting, defaults_of, ranges_of
+
+__all__ = ["OfflinePlanner", "Planner", "Setting", "Timings", "check_setting"]
 
 
 @dataclass
@@ -47,77 +49,6 @@ class Timings:
         return 1e3 * self.decision_s_total / self.n_decisions if self.n_decisions else 0.0
 
 
-@dataclass(frozen=True)
-class Setting:
-    """The range of one planner setting (:attr:`Planner.ranges`); its type is its default's, or ``kind``.
-
-    Numbers must lie in ``lo..hi`` (``lo`` excluded with ``lo_open``: a step size must be > 0); a string one
-    of ``choices``; a list ``length[0]..length[1]`` long, each item checked against ``items``."""
-
-    lo: float | None = None
-    hi: float | None = None
-    lo_open: bool = False
-    choices: tuple[Any, ...] = ()
-    items: Setting | None = None
-    length: tuple[int, int] | None = None
-    kind: type | None = None
-    optional: bool = False  #: None is allowed (``strides=None``: the planner's own choice)
-
-
-def _kind_of(default: Any) -> type | None:
-    if isinstance(default, bool):
-        return bool
-    if isinstance(default, numbers.Integral):
-        return int
-    if isinstance(default, numbers.Real):
-        return float
-    if isinstance(default, str):
-        return str
-    if isinstance(default, list | tuple):
-        return list
-    return None
-
-
-def check_setting(key: str, value: Any, default: Any, spec: Setting | None) -> str | None:
-    """Why ``value`` is refused for the setting ``key`` (None: accepted). The type comes from the default
-    (an integer setting takes integers, a float one any finite number, a switch true or false, ...)."""
-    kind = spec.kind if spec is not None and spec.kind is not None else _kind_of(default)
-    if value is None:
-        return None if default is None or (spec is not None and spec.optional) else f"{key} must not be empty (null)"
-    if kind is bool and not isinstance(value, bool):
-        return f"{key} must be true or false, got {value!r}"
-    if kind is int and (isinstance(value, bool) or not isinstance(value, numbers.Integral)):
-        return f"{key} must be an integer, got {type(value).__name__} {value!r}"
-    if kind is float:
-        if isinstance(value, bool) or not isinstance(value, numbers.Real):
-            return f"{key} must be a number, got {type(value).__name__} {value!r}"
-        if not math.isfinite(value):
-            return f"{key} must be a finite number, got {value!r}"
-    if kind is str and not isinstance(value, str):
-        return f"{key} must be a string, got {type(value).__name__} {value!r}"
-    if kind is list and not isinstance(value, list | tuple):
-        return f"{key} must be a list, got {type(value).__name__} {value!r}"
-    if spec is None:
-        return None
-    if spec.choices and value not in spec.choices:
-        return f"{key} must be one of {', '.join(repr(c) for c in spec.choices)}, got {value!r}"
-    if kind in (int, float):
-        lo_bad = spec.lo is not None and (value <= spec.lo if spec.lo_open else value < spec.lo)
-        if lo_bad or (spec.hi is not None and value > spec.hi):
-            lo = "" if spec.lo is None else f"{'>' if spec.lo_open else '>='} {spec.lo:g}"
-            hi = "" if spec.hi is None else f"<= {spec.hi:g}" if kind is float else f"<= {int(spec.hi):,}"
-            return f"{key} must be {' and '.join(x for x in (lo, hi) if x)}, got {value!r}"
-    if kind is list:
-        if spec.length is not None and not spec.length[0] <= len(value) <= spec.length[1]:
-            return f"{key} must hold {spec.length[0]}..{spec.length[1]} items, got {len(value)}"
-        if spec.items is not None:
-            for i, v in enumerate(value):
-                why = check_setting(f"{key}[{i}]", v, None, spec.items)
-                if why:
-                    return why
-    return None
-
-
 class Planner(ABC):
     """Base class. Subclasses set the flags and implement ``_act`` (and ``_fit``/``_reset`` if needed).
 
@@ -139,12 +70,24 @@ class Planner(ABC):
     sensing_modes: ClassVar[frozenset[str]] = frozenset({"known"})
     #: the planner to name instead when one is refused an unknown map ("use ga_online")
     online_form: ClassVar[str] = ""
+    #: the typed settings (:mod:`planners.settings`): one dataclass, a type, default, range and doc per field;
+    #: ``defaults`` and ``ranges`` are derived from it when a subclass sets it
+    settings: ClassVar[type[PlannerSettings] | None] = None
     #: default settings; ``params`` passed to the constructor override them
     defaults: ClassVar[dict[str, Any]] = {}
     #: ranges of the settings (the type of each is its default's); checked before any work
     ranges: ClassVar[dict[str, Setting]] = {}
     #: the largest ``fit`` budget (None: no limit); a larger one is refused before any work
     max_budget: ClassVar[int | None] = None
+
+    def __init_subclass__(cls, **kwargs: Any):
+        super().__init_subclass__(**kwargs)
+        typed = cls.__dict__.get("settings")
+        if typed is not None:  # the one declaration; a planner with ``defaults``/``ranges`` dicts keeps them
+            if "defaults" in cls.__dict__ or "ranges" in cls.__dict__:
+                raise TypeError(f"planner {cls.__name__}: declare settings or defaults/ranges, not both")
+            cls.defaults = defaults_of(typed)
+            cls.ranges = ranges_of(typed)
 
     def __init__(self, config: EnvConfig, seed: int = 0, **params: Any):
         self.check_settings(params)

@@ -4,61 +4,8 @@ All four share :class:`SB3Planner`: it builds the training VecEnv (every UAV of 
 the network (:class:`~planners.rl.networks.CoverageCNN`; the LSTM configurations for ``recurrent_ppo``),
 trains, saves/loads a zip that records its config, and acts with the raw network (no SB3 ``predict``).
 
-Settings common to all (``--set key=value`` on the CLI):
-
-================= ====================================================================================
-``mode``          ``centralized``: all UAVs share one actor-critic and pool their experience;
-                  ``decentralized``: one actor-critic per UAV, each learning only from its own samples
-``view``          observation: ``ego`` (window centred on the UAV, runs on any map size and UAV count)
-                  or ``full`` (the paper's H x W image; runs only on maps of the trained size)
-``ego_radius``    half side of the ego window (11: a 12x12 map is fully visible from every cell)
-``train_starts``  start rule while training: ``random`` (augmentation), ``map``, or ``mixed`` (each
-                  episode one or the other)
-``train_maps``    extra training maps mixed with the task map, one per group of copies: names, paths,
-                  ``random:H:W:SEED`` (:func:`envs.maps.random_map`) or ``maze:H:W:SEED``
-                  (:func:`envs.maps.maze_map`), ``SEED`` may be a range ``A-B``; augmentation, off by
-                  default
-``episode_maps``  a new generated map every episode (not in the paper; off by default): specs
-                  ``KIND:MIN-MAX`` or ``KIND:SIDE``, ``KIND`` ``random``, ``maze`` or ``rooms``
-                  (:data:`envs.maps.GENERATORS`); each such copy draws a spec, then height and width in its
-                  range, then a map seed, from its own generator seeded by the planner seed (same seed, same
-                  maps); ego view only (:class:`planners.rl.vec_env.EpisodeMapsVecEnv`)
-``episode_share`` with ``episode_maps``: the fraction of ``n_copies`` that fly a new generated map every
-                  episode (rounded, at least one); the others fly the task map and ``train_maps``
-``n_copies``      simulator copies while training (sub-envs = copies x UAVs)
-``reward_scale``  the learner sees rewards x this (0.1: returns of ~-100 would otherwise make the value loss
-                  swamp the policy gradient through the shared CNN and the gradient-norm clip)
-``threads``       torch threads (set explicitly; results depend on it)
-``deterministic`` act by argmax (True) or by sampling from the planner's own generator (False)
-``temperature``   when sampling, from softmax(logits / temperature) (1: the trained policy; below 1 sharper;
-                  an acting setting, so ``--set temperature=0.5`` at evaluate overrides a model's)
-``inference``     ``numpy``: feed-forward centralized actors run as numpy arithmetic (exported weights,
-                  same logits; torch's per-op overhead dominates a 3-UAV decision); ``torch``: SB3's net
-``frontier``      add the observation channel of moves to the nearest uncovered cell (not in the paper;
-                  :attr:`envs.config.EnvConfig.frontier`)
-``frontier_step`` with ``frontier``: a learned logit per sign of each move's change of the frontier distance
-                  (closer, level, further), added to the move's logit (not in the paper; off by default;
-                  :func:`planners.rl.networks.frontier_steps`)
-``frontier_nfz``  with ``frontier``: its distances may pass through no-fly cells (not in the paper;
-                  :attr:`envs.config.EnvConfig.frontier_nfz`)
-``pretrained``    a model file to load instead of training (``fit`` loads it; its settings replace these):
-                  a shipped model as one more row of an experiment, beside the ones trained in the run
-``lr_decay``      the learning rate falls linearly to zero over each ``fit``/``learn`` call (not in the
-                  paper; :class:`LinearDecay`)
-``curve_every``   agent-steps at least between two points of the learning curve (shorter rollouts pooled)
-``patch``         radius of the local patch round the UAV fed to the linear layer beside the CNN (0: none;
-                  ego view only; :class:`planners.rl.networks.CoverageCNN`)
-``dest_head``     layers of a learned score of each move's destination cell, added to its logit (0: none;
-                  not in the paper): shared 3x3 convolutions over the crop round the UAV, the same weights
-                  for every direction (:class:`planners.rl.networks.DestinationScore`); ego view
-``mask``          invalid-move masking (not in the paper; off by default): moves off the map or into an
-                  obstacle get logit :data:`~planners.rl.networks.MASK_LOGIT` while training (sampling,
-                  log-prob, entropy) and acting, read from the observation's obstacle channel, so a masked
-                  policy never collides with an obstacle; no-fly zones and hover are never masked. Every
-                  learner, both views, both modes (:class:`planners.rl.networks.MaskedPolicyMixin`)
-================= ====================================================================================
-
-plus each algorithm's hyper-parameters (``learning_rate``, ``n_steps``, ...). Randomness: SB3 is given no
+The settings (``--set key=value`` on the CLI; ``uavbench planners NAME`` lists them with their types, defaults,
+ranges and docs) are declared once, in :mod:`planners.rl.settings`. Randomness: SB3 is given no
 seed (it would seed the global generators); the planner keeps private torch/numpy generator states and
 swaps them in around every SB3 call (:func:`private_rng`), so the process' global state is untouched and
 the same seed gives the same parameters.
@@ -92,9 +39,17 @@ from planners.rl.networks import (
     policy_logits,
 )
 from planners.rl.persistence import META_NAME, ModelFileError, read_meta  # noqa: F401 - re-exported
+from planners.rl.settings import (
+    MODES,
+    A2CSettings,
+    PGSettings,
+    PPOSettings,
+    RecurrentPPOSettings,
+    RLSettings,
+)
+from planners.settings import defaults_of, ranges_of
 
 MODEL_DIR = Path(__file__).resolve().parents[2] / "results" / "models"
-MODES = ("centralized", "decentralized")
 
 
 def package_versions() -> dict[str, str]:
@@ -192,38 +147,9 @@ def task_for_map(cfg: EnvConfig, ref: str) -> Scenario | EnvConfig:
     return cfg.replace(map=ref)
 
 
-COMMON: dict[str, Any] = {
-    "mode": "centralized", "view": "ego", "ego_radius": 11, "train_starts": "random", "train_maps": [],
-    "n_copies": 32, "threads": 1, "deterministic": False, "temperature": 1.0, "features_dim": 128,
-    "channels": [16, 32, 32],
-    "strides": None, "reward_scale": 0.1, "inference": "numpy", "frontier": False,
-    "patch": 0, "curve_every": 4096, "mask": False, "dest_head": 0, "frontier_step": False, "frontier_nfz": False,
-    "lr_decay": False,
-    "episode_maps": [], "episode_share": 0.75, "pretrained": "",
-    "net_arch": [64], "learning_rate": 5e-4, "gamma": 0.99, "ent_coef": 0.01, "vf_coef": 0.5,
-    "max_grad_norm": 0.5,
-}
-
-#: the type of every setting is its default's; these are their ranges, checked before any work (issue 16): an
-#: absurd size (n_copies=1e8) or a zero step would otherwise reach SB3 or numpy as a traceback or a huge allocation
-RANGES: dict[str, Setting] = {
-    "mode": Setting(choices=MODES), "view": Setting(choices=("ego", "full")), "ego_radius": Setting(1, 64),
-    "train_starts": Setting(choices=("map", "random", "mixed")), "train_maps": Setting(items=Setting(kind=str)),
-    "pretrained": Setting(kind=str),
-    "n_copies": Setting(1, 4096), "threads": Setting(1, 1024), "features_dim": Setting(1, 4096),
-    "channels": Setting(items=Setting(1, 1024, kind=int), length=(1, 8)),
-    "strides": Setting(items=Setting(1, 8, kind=int), length=(1, 8), optional=True),
-    "reward_scale": Setting(0, 1e6, lo_open=True), "temperature": Setting(0, 100, lo_open=True),
-    "inference": Setting(choices=("numpy", "torch")),
-    "patch": Setting(0, 32), "curve_every": Setting(0, 10**12), "episode_maps": Setting(kind=object),
-    "episode_share": Setting(0, 1, lo_open=True), "dest_head": Setting(0, 8),
-    "net_arch": Setting(items=Setting(1, 4096, kind=int), length=(0, 8)),
-    "learning_rate": Setting(0, 1, lo_open=True), "gamma": Setting(0, 1), "ent_coef": Setting(0, 100),
-    "vf_coef": Setting(0, 100), "max_grad_norm": Setting(0, 1e6, lo_open=True), "n_steps": Setting(1, 100_000),
-    "batch_size": Setting(2, 10**7), "n_epochs": Setting(1, 1000), "gae_lambda": Setting(0, 1),
-    "clip_range": Setting(0, 10, lo_open=True), "lstm": Setting(choices=("actor", "both")),
-    "lstm_hidden_size": Setting(1, 4096),
-}
+#: the settings common to the four learners (their defaults), and the range of every setting of any of them
+COMMON: dict[str, Any] = defaults_of(RLSettings)
+RANGES: dict[str, Setting] = {**ranges_of(RecurrentPPOSettings), **ranges_of(PGSettings)}
 #: the most agent-steps one rollout may hold (n_copies x UAVs x n_steps): SB3 keeps every observation of a
 #: rollout as float32, ~10 kB each for the 5-channel ego window, so this is ~2.8 GB at most
 MAX_ROLLOUT = 2**18
@@ -285,10 +211,9 @@ class SB3Planner(Planner):
     #: a policy acts on what it observes: on an unknown map that is the team's belief (unknown cells read 3 in
     #: channel 0), so it plays either; one trained on belief observations (``--sensing R``) knows what 3 means
     sensing_modes: ClassVar[frozenset[str]] = frozenset({"known", "radius"})
-    defaults: ClassVar[dict[str, Any]] = dict(COMMON)
+    settings = RLSettings
     #: algorithm hyper-parameter names passed through to the SB3 constructor
     algo_keys: ClassVar[tuple[str, ...]] = ()
-    ranges: ClassVar[dict[str, Setting]] = RANGES
     max_budget: ClassVar[int | None] = 10**10
     #: settings that change only how a loaded model acts: when given, they win over the model's stored ones
     acting_keys: ClassVar[tuple[str, ...]] = ("deterministic", "temperature", "inference", "threads")
@@ -690,8 +615,7 @@ class PPOPlanner(SB3Planner):
 
     name = "ppo"
     label = "PPO"
-    defaults: ClassVar[dict[str, Any]] = {**COMMON, "n_steps": 64, "batch_size": 1024, "n_epochs": 3,
-                                          "gae_lambda": 0.95, "clip_range": 0.2}
+    settings = PPOSettings
     algo_keys = ("learning_rate", "n_steps", "batch_size", "n_epochs", "gamma", "gae_lambda", "clip_range",
                  "ent_coef", "vf_coef", "max_grad_norm")
 
@@ -706,8 +630,7 @@ class A2CPlanner(SB3Planner):
 
     name = "a2c"
     label = "A2C (sync. A3C)"
-    defaults: ClassVar[dict[str, Any]] = {**COMMON, "n_steps": 16, "gae_lambda": 1.0, "learning_rate": 7e-4,
-                                          "rms_prop": False}
+    settings = A2CSettings
     algo_keys = ("learning_rate", "n_steps", "gamma", "gae_lambda", "ent_coef", "vf_coef", "max_grad_norm")
 
     def algo_class(self) -> Any:
@@ -726,8 +649,7 @@ class PGPlanner(SB3Planner):
 
     name = "pg"
     label = "PG (REINFORCE)"
-    defaults: ClassVar[dict[str, Any]] = {**COMMON, "n_steps": 512, "baseline": True, "learning_rate": 1e-3,
-                                          "normalize_advantage": True, "batch_size": 4096, "minibatch_steps": False}
+    settings = PGSettings
     algo_keys = ("learning_rate", "n_steps", "gamma", "ent_coef", "vf_coef", "max_grad_norm", "baseline",
                  "normalize_advantage", "batch_size", "minibatch_steps")
 
@@ -744,9 +666,7 @@ class RecurrentPPOPlanner(SB3Planner):
     name = "recurrent_ppo"
     label = "PPO + LSTM"
     recurrent = True
-    defaults: ClassVar[dict[str, Any]] = {**COMMON, "n_steps": 64, "batch_size": 1024, "n_epochs": 3,
-                                          "gae_lambda": 0.95, "clip_range": 0.2, "lstm": "both",
-                                          "lstm_hidden_size": 64}
+    settings = RecurrentPPOSettings
     algo_keys = PPOPlanner.algo_keys
 
     def __init__(self, config: EnvConfig, seed: int = 0, **params: Any):

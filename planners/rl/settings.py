@@ -1,0 +1,153 @@
+"""The RL planners' settings (``--set key=value``): one dataclass per learner (:mod:`planners.settings`).
+
+The common settings (:class:`RLSettings`) come first, then each algorithm's hyper-parameters. The ranges are
+checked before any work (issue 16): an absurd size (``n_copies=1e8``) or a zero step would otherwise reach SB3
+or numpy as a traceback or a huge allocation. ``search_space`` is what ``uavbench tune`` samples.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Any, ClassVar
+
+from planners.settings import PlannerSettings, Setting, setting
+
+MODES = ("centralized", "decentralized")
+
+
+@dataclass
+class RLSettings(PlannerSettings):
+    """Settings common to the four learners (``ppo``, ``a2c``, ``recurrent_ppo``, ``pg``)."""
+
+    mode: str = setting("centralized", "centralized: all UAVs share one actor-critic and pool their experience; "
+                        "decentralized: one actor-critic per UAV, each learning only from its own samples",
+                        choices=MODES)
+    view: str = setting("ego", "observation: ego (window centred on the UAV, runs on any map size and UAV count) "
+                        "or full (the paper's H x W image; runs only on maps of the trained size)",
+                        choices=("ego", "full"))
+    ego_radius: int = setting(11, "half side of the ego window (11: a 12x12 map is fully visible from every cell)",
+                              1, 64)
+    train_starts: str = setting("random", "start rule while training: random (augmentation), map, or mixed (each "
+                                "episode one or the other)", choices=("map", "random", "mixed"))
+    train_maps: list[str] = setting([], "extra training maps mixed with the task map, one per group of copies: "
+                                    "names, paths, random:H:W:SEED or maze:H:W:SEED (SEED may be a range A-B); "
+                                    "augmentation, off by default", items=Setting(kind=str))
+    n_copies: int = setting(32, "simulator copies while training (sub-envs = copies x UAVs)", 1, 4096)
+    threads: int = setting(1, "torch threads (set explicitly; results depend on it)", 1, 1024)
+    deterministic: bool = setting(False, "act by argmax (true) or by sampling from the planner's own generator "
+                                  "(false)")
+    temperature: float = setting(1.0, "when sampling, from softmax(logits / temperature) (1: the trained policy; "
+                                 "below 1 sharper; an acting setting: at evaluate it overrides a model's)",
+                                 0, 100, lo_open=True)
+    features_dim: int = setting(128, "width of the CNN's output features", 1, 4096)
+    channels: list[int] = setting([16, 32, 32], "output channels of the CNN's convolutions",
+                                  items=Setting(1, 1024, kind=int), length=(1, 8))
+    strides: list[int] | None = setting(None, "strides of the CNN's convolutions (null: 2,2,2 for the ego view, "
+                                        "1,2,2 for the full view)", items=Setting(1, 8, kind=int), length=(1, 8),
+                                        optional=True)
+    reward_scale: float = setting(0.1, "the learner sees rewards x this (0.1: returns of ~-100 would otherwise "
+                                  "make the value loss swamp the policy gradient)", 0, 1e6, lo_open=True)
+    inference: str = setting("numpy", "numpy: feed-forward centralized actors run as numpy arithmetic (same "
+                             "logits, less per-op overhead); torch: SB3's network", choices=("numpy", "torch"))
+    frontier: bool = setting(False, "add the observation channel of moves to the nearest uncovered cell (not in "
+                             "the paper; EnvConfig.frontier)")
+    patch: int = setting(0, "radius of the local patch round the UAV fed to the linear layer beside the CNN "
+                         "(0: none; ego view only)", 0, 32)
+    curve_every: int = setting(4096, "agent-steps at least between two points of the learning curve (shorter "
+                               "rollouts pooled)", 0, 10**12)
+    mask: bool = setting(False, "invalid-move masking (not in the paper): moves off the map or into an obstacle "
+                         "get a very low logit while training and acting (MaskedPolicyMixin)")
+    dest_head: int = setting(0, "layers of a learned score of each move's destination cell, added to its logit "
+                             "(0: none; not in the paper; ego view, centralized)", 0, 8)
+    frontier_step: bool = setting(False, "with frontier: a learned logit per sign of each move's change of the "
+                                  "frontier distance, added to the move's logit (not in the paper)")
+    frontier_nfz: bool = setting(False, "with frontier: its distances may pass through no-fly cells (not in the "
+                                 "paper; EnvConfig.frontier_nfz)")
+    lr_decay: bool = setting(False, "the learning rate falls linearly to zero over each fit/learn call (not in "
+                             "the paper; LinearDecay)")
+    episode_maps: list[str] | str = setting([], "a new generated map every episode (not in the paper): specs "
+                                            "KIND:MIN-MAX or KIND:SIDE, KIND random, maze or rooms; ego view only",
+                                            kind=object)
+    episode_share: float = setting(0.75, "with episode_maps: the fraction of n_copies that fly a new generated "
+                                   "map every episode (rounded, at least one)", 0, 1, lo_open=True)
+    pretrained: str = setting("", "a model file to load instead of training (fit loads it; its settings replace "
+                              "these)", kind=str)
+    net_arch: list[int] = setting([64], "hidden layers of the policy and value heads",
+                                  items=Setting(1, 4096, kind=int), length=(0, 8))
+    learning_rate: float = setting(5e-4, "optimizer step size", 0, 1, lo_open=True)
+    gamma: float = setting(0.99, "discount factor", 0, 1)
+    ent_coef: float = setting(0.01, "entropy bonus coefficient", 0, 100)
+    vf_coef: float = setting(0.5, "value loss coefficient", 0, 100)
+    max_grad_norm: float = setting(0.5, "gradient-norm clip", 0, 1e6, lo_open=True)
+
+
+def _n_steps(default: int) -> Any:
+    return setting(default, "agent-steps per sub-env per rollout", 1, 100_000)
+
+
+_PPO_SPACE: dict[str, tuple[Any, ...]] = {
+    "learning_rate": ("float", 1e-4, 3e-3, True),
+    "ent_coef": ("float", 1e-4, 5e-2, True),
+    "clip_range": ("float", 0.1, 0.4),
+    "gamma": ("float", 0.9, 0.999),
+    "n_steps": ("cat", [32, 64, 128]),
+    "batch_size": ("cat", [256, 512, 1024, 2048]),
+    "n_epochs": ("int", 1, 6),
+}
+# A2C and PG make one gradient step per rollout: the rollout size (copies x steps) sets how many updates a
+# budget buys, so it is searched with the step size
+_ONE_STEP = {k: _PPO_SPACE[k] for k in ("learning_rate", "ent_coef", "gamma")}
+
+
+@dataclass
+class PPOSettings(RLSettings):
+    """PPO (clipped surrogate, GAE)."""
+
+    search_space: ClassVar[dict[str, tuple[Any, ...]]] = _PPO_SPACE
+    n_steps: int = _n_steps(64)
+    batch_size: int = setting(1024, "minibatch size", 2, 10**7)
+    n_epochs: int = setting(3, "passes over each rollout", 1, 1000)
+    gae_lambda: float = setting(0.95, "GAE lambda", 0, 1)
+    clip_range: float = setting(0.2, "PPO's clip range", 0, 10, lo_open=True)
+
+
+@dataclass
+class A2CSettings(RLSettings):
+    """A2C: n-step returns, one update per rollout."""
+
+    search_space: ClassVar[dict[str, tuple[Any, ...]]] = _ONE_STEP | {
+        "n_steps": ("cat", [5, 8, 16, 32]), "n_copies": ("cat", [4, 8, 16, 32]),
+        "gae_lambda": ("float", 0.9, 1.0), "max_grad_norm": ("float", 0.5, 5.0, True)}
+    learning_rate: float = setting(7e-4, "optimizer step size", 0, 1, lo_open=True)
+    n_steps: int = _n_steps(16)
+    gae_lambda: float = setting(1.0, "GAE lambda (1: n-step returns)", 0, 1)
+    rms_prop: bool = setting(False, "RMSprop instead of Adam")
+
+
+@dataclass
+class PGSettings(RLSettings):
+    """REINFORCE (planners.rl.pg)."""
+
+    # n_steps > i_max: only finished episodes are learned from
+    search_space: ClassVar[dict[str, tuple[Any, ...]]] = _ONE_STEP | {
+        "n_steps": ("cat", [256, 512, 1024]), "n_copies": ("cat", [4, 8, 16, 32]),
+        "max_grad_norm": ("float", 0.5, 5.0, True)}
+    learning_rate: float = setting(1e-3, "optimizer step size", 0, 1, lo_open=True)
+    n_steps: int = _n_steps(512)
+    baseline: bool = setting(True, "subtract a learned value baseline from the returns")
+    normalize_advantage: bool = setting(True, "normalise the advantages of each batch")
+    batch_size: int = setting(4096, "minibatch size", 2, 10**7)
+    minibatch_steps: bool = setting(False, "one gradient step per minibatch (false: one per rollout)")
+
+
+@dataclass
+class RecurrentPPOSettings(PPOSettings):
+    """PPO with an LSTM after the CNN (the paper's Fig. 3)."""
+
+    search_space: ClassVar[dict[str, tuple[Any, ...]]] = _PPO_SPACE | {"lstm_hidden_size": ("cat", [32, 64, 128])}
+    lstm: str = setting("both", "actor: an LSTM in the actor, feed-forward critic; both: an LSTM in the critic too",
+                        choices=("actor", "both"))
+    lstm_hidden_size: int = setting(64, "LSTM width", 1, 4096)
+
+
+__all__ = ["MODES", "A2CSettings", "PGSettings", "PPOSettings", "RLSettings", "RecurrentPPOSettings"]

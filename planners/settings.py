@@ -1,0 +1,194 @@
+"""Typed planner settings: one dataclass per planner, a type, default, range and doc per field.
+
+As BenchMARL's algorithm configs, a planner's settings are a dataclass (:class:`PlannerSettings`) whose fields
+are declared with :func:`setting`; the doc and the range of each field are readable at runtime
+(:func:`describe`), so experiment validation, ``--set``, ``uavbench tune`` and ``uavbench planners NAME``
+read the one declaration::
+
+    @dataclass
+    class FrontierSettings(PlannerSettings):
+        cost_weight: float = setting(0.25, "weight of the path cost against the gain", lo=0.0, hi=100.0)
+        spread: int = setting(6, "cells between two UAVs' targets", lo=0, hi=64)
+
+    class FrontierPlanner(Planner):
+        settings = FrontierSettings          # Planner.defaults and Planner.ranges are derived from it
+
+A planner that still declares ``defaults``/``ranges`` dicts keeps working (its settings have no doc).
+"""
+
+from __future__ import annotations
+
+import copy
+import math
+import numbers
+from dataclasses import MISSING, Field, dataclass, field, fields
+from typing import Any, ClassVar
+
+
+@dataclass(frozen=True)
+class Setting:
+    """The range of one planner setting (:attr:`Planner.ranges`); its type is its default's, or ``kind``.
+
+    Numbers must lie in ``lo..hi`` (``lo`` excluded with ``lo_open``: a step size must be > 0); a string one
+    of ``choices``; a list ``length[0]..length[1]`` long, each item checked against ``items``."""
+
+    lo: float | None = None
+    hi: float | None = None
+    lo_open: bool = False
+    choices: tuple[Any, ...] = ()
+    items: Setting | None = None
+    length: tuple[int, int] | None = None
+    kind: type | None = None
+    optional: bool = False  #: None is allowed (``strides=None``: the planner's own choice)
+
+    def text(self) -> str:
+        """The range in words (``> 0 and <= 1``, ``one of 'ego', 'full'``, ``1..8 items, each >= 1``)."""
+        parts = []
+        if self.choices:
+            parts.append("one of " + ", ".join(repr(c) for c in self.choices))
+        if self.lo is not None:
+            parts.append(f"{'>' if self.lo_open else '>='} {self.lo:g}")
+        if self.hi is not None:
+            parts.append(f"<= {self.hi:g}")
+        if self.length is not None:
+            parts.append(f"{self.length[0]}..{self.length[1]} items")
+        if self.items is not None and self.items.text():
+            parts.append(f"each {self.items.text()}")
+        if self.optional:
+            parts.append("or null")
+        return " and ".join(parts[:2]) + "".join(f", {p}" for p in parts[2:])
+
+
+def _kind_of(default: Any) -> type | None:
+    if isinstance(default, bool):
+        return bool
+    if isinstance(default, numbers.Integral):
+        return int
+    if isinstance(default, numbers.Real):
+        return float
+    if isinstance(default, str):
+        return str
+    if isinstance(default, list | tuple):
+        return list
+    return None
+
+
+def check_setting(key: str, value: Any, default: Any, spec: Setting | None) -> str | None:
+    """Why ``value`` is refused for the setting ``key`` (None: accepted). The type comes from the default
+    (an integer setting takes integers, a float one any finite number, a switch true or false, ...)."""
+    kind = spec.kind if spec is not None and spec.kind is not None else _kind_of(default)
+    if value is None:
+        return None if default is None or (spec is not None and spec.optional) else f"{key} must not be empty (null)"
+    why = _check_kind(key, value, kind)
+    if why or spec is None:
+        return why
+    if spec.choices and value not in spec.choices:
+        return f"{key} must be one of {', '.join(repr(c) for c in spec.choices)}, got {value!r}"
+    if kind in (int, float):
+        lo_bad = spec.lo is not None and (value <= spec.lo if spec.lo_open else value < spec.lo)
+        if lo_bad or (spec.hi is not None and value > spec.hi):
+            lo = "" if spec.lo is None else f"{'>' if spec.lo_open else '>='} {spec.lo:g}"
+            hi = "" if spec.hi is None else f"<= {spec.hi:g}" if kind is float else f"<= {int(spec.hi):,}"
+            return f"{key} must be {' and '.join(x for x in (lo, hi) if x)}, got {value!r}"
+    if kind is list:
+        if spec.length is not None and not spec.length[0] <= len(value) <= spec.length[1]:
+            return f"{key} must hold {spec.length[0]}..{spec.length[1]} items, got {len(value)}"
+        if spec.items is not None:
+            for i, v in enumerate(value):
+                why = check_setting(f"{key}[{i}]", v, None, spec.items)
+                if why:
+                    return why
+    return None
+
+
+def _check_kind(key: str, value: Any, kind: type | None) -> str | None:
+    if kind is bool and not isinstance(value, bool):
+        return f"{key} must be true or false, got {value!r}"
+    if kind is int and (isinstance(value, bool) or not isinstance(value, numbers.Integral)):
+        return f"{key} must be an integer, got {type(value).__name__} {value!r}"
+    if kind is float:
+        if isinstance(value, bool) or not isinstance(value, numbers.Real):
+            return f"{key} must be a number, got {type(value).__name__} {value!r}"
+        if not math.isfinite(value):
+            return f"{key} must be a finite number, got {value!r}"
+    if kind is str and not isinstance(value, str):
+        return f"{key} must be a string, got {type(value).__name__} {value!r}"
+    if kind is list and not isinstance(value, list | tuple):
+        return f"{key} must be a list, got {type(value).__name__} {value!r}"
+    return None
+
+
+def setting(default: Any, doc: str, lo: float | None = None, hi: float | None = None, *, lo_open: bool = False,
+            choices: tuple[Any, ...] = (), items: Setting | None = None, length: tuple[int, int] | None = None,
+            kind: type | None = None, optional: bool = False) -> Any:
+    """A settings dataclass field: its default, its doc (one sentence or two) and its range (the arguments
+    of :class:`Setting`; none given: any value of the default's type)."""
+    rng = Setting(lo, hi, lo_open, tuple(choices), items, length, kind, optional)
+    meta = {"doc": doc, "range": None if rng == Setting() else rng}
+    if isinstance(default, list | dict | set):  # a fresh copy per instance, as dataclasses require
+        return field(default_factory=lambda: copy.deepcopy(default), metadata=meta)
+    return field(default=default, metadata=meta)
+
+
+@dataclass
+class PlannerSettings:
+    """Base of the planners' settings dataclasses (fields declared with :func:`setting`)."""
+
+    #: search space of ``uavbench tune``: setting -> ``("float", lo, hi[, log])``, ``("int", lo, hi)`` or
+    #: ``("cat", choices)``; empty: the planner is not tuned
+    search_space: ClassVar[dict[str, tuple[Any, ...]]] = {}
+
+
+@dataclass(frozen=True)
+class SettingInfo:
+    """One setting as the docs show it."""
+
+    name: str
+    type: str
+    default: Any
+    range: Setting | None
+    doc: str
+
+
+def _default(f: Field[Any]) -> Any:
+    if f.default is not MISSING:
+        return f.default
+    if f.default_factory is not MISSING:
+        return f.default_factory()
+    raise TypeError(f"setting {f.name!r} has no default")
+
+
+def defaults_of(settings: type[PlannerSettings]) -> dict[str, Any]:
+    """The default of every field, in declaration order (:attr:`Planner.defaults`)."""
+    return {f.name: _default(f) for f in fields(settings)}
+
+
+def ranges_of(settings: type[PlannerSettings]) -> dict[str, Setting]:
+    """The range of every field that has one (:attr:`Planner.ranges`)."""
+    return {f.name: f.metadata["range"] for f in fields(settings) if f.metadata.get("range") is not None}
+
+
+def _type_name(t: Any) -> str:
+    # under ``from __future__ import annotations`` the field's type is the annotation's text already
+    return t if isinstance(t, str) else t.__name__ if isinstance(t, type) else str(t).replace("typing.", "")
+
+
+def describe(planner: Any) -> list[SettingInfo]:
+    """Every setting of a planner class: its type, default, range and doc; a planner with ``defaults``/
+    ``ranges`` dicts only (no settings dataclass) gets its types from its defaults and no doc."""
+    typed = getattr(planner, "settings", None)
+    if typed is not None:
+        return [SettingInfo(f.name, _type_name(f.type), _default(f), f.metadata.get("range"),
+                            f.metadata.get("doc", "")) for f in fields(typed)]
+    out = []
+    for name, default in planner.defaults.items():
+        rng = planner.ranges.get(name)
+        kind = rng.kind if rng is not None and rng.kind is not None else _kind_of(default)
+        out.append(SettingInfo(name, getattr(kind, "__name__", "any"), default, rng, ""))
+    return out
+
+
+def search_space(planner: Any) -> dict[str, tuple[Any, ...]]:
+    """The planner's ``uavbench tune`` search space (empty: not tunable)."""
+    typed = getattr(planner, "settings", None)
+    return dict(typed.search_space) if typed is not None else {}
