@@ -139,38 +139,6 @@ def step_kernel(a, pos, heading, run, covered, n_covered, t, full_step, c_obstac
 
 
 @njit(cache=True, nogil=True)
-def frontier_kernel(covered, coverable, nbrs, cap, out):  # pragma: no cover - compiled
-    """Multi-source BFS per copy: ``out[b, c]`` = moves from ``c`` to the nearest uncovered coverable cell
-    through coverable cells (``nbrs[c]``: the coverable neighbours, -1 padded), capped at ``cap``."""
-    B = covered.shape[0]
-    HW = coverable.shape[0]
-    M = nbrs.shape[1]
-    q = np.empty(HW, np.int64)
-    for b in range(B):
-        head = 0
-        tail = 0
-        for c in range(HW):
-            if coverable[c] and not covered[b, c]:
-                out[b, c] = 0
-                q[tail] = c
-                tail += 1
-            else:
-                out[b, c] = cap
-        while head < tail:
-            c = q[head]
-            head += 1
-            d = out[b, c] + 1
-            if d >= cap:
-                continue
-            for m in range(M):
-                n = nbrs[c, m]
-                if n >= 0 and out[b, n] > d:
-                    out[b, n] = d
-                    q[tail] = n
-                    tail += 1
-
-
-@njit(cache=True, nogil=True)
 def step_reveal_kernel(a, pos, heading, run, covered, n_covered, t, full_step, c_obstacle, c_uav, c_nfz, c_revisit,
                        c_turns, c_wait, energy, ret, next_cell, blocked_tbl, action_heading, action_moves, action_idle,
                        action_wait, footprint, coverable, nfz, turn_tbl, energy_tbl, r_action, rp, hover_energy, use_e1,
@@ -235,41 +203,3 @@ def reveal_kernel(pos, belief, truth, H, W, r, mask):  # pragma: no cover - comp
                 row = y * W
                 for x in range(x0, x1 + 1):
                     belief[b, row + x] = truth[row + x]
-
-
-@njit(cache=True, nogil=True)
-def belief_frontier_kernel(covered, belief, nbrs, cap, nfz_ok, out):  # pragma: no cover - compiled
-    """:func:`frontier_kernel` on the belief: sources are uncovered free cells and unknown cells (code 3),
-    the distances run through free and unknown cells (and no-fly ones, code 1, with ``nfz_ok``);
-    ``nbrs[c]``: the in-map cells one move away, -1 padded."""
-    B = belief.shape[0]
-    HW = belief.shape[1]
-    M = nbrs.shape[1]
-    q = np.empty(HW, np.int64)
-    for b in range(B):
-        head = 0
-        tail = 0
-        for c in range(HW):
-            v = belief[b, c]
-            if v == 3 or (v == 0 and not covered[b, c]):
-                out[b, c] = 0
-                q[tail] = c
-                tail += 1
-            else:
-                out[b, c] = cap
-        while head < tail:
-            c = q[head]
-            head += 1
-            d = out[b, c] + 1
-            if d >= cap:
-                continue
-            for m in range(M):
-                n = nbrs[c, m]
-                if n < 0 or out[b, n] <= d:
-                    continue
-                v = belief[b, n]
-                if v == 0 or v == 3 or (nfz_ok and v == 1):
-                    out[b, n] = d
-                    q[tail] = n
-                    tail += 1
-

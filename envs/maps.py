@@ -33,12 +33,15 @@ from __future__ import annotations
 import errno
 import os
 import stat
-from collections import deque
+from collections.abc import Iterator
 from dataclasses import dataclass, field, replace
+from itertools import islice
 from pathlib import Path
 from typing import Any
 
 import numpy as np
+
+from envs.graph import NEIGH4, NEIGH8, bfs_order, reachable_from
 
 MIN_SIDE, MAX_SIDE = 4, 256
 FREE, OBSTACLE, NFZ, START = ".", "#", "N", "S"
@@ -69,9 +72,6 @@ N_STARTS = 8
 """Start cells an imported map gets (like E1-E3: every UAV count of the paper runs on it)."""
 MAX_SCEN_BYTES = 16 * 2**20
 
-#: 4-neighbourhood (side moves) and the 8-neighbourhood (with diagonals), N, E, S, W first
-_NEIGH4 = ((-1, 0), (0, 1), (1, 0), (0, -1))
-_NEIGH8 = _NEIGH4 + ((-1, 1), (1, 1), (1, -1), (-1, -1))
 
 
 class MapError(ValueError):
@@ -163,31 +163,6 @@ def _first(mask: np.ndarray) -> tuple[int, int]:
 # --------------------------------------------------------------------------------------------------
 
 
-def reachable_from(passable: np.ndarray, sources: list[tuple[int, int]], diagonal: bool = False) -> np.ndarray:
-    """(H, W) bool: cells connected to any source through passable cells, 4-connected (side moves), or
-    8-connected with ``diagonal`` (a diagonal move checks only its destination, as in the simulator)."""
-    h, w = passable.shape
-    flat = passable.ravel()
-    seen = np.zeros(h * w, bool)
-    neigh = _NEIGH8 if diagonal else _NEIGH4
-    queue: deque[int] = deque()
-    for r, c in sources:
-        i = r * w + c
-        if flat[i] and not seen[i]:
-            seen[i] = True
-            queue.append(i)
-    while queue:
-        r, c = divmod(queue.popleft(), w)
-        for dr, dc in neigh:
-            nr, nc = r + dr, c + dc
-            if 0 <= nr < h and 0 <= nc < w:
-                j = nr * w + nc
-                if flat[j] and not seen[j]:
-                    seen[j] = True
-                    queue.append(j)
-    return seen.reshape(h, w)
-
-
 def main_region(passable: np.ndarray, coverable: np.ndarray, diagonal: bool = False) -> np.ndarray:
     """(H, W) bool: the connected region of passable cells holding the most coverable cells (ties: the one
     whose first cell comes first in row-major order)."""
@@ -225,16 +200,15 @@ def corner_starts(passable: np.ndarray, coverable: np.ndarray, k: int) -> list[t
     i = int(np.lexsort((rr, rr + cc))[0])
     h, w = coverable.shape
     first = (int(rr[i]), int(cc[i]))
-    out: list[tuple[int, int]] = []
-    seen, queue = {first}, deque([first])
-    while queue and len(out) < k:
-        r, c = queue.popleft()
-        out.append((r, c))
-        for dr, dc in _NEIGH4:
+
+    def neighbours(cell: tuple[int, int]) -> Iterator[tuple[int, int]]:
+        r, c = cell
+        for dr, dc in NEIGH4:
             n = (r + dr, c + dc)
-            if 0 <= n[0] < h and 0 <= n[1] < w and coverable[n] and n not in seen:
-                seen.add(n)
-                queue.append(n)
+            if 0 <= n[0] < h and 0 <= n[1] < w and coverable[n]:
+                yield n
+
+    out = list(islice(bfs_order([first], neighbours), k))
     return sorted(out)  # UAV i starts on the i-th start cell in row-major order, as for S cells
 
 
@@ -293,7 +267,7 @@ def _check_has_coverable(gm: GridMap, source: str) -> None:
 def _check_starts_not_walled(gm: GridMap, source: str) -> None:
     h, w = gm.shape
     for r, c in gm.starts:
-        if not any(0 <= r + dr < h and 0 <= c + dc < w and gm.passable[r + dr, c + dc] for dr, dc in _NEIGH8):
+        if not any(0 <= r + dr < h and 0 <= c + dc < w and gm.passable[r + dr, c + dc] for dr, dc in NEIGH8):
             raise MapError(source, "start cell is walled in (no passable neighbour)", **gm.place(r, c))
 
 

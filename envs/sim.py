@@ -31,7 +31,6 @@ from __future__ import annotations
 
 import math
 import os
-from collections import deque
 from dataclasses import dataclass
 from functools import cached_property
 from typing import Any
@@ -39,6 +38,7 @@ from typing import Any
 import numpy as np
 
 from envs.config import FRONTIER_CAP, UNKNOWN, EnvConfig
+from envs.graph import MoveGraph, belief_frontier_distance, frontier_distance
 from envs.maps import GridMap, check_starts, load_map
 from envs.metrics import EpisodeMetrics
 
@@ -231,22 +231,14 @@ class Scenario:
             out[rng.random(k) < 0.5] = self.map_starts
         return out
 
+    @cached_property
+    def graph(self) -> MoveGraph:
+        """The move graph of this task and its searches (:class:`envs.graph.MoveGraph`)."""
+        return MoveGraph(self)
+
     def distances_from(self, sources: np.ndarray) -> np.ndarray:
         """(HW,) steps from the nearest source through passable cells with this action set's moves."""
-        dist = np.full(self.HW, -1, np.int64)
-        q: deque[int] = deque()
-        for s in np.unique(sources):
-            dist[s] = 0
-            q.append(int(s))
-        moves = [a for a in range(self.n_actions) if self.action_moves[a]]
-        while q:
-            c = q.popleft()
-            for a in moves:
-                n = int(self.next_cell[c, a])
-                if dist[n] < 0:
-                    dist[n] = dist[c] + 1
-                    q.append(n)
-        return dist
+        return self.graph.distances(sources)
 
     def lower_bound(self, starts: np.ndarray) -> int:
         key = tuple(int(s) for s in np.asarray(starts).ravel())
@@ -600,52 +592,14 @@ class CoverageSim:
         (also for obstacles, no-fly cells without ``frontier_nfz``, and all cells once everything is
         covered). The ``frontier`` observation channel."""
         sc = self.sc
-        out = np.empty((self.B, sc.HW), np.uint8)
         if self.belief is not None:
-            return self._belief_frontier(out)
-        if self.backend == "numba":
-            from envs._kernel import frontier_kernel
-
-            frontier_kernel(self.covered, sc.coverable, sc.frontier_nbrs, FRONTIER_CAP, out)
-            return out
-        # reference: Bellman relaxation over all copies at once, one sweep per distance
-        d = np.where(sc.coverable & ~self.covered[:, : sc.HW], 0, FRONTIER_CAP).astype(np.int64)
-        nb = np.where(sc.frontier_nbrs >= 0, sc.frontier_nbrs, sc.HW)
-        pad = np.full((self.B, 1), FRONTIER_CAP, np.int64)
-        for _ in range(FRONTIER_CAP):
-            nd = np.minimum(d, np.concatenate([d, pad], 1)[:, nb].min(2) + 1)
-            nd = np.where(sc.frontier_cells, np.minimum(nd, FRONTIER_CAP), FRONTIER_CAP)
-            if np.array_equal(nd, d):
-                break
-            d = nd
-        out[:] = d
-        return out
-
-    def _belief_frontier(self, out: np.ndarray) -> np.ndarray:
-        # the frontier channel on the belief: distances through cells not known to be blocked (free or
-        # unknown; no-fly too with frontier_nfz) to the nearest cell that may still need covering (an
-        # uncovered free cell, or an unknown one): unknown cells count as free and to be covered
-        sc, bel = self.sc, self.belief
-        assert bel is not None
-        nfz_ok = bool(sc.config.frontier_nfz)
-        if self.backend == "numba":
-            from envs._kernel import belief_frontier_kernel
-
-            belief_frontier_kernel(self.covered, bel, sc.grid_nbrs, FRONTIER_CAP, nfz_ok, out)
-            return out
-        passable = (bel == 0) | (bel == UNKNOWN) | ((bel == 1) & nfz_ok)
-        src = ((bel == 0) & ~self.covered[:, : sc.HW]) | (bel == UNKNOWN)
-        d = np.where(src, 0, FRONTIER_CAP).astype(np.int64)
-        nb = np.where(sc.grid_nbrs >= 0, sc.grid_nbrs, sc.HW)
-        pad = np.full((self.B, 1), FRONTIER_CAP, np.int64)
-        for _ in range(FRONTIER_CAP):
-            nd = np.minimum(d, np.concatenate([d, pad], 1)[:, nb].min(2) + 1)
-            nd = np.where(passable, np.minimum(nd, FRONTIER_CAP), FRONTIER_CAP)
-            if np.array_equal(nd, d):
-                break
-            d = nd
-        out[:] = d
-        return out
+            # on the belief: distances through cells not known to be blocked (free or unknown; no-fly too with
+            # frontier_nfz) to the nearest cell that may still need covering: unknown cells count as free and
+            # to be covered
+            return belief_frontier_distance(self.covered, self.belief, sc.grid_nbrs, FRONTIER_CAP,
+                                            bool(sc.config.frontier_nfz), UNKNOWN, self.backend == "numba")
+        return frontier_distance(self.covered, sc.coverable, sc.frontier_cells, sc.frontier_nbrs, FRONTIER_CAP,
+                                 self.backend == "numba")
 
     def belief_codes(self) -> np.ndarray:
         """(B, HW) uint8: what the team knows of the map, in channel-0 codes (free 0, no-fly 1, obstacle 2,

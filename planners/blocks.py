@@ -21,7 +21,7 @@ a block, so they rank tours rather than time them; the flown step count is what 
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
@@ -84,7 +84,6 @@ class Blocks:
     cells: np.ndarray  #: (N_cells,) the target cells
     block_of: np.ndarray  #: (HW,) the block of each cell (-1: no target)
     reps: np.ndarray  #: (n_blocks,) the node cell of each block (the nearest to its centroid)
-    _graph: Any = field(default=None, repr=False)
 
     @classmethod
     def build(cls, sc: Scenario, targets: np.ndarray, starts: np.ndarray) -> Blocks:
@@ -116,11 +115,8 @@ class Blocks:
         return out
 
     def graph(self) -> Any:
-        if self._graph is None:
-            from planners.darp import Graph
-
-            self._graph = Graph(self.sc)
-        return self._graph
+        """The scenario's move graph (:class:`envs.graph.MoveGraph`)."""
+        return self.sc.graph
 
     def partition_genome(self, model: Any) -> np.ndarray:
         """A genome from ``darp``'s partition (:func:`planners.darp.partition_walks`): each block goes to the

@@ -29,9 +29,9 @@ from typing import Any, ClassVar
 import numpy as np
 from numba import njit
 
+from envs.graph import MoveGraph, label, safe_move, shortest_path
 from envs.sim import IDLE, WAIT
 from planners.base import OfflinePlanner, Setting
-from planners.tours import _safe, bfs_sources
 
 
 @njit(cache=True, nogil=True)
@@ -183,38 +183,7 @@ def _walk(nbr, heading_of, owner, u, start, need, nfz, footprint, path, queue, p
     return n_path
 
 
-class Graph:
-    """The move graph of a scenario: ``nbr[c, m]`` = the cell move ``m`` leads to (-1: blocked)."""
-
-    def __init__(self, sc: Any):
-        self.sc = sc
-        self.moves = [a for a in range(sc.n_actions) if sc.action_moves[a]]
-        cells = np.arange(sc.HW)
-        nxt = sc.next_cell[:, self.moves]
-        self.passable = ~sc.obstacle
-        self.nbr = np.ascontiguousarray(np.where((nxt != cells[:, None]) & self.passable[:, None], nxt, -1), np.int64)
-        self.heading = np.asarray(sc.action_heading[self.moves], np.int64)
-
-    def actions(self, walk: np.ndarray, start: int) -> np.ndarray:
-        """The actions that fly ``walk`` (a path of neighbouring cells) from ``start``."""
-        cells = np.concatenate([[start], walk]).astype(np.int64)
-        hit = self.nbr[cells[:-1]] == cells[1:, None]  # (len, M): the move that reaches the next cell
-        if not hit.any(1).all():
-            raise AssertionError("walk has a step between cells that are not neighbours")
-        return np.asarray(self.moves, np.int64)[hit.argmax(1)]
-
-
-def label(g: Graph, seeds: Any, allowed: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
-    """(HW,) index of the nearest of ``seeds`` and (HW,) steps to it through ``allowed`` cells (default:
-    passable), -1 where none is reached."""
-    lab = np.empty(g.sc.HW, np.int64)
-    dist = np.empty(g.sc.HW, np.int64)
-    bfs_sources(g.nbr, g.passable if allowed is None else allowed, np.atleast_1d(np.asarray(seeds, np.int64)), dist,
-                np.empty(g.sc.HW, np.int64), lab)
-    return lab, dist
-
-
-def spread_seeds(g: Graph, starts: np.ndarray, k: int, lloyd: int = 3) -> np.ndarray:
+def spread_seeds(g: MoveGraph, starts: np.ndarray, k: int, lloyd: int = 3) -> np.ndarray:
     """``k`` cells spread over the coverable cells the starts reach: farthest-point sampling by steps (the
     first the cell farthest from the starts), then ``lloyd`` rounds moving each seed to the cell of its
     nearest-seed region closest to the region's centroid."""
@@ -245,7 +214,7 @@ def spread_seeds(g: Graph, starts: np.ndarray, k: int, lloyd: int = 3) -> np.nda
     return np.asarray(seeds, np.int64)
 
 
-def match_seeds(g: Graph, starts: np.ndarray, seeds: np.ndarray) -> np.ndarray:
+def match_seeds(g: MoveGraph, starts: np.ndarray, seeds: np.ndarray) -> np.ndarray:
     """(U,) the seed of each UAV: the matching of least total steps from the starts (Hungarian); -1 for a
     UAV left without one (fewer seeds than UAVs)."""
     from scipy.optimize import linear_sum_assignment
@@ -258,21 +227,7 @@ def match_seeds(g: Graph, starts: np.ndarray, seeds: np.ndarray) -> np.ndarray:
     return out
 
 
-def shortest_path(g: Graph, a: int, b: int, allowed: np.ndarray) -> list[int] | None:
-    """Cells of a shortest path from ``a`` to ``b`` through ``allowed`` cells, ``a`` excluded (None: none)."""
-    allowed = allowed.copy()
-    allowed[a] = True
-    _, d = label(g, b, allowed)
-    if d[a] < 0:
-        return None
-    path, c = [], a
-    while d[c] > 0:
-        c = int(next(n for n in g.nbr[c] if n >= 0 and allowed[n] and d[n] == d[c] - 1))
-        path.append(c)
-    return path
-
-
-def grow_regions(g: Graph, stem: Any, quota: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+def grow_regions(g: MoveGraph, stem: Any, quota: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """(HW,) owner UAV of every cell (-1: obstacle or unreachable) and (U,) coverable cells per part,
     grown from the ``stem`` cells of each UAV (:func:`_grow`)."""
     sc = g.sc
@@ -285,7 +240,7 @@ def grow_regions(g: Graph, stem: Any, quota: np.ndarray) -> tuple[np.ndarray, np
     return owner, sizes
 
 
-def region_walk(g: Graph, owner: np.ndarray, u: int, start: int) -> np.ndarray:
+def region_walk(g: MoveGraph, owner: np.ndarray, u: int, start: int) -> np.ndarray:
     """UAV ``u``'s walk (cells, the start excluded) that sees every coverable cell of its part."""
     sc = g.sc
     need = np.zeros(sc.HW + 1, np.bool_)
@@ -307,7 +262,7 @@ class Flight:
     forced: int  #: steps some UAV could neither move nor hold (the simulator counts a collision)
 
 
-def fly(g: Graph, starts: np.ndarray, walks: list[np.ndarray], limit: int) -> Flight:
+def fly(g: MoveGraph, starts: np.ndarray, walks: list[np.ndarray], limit: int) -> Flight:
     """Fly each UAV along its walk (a path of neighbouring cells), step by step, without UAV collisions:
     moves are committed in rounds (the longest walk first, a fixed order; a UAV held 3 steps or more goes first), a
     move only into a cell no committed UAV will occupy, that no undecided UAV stands on, never a swap. A
@@ -383,7 +338,7 @@ def fly(g: Graph, starts: np.ndarray, walks: list[np.ndarray], limit: int) -> Fl
                 progress = False
                 for u in list(undecided):
                     n = todo[u][0]
-                    if _safe(u, n, pos, nxt, undecided):
+                    if safe_move(u, n, pos, nxt, undecided):
                         choice[u], nxt[u] = action(pos[u], n), n
                         undecided.remove(u)
                         progress = True
@@ -396,7 +351,7 @@ def fly(g: Graph, starts: np.ndarray, walks: list[np.ndarray], limit: int) -> Fl
             if h is not None and not pushed and stuck[u] < 2:
                 choice[u], nxt[u] = h, p
             else:
-                side = [n for n in g.nbr[p] if n >= 0 and _safe(u, int(n), pos, nxt, undecided)]
+                side = [n for n in g.nbr[p] if n >= 0 and safe_move(u, int(n), pos, nxt, undecided)]
                 # step aside, away from the cells the others want, then come back
                 wanted = {todo[v][0] for v in range(U) if v != u and not landed[v] and todo[v]}
                 side.sort(key=lambda n: (int(n) in wanted, int(n)))
@@ -442,7 +397,7 @@ class Partition:
     history: list[int]  #: the longest walk of every round
 
 
-def partition_walks(g: Graph, starts: np.ndarray, rounds: int = 8, step: float = 0.5,
+def partition_walks(g: MoveGraph, starts: np.ndarray, rounds: int = 8, step: float = 0.5,
                     seeds: bool = True) -> Partition:
     """Steps 1-4 of the module docstring: seeds, the balanced partition, each UAV's flight to its part and
     walk of it, ``rounds`` of re-weighting; the partition with the shortest longest walk."""
@@ -495,7 +450,7 @@ class DARPPlanner(OfflinePlanner):
 
     def _plan(self, starts: np.ndarray) -> np.ndarray:
         sc = self.scenario
-        g = Graph(sc)
+        g = sc.graph
         p = self.params
         part = partition_walks(g, starts, int(p["rounds"]), float(p["step"]), bool(p["seeds"]))
         flight = fly(g, starts, part.walks, max(sc.i_max, part.span + 1) * 2)

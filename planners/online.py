@@ -26,6 +26,7 @@ from typing import Any, ClassVar
 
 import numpy as np
 
+from envs.graph import reachable
 from envs.maps import GridMap
 from envs.sim import IDLE, CoverageSim, Scenario
 from planners.base import OfflinePlanner, Planner
@@ -88,18 +89,7 @@ class OnlineTourPlanner(Planner):
         return plan_sc
 
     def _reachable(self, passable: np.ndarray, pos: np.ndarray) -> np.ndarray:
-        sc = self.scenario
-        seen = np.zeros(sc.HW, bool)
-        seen[pos] = True
-        frontier = np.unique(pos)
-        nb = sc.grid_nbrs
-        while len(frontier):
-            n = nb[frontier].ravel()
-            n = n[n >= 0]
-            n = np.unique(n[passable[n] & ~seen[n]])
-            seen[n] = True
-            frontier = n
-        return seen
+        return reachable(self.scenario.grid_nbrs, passable, pos)
 
     # ---- acting -----------------------------------------------------------------------------------
     def _reset(self, sim: CoverageSim) -> Any:

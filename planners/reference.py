@@ -19,6 +19,7 @@ from typing import Any
 import numpy as np
 from numba import njit
 
+from envs.graph import safe_move
 from envs.sim import WAIT, CoverageSim, Scenario
 from planners.base import Planner
 
@@ -34,46 +35,12 @@ class RandomPlanner(Planner):
         return self.rng.integers(0, self.scenario.n_actions, (sim.B, sim.U)), None
 
 
-@njit(cache=True, nogil=True)
-def _bfs_first(nxt, move_ids, source, allowed, dist, first, queue):  # pragma: no cover - compiled
-    """The loop of :func:`bfs`: FIFO order, moves in action order, so the same first moves as ever."""
-    dist[:] = -1
-    first[:] = -1
-    dist[source] = 0
-    queue[0] = source
-    head, tail = 0, 1
-    M = nxt.shape[1]
-    while head < tail:
-        c = queue[head]
-        head += 1
-        dc = dist[c] + 1
-        fc = first[c]
-        for k in range(M):
-            n = nxt[c, k]
-            if dist[n] < 0 and allowed[n]:
-                dist[n] = dc
-                first[n] = move_ids[k] if fc < 0 else fc
-                queue[tail] = n
-                tail += 1
-
-
 def bfs(sc: Scenario, source: int, allowed: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """Distances and first moves from ``source`` over cells where ``allowed`` (flat bool).
-
-    Returns ``dist`` (HW,) (-1 unreachable) and ``first`` (HW,): the action to take at ``source`` to follow
-    a shortest path to each cell (-1 for the source and unreachable cells). Compiled (numba); the move
-    tables are built once per scenario.
-    """
-    tables = sc.__dict__.get("_bfs_tables")
-    if tables is None:
-        moves = np.array([a for a in range(sc.n_actions) if sc.action_moves[a]], np.int64)
-        tables = sc.__dict__["_bfs_tables"] = (np.ascontiguousarray(sc.next_cell[:, moves], np.int64), moves,
-                                               np.empty(sc.HW, np.int64))
-    nxt, moves, queue = tables
-    dist = np.empty(sc.HW, np.int64)
-    first = np.empty(sc.HW, np.int64)
-    _bfs_first(nxt, moves, int(source), np.ascontiguousarray(allowed, np.bool_), dist, first, queue)
-    return dist, first
+    """Distances and first moves from ``source`` over cells where ``allowed`` (flat bool):
+    :meth:`envs.graph.MoveGraph.first_moves` on the scenario's move graph (``dist`` -1 unreachable, ``first``
+    the action at ``source`` that starts a shortest path, -1 for the source and unreachable cells)."""
+    g = sc.graph
+    return g.first_moves(source, allowed, g.queue)
 
 
 @njit(cache=True, nogil=True)
@@ -192,7 +159,7 @@ class GreedyPlanner(Planner):
             for u in sorted(undecided):
                 for k, a in enumerate(prefs[u]):
                     n = int(sc.next_cell[pos[u], a])
-                    if self._safe(u, n, pos, nxt, undecided):
+                    if safe_move(u, n, pos, nxt, undecided):
                         # only take a non-first choice once nobody else can still commit
                         if k == 0 or not self._others_can_move(u, pos, nxt, undecided, prefs):
                             decided[u], nxt[u] = a, n
@@ -206,29 +173,17 @@ class GreedyPlanner(Planner):
             else:  # boxed in by UAVs on every side: take the least bad move
                 for a in prefs[u]:
                     n = int(sc.next_cell[p, a])
-                    if self._safe(u, n, pos, nxt, set()):
+                    if safe_move(u, n, pos, nxt, set()):
                         decided[u], nxt[u] = a, n
                         break
                 else:
                     decided[u], nxt[u] = (prefs[u][0] if prefs[u] else 0), p
         return decided
 
-    def _safe(self, u: int, n: int, pos: np.ndarray, nxt: np.ndarray, undecided: set[int]) -> bool:
-        for v in range(len(pos)):
-            if v == u:
-                continue
-            if nxt[v] == n:  # someone will be there
-                return False
-            if nxt[v] >= 0 and nxt[v] == pos[u] and pos[v] == n:  # swap
-                return False
-            if v in undecided and pos[v] == n:  # v might stay
-                return False
-        return True
-
     def _others_can_move(self, u: int, pos: np.ndarray, nxt: np.ndarray, undecided: set[int],
                          prefs: list[list[int]]) -> bool:
         for v in undecided:
-            if v != u and prefs[v] and self._safe(v, int(self.scenario.next_cell[pos[v], prefs[v][0]]),
+            if v != u and prefs[v] and safe_move(v, int(self.scenario.next_cell[pos[v], prefs[v][0]]),
                                                   pos, nxt, undecided):
                 return True
         return False

@@ -6,9 +6,11 @@ import pytest
 
 from bench.evaluate import evaluate
 from envs import EnvConfig, Scenario
+from envs.graph import MoveGraph as Graph
+from envs.graph import label
 from envs.maps import random_map
 from planners import make_planner
-from planners.darp import Graph, grow_regions, label, region_walk, spread_seeds
+from planners.darp import grow_regions, region_walk, spread_seeds
 
 
 def _flown(cfg, seed=0):

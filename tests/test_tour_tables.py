@@ -8,9 +8,11 @@ from scipy.sparse.csgraph import shortest_path
 
 from bench.cli import main
 from envs import EnvConfig, Scenario
+from envs.graph import adjacency as _graph
 from envs.maps import MAX_SIDE, load_map
 from planners import tours
-from planners.tours import BIG, TourModel, _graph, _NoiseRows
+from planners.tours import BIG, TourModel
+from planners.tours.construct import _NoiseRows
 
 
 def _old_tables(sc, starts):
