@@ -42,48 +42,9 @@ from typing import Any
 import numpy as np
 from deap import base, tools
 
-from planners.base import OfflinePlanner, Setting
-from planners.tours import TourModel, check_size, cx_ordered, mut_tail_exchange, mutate_batch, schedule
-
-
-def _check_params(name: str, p: dict[str, Any]) -> None:
-    def bad(msg: str) -> None:
-        raise ValueError(f"planner {name!r}: {msg}")
-
-    for key in ("population", "offspring", "generations", "normalise_every", "n_insertion", "mut_moves",
-                "tournament", "final_check", "n_seeds"):
-        if not isinstance(p[key], (int, np.integer)) or isinstance(p[key], bool):
-            bad(f"{key} must be an integer, got {p[key]!r}")
-    if not isinstance(p["greedy_seed"], bool):
-        bad(f"greedy_seed must be true or false, got {p['greedy_seed']!r}")
-    if p["population"] < 4:
-        bad(f"population must be >= 4, got {p['population']}")
-    if p["normalise_every"] < 1:
-        bad(f"normalise_every must be >= 1, got {p['normalise_every']}")
-    if p["offspring"] < 1:
-        bad(f"offspring must be >= 1, got {p['offspring']}")
-    if p["generations"] < 0:
-        bad(f"generations must be >= 0, got {p['generations']}")
-    if not 0.0 <= float(p["cx_prob"]) <= 1.0:
-        bad(f"cx_prob must lie in [0, 1], got {p['cx_prob']}")
-    if not 0.0 <= float(p["tail_prob"]) <= 1.0:
-        bad(f"tail_prob must lie in [0, 1], got {p['tail_prob']}")
-    if not 0.0 <= float(p["guided"]) <= 1.0:
-        bad(f"guided must lie in [0, 1], got {p['guided']}")
-    if p["mut_moves"] < 1:
-        bad(f"mut_moves must be >= 1, got {p['mut_moves']}")
-    if not 1 <= p["tournament"] <= p["population"]:
-        bad(f"tournament must lie in 1..population, got {p['tournament']}")
-    if not 1 <= p["final_check"] <= p["population"]:
-        bad(f"final_check must lie in 1..population, got {p['final_check']}")
-    if not 0 <= p["n_insertion"] <= p["population"]:
-        bad(f"n_insertion must lie in 0..population, got {p['n_insertion']}")
-    if not 1 <= p["n_seeds"] <= p["population"]:
-        bad(f"n_seeds must lie in 1..population, got {p['n_seeds']}")
-    for key in ("w_coverage", "w_time", "w_balance", "w_energy", "w_collision"):
-        if float(p[key]) < 0:
-            bad(f"{key} must be >= 0, got {p[key]}")
-
+from planners.base import Setting
+from planners.search import Found, SearchPlanner, append_missing
+from planners.tours import TourModel, cx_ordered, mut_tail_exchange, mutate_batch
 
 #: the most generations a plan may take (``fit(budget)`` included): about a minute per thousand on E1
 MAX_GENERATIONS = 100_000
@@ -91,7 +52,7 @@ _PROB = Setting(0.0, 1.0)
 _WEIGHT = Setting(0.0, 1e9)
 
 
-class GAPlanner(OfflinePlanner):
+class GAPlanner(SearchPlanner):
     """Genetic algorithm (DEAP) over per-UAV cell tours; weighted single objective."""
 
     name = "ga"
@@ -125,16 +86,31 @@ class GAPlanner(OfflinePlanner):
         "w_collision": 1.0,  # per UAV-UAV conflict before timing
     }
 
+    int_settings = ("population", "offspring", "generations", "normalise_every", "n_insertion", "mut_moves",
+                    "tournament", "final_check", "n_seeds")
+    prob_settings = ("cx_prob", "tail_prob", "guided")
+    trivial_info = {"n_evals": 0, "generations": 0}
+
     def __init__(self, config: Any, seed: int = 0, **params: Any):
         super().__init__(config, seed, **params)
-        _check_params(self.name, self.params)
-        check_size(self.scenario, self.name)  # refuse a map too large for the tour tables before any work
         self._models: dict[tuple[int, ...], TourModel] = {}
         self.logbook: tools.Logbook | None = None
 
-    def _fit(self, budget: int | None) -> None:
-        if budget is not None:
-            self.params["generations"] = int(budget)
+    def check_own(self, p: dict[str, Any], early: bool) -> None:
+        if early:
+            if p["population"] < 4:
+                self.bad(f"population must be >= 4, got {p['population']}")
+            if p["normalise_every"] < 1:
+                self.bad(f"normalise_every must be >= 1, got {p['normalise_every']}")
+            if p["offspring"] < 1:
+                self.bad(f"offspring must be >= 1, got {p['offspring']}")
+            return
+        for key, lo in (("tournament", 1), ("final_check", 1), ("n_insertion", 0), ("n_seeds", 1)):
+            if not lo <= p[key] <= p["population"]:
+                self.bad(f"{key} must lie in {lo}..population, got {p[key]}")
+        for key in ("w_coverage", "w_time", "w_balance", "w_energy", "w_collision"):
+            if float(p[key]) < 0:
+                self.bad(f"{key} must be >= 0, got {p[key]}")
 
     def model(self, starts: np.ndarray) -> TourModel:
         key = tuple(int(s) for s in starts)
@@ -150,17 +126,9 @@ class GAPlanner(OfflinePlanner):
              + p["w_energy"] * ev["energy"] + p["w_collision"] * ev["conflicts"])
         return f.astype(np.float64), ev
 
-    def _plan(self, starts: np.ndarray) -> np.ndarray:
+    def toolbox(self, tm: TourModel, rng: np.random.Generator) -> base.Toolbox:
+        """DEAP's operator registry, every operator drawing from ``rng`` (the plan's generator)."""
         p = self.params
-        # one generator per plan, derived from the seed and the starts: same seed + starts, same plan
-        rng = np.random.default_rng([self.seed, *(int(s) for s in starts)])
-        tm = self.model(starts)
-        P = int(p["population"])
-        if tm.N < 2:  # nothing to optimise
-            sch = schedule(tm, tm.decode(np.arange(tm.L)))
-            self.info.update(n_evals=0, generations=0)
-            return sch.actions
-
         tb = base.Toolbox()
         tb.register("evaluate", self.fitness, tm)
         tb.register("mate", cx_ordered, rng=rng)
@@ -173,32 +141,48 @@ class GAPlanner(OfflinePlanner):
             return draw[np.arange(k), np.argmin(fit[draw], 1)]
 
         tb.register("select", select)
+        return tb
+
+    def search(self, tm: TourModel, starts: np.ndarray, anchor: np.ndarray | None) -> Found:
+        p = self.params
+        # one generator per plan, derived from the seed and the starts: same seed + starts, same plan
+        rng = np.random.default_rng([self.seed, *(int(s) for s in starts)])
+        P = int(p["population"])
+        tb = self.toolbox(tm, rng)
         stats = tools.Statistics()
         stats.register("min", np.min)
         stats.register("median", np.median)
         log = tools.Logbook()
         log.header = ["gen", "evals", "min", "median"]
-
-        # ---- initial population: constructions and their mutants ----
-        seeds = tm.seed_genomes(rng, min(int(p["n_seeds"]), P))
-        if p["greedy_seed"]:
-            seeds = np.concatenate([tm.greedy_genome()[None], seeds])[:P]
-        if int(p["n_insertion"]):
-            seeds = np.concatenate([seeds, tm.insertion_genomes(rng, int(p["n_insertion"]), jitter=2.0)])[:P]
-        anchor = None
-        if tm.blocks is not None:  # a map on blocks: darp's partition as tours of blocks, seeded and flown too
-            anchor = tm.normalise(tm.blocks.partition_genome(tm))
-            seeds = np.concatenate([seeds[: P - 1], anchor[None]])
-        G = np.concatenate([seeds, tb.mutate(seeds[np.arange(P - len(seeds)) % len(seeds)])])
-        G = np.stack([tm.normalise(g) for g in G])
+        G, n_seeds = self.seed_population(tm, rng, P, anchor, tb.mutate, int(p["n_insertion"]))
         greedy_g = G[0].copy() if p["greedy_seed"] else None  # flown at the end too: never worse than it
         fit, _ = tb.evaluate(G)
-        n_evals = len(G)
         log.record(gen=0, evals=len(G), **stats.compile(fit))
-        seed_best = float(fit[: len(seeds)].min())
+        seed_best = float(fit[:n_seeds].min())
+        n_evals = len(G)
+        G, fit, n_more = self.generations(tm, tb, rng, G, fit, log, stats)
+        self.logbook = log
+        # the flown plan: the best few, then the greedy flight's tours and the anchor
+        cand = G[np.argsort(fit, kind="stable")[: int(p["final_check"])]]
+        cand, _ = append_missing(cand, greedy_g)
+        cand, _ = append_missing(cand, anchor)
+        _, ev = tb.evaluate(cand)
 
-        # ---- generations: tournament, crossover, mutation, (mu + lambda) survival ----
-        n_off = int(p["offspring"])
+        def summary(j: int) -> dict[str, Any]:
+            return dict(n_evals=int(n_evals + n_more), generations=int(p["generations"]), population=P,
+                        fitness_seed=round(seed_best, 3), fitness_best=round(float(fit.min()), 3),
+                        tour_makespan=int(ev["makespan"][j]), tour_conflicts=int(ev["conflicts"][j]))
+
+        return Found(cand, ev["energy"], summary)
+
+    def generations(self, tm: TourModel, tb: base.Toolbox, rng: np.random.Generator, G: np.ndarray,
+                    fit: np.ndarray, log: tools.Logbook, stats: tools.Statistics) -> tuple[
+                        np.ndarray, np.ndarray, int]:
+        """The generations: tournament, crossover, tail exchange, mutation, (mu + lambda) survival, and every
+        ``normalise_every`` generations the 4 best re-ordered as flown. Returns the last population, its
+        fitness and the evaluations made."""
+        p = self.params
+        P, n_off, n_evals = int(p["population"]), int(p["offspring"]), 0
         for gen in range(1, int(p["generations"]) + 1):
             par = tb.select(fit, 2 * n_off)
             kids = G[par[:n_off]].copy()
@@ -217,30 +201,7 @@ class GAPlanner(OfflinePlanner):
                 kids, kfit = np.concatenate([kids, norm]), np.concatenate([kfit, nfit])
             G, fit = _survive(np.concatenate([G, kids]), np.concatenate([fit, kfit]), P)
             log.record(gen=gen, evals=n_off, **stats.compile(fit))
-
-        # ---- the flown plan: time the best few collision-free, fly the best of them ----
-        order = np.argsort(fit, kind="stable")[: int(p["final_check"])]
-        cand = G[order]
-        if greedy_g is not None and not (cand == greedy_g).all(1).any():  # the greedy flight's tours, last
-            cand = np.concatenate([cand, greedy_g[None]])
-        if anchor is not None and not (cand == anchor).all(1).any():
-            cand = np.concatenate([cand, anchor[None]])
-        _, ev = tb.evaluate(cand)
-        best, best_key = None, None
-        for j, g in enumerate(cand):
-            sch = schedule(tm, tm.decode(g))
-            key = (sch.makespan, sch.forced, float(ev["energy"][j]), j)
-            if best_key is None or key < best_key:
-                best, best_key, best_j = sch, key, j
-        assert best is not None
-        self.logbook = log
-        self.info.update(
-            n_evals=int(n_evals), generations=int(p["generations"]), population=P,
-            fitness_seed=round(seed_best, 3), fitness_best=round(float(fit.min()), 3),
-            tour_makespan=int(ev["makespan"][best_j]), tour_conflicts=int(ev["conflicts"][best_j]),
-            scheduled_makespan=best.full_step, waits=best.waits,
-        )
-        return best.actions
+        return G, fit, n_evals
 
 
 def _survive(G: np.ndarray, fit: np.ndarray, k: int) -> tuple[np.ndarray, np.ndarray]:

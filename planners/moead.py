@@ -40,9 +40,19 @@ from typing import Any
 
 import numpy as np
 from numba import njit
+from pymoo.algorithms.moo.moead import ParallelMOEAD
+from pymoo.core.crossover import Crossover
+from pymoo.core.mutation import Mutation
+from pymoo.core.problem import Problem
+from pymoo.core.sampling import Sampling
+from pymoo.decomposition.tchebicheff import Tchebicheff
+from pymoo.indicators.hv import HV
+from pymoo.optimize import minimize
+from pymoo.util.ref_dirs import get_reference_directions
 
-from planners.base import OfflinePlanner, Setting
-from planners.tours import TourModel, check_size, cx_ordered, mut_tail_exchange, mutate_batch, schedule
+from planners.base import Setting
+from planners.search import Found, SearchPlanner, append_missing
+from planners.tours import TourModel, cx_ordered, mut_tail_exchange, mutate_batch
 
 
 def non_dominated(F: np.ndarray) -> np.ndarray:
@@ -148,7 +158,7 @@ def _replace(X, F, Y, FY, neighbors, indices, ref_dirs, ideal):  # pragma: no co
                 F[nb[a]] = FY[k]
 
 
-class MOEADPlanner(OfflinePlanner):
+class MOEADPlanner(SearchPlanner):
     """MOEA/D (pymoo) over per-UAV cell tours: mission time, energy and collisions."""
 
     name = "moead"
@@ -178,46 +188,29 @@ class MOEADPlanner(OfflinePlanner):
         "engine": "numpy",  # numpy: pymoo's ParallelMOEAD loop on arrays (same draws, same plan); pymoo: pymoo's
     }
 
+    int_settings = ("n_partitions", "generations", "n_neighbors", "mut_moves", "n_seeds", "final_check")
+    prob_settings = ("prob_neighbor_mating", "cx_prob", "guided", "tail_prob")
+    trivial_info = {"n_evals": 0, "hypervolume": 0.0, "front_size": 0}
+
     def __init__(self, config: Any, seed: int = 0, **params: Any):
         super().__init__(config, seed, **params)
-        self._check()
-        check_size(self.scenario, self.name)  # refuse a map too large for the tour tables before any work
         self.front: dict[str, np.ndarray] = {}
 
-    def _check(self) -> None:
-        p = self.params
-
-        def bad(msg: str) -> None:
-            raise ValueError(f"planner {self.name!r}: {msg}")
-
-        for key in ("n_partitions", "generations", "n_neighbors", "mut_moves", "n_seeds", "final_check"):
-            if not isinstance(p[key], (int, np.integer)) or isinstance(p[key], bool):
-                bad(f"{key} must be an integer, got {p[key]!r}")
-        if not isinstance(p["greedy_seed"], bool):
-            bad(f"greedy_seed must be true or false, got {p['greedy_seed']!r}")
-        if p["n_partitions"] < 1:
-            bad(f"n_partitions must be >= 1, got {p['n_partitions']}")
+    def check_own(self, p: dict[str, Any], early: bool) -> None:
+        if early:
+            if p["n_partitions"] < 1:
+                self.bad(f"n_partitions must be >= 1, got {p['n_partitions']}")
+            return
         n_dirs = (p["n_partitions"] + 1) * (p["n_partitions"] + 2) // 2
-        if p["generations"] < 0:
-            bad(f"generations must be >= 0, got {p['generations']}")
         if not 2 <= p["n_neighbors"] <= n_dirs:
-            bad(f"n_neighbors must lie in 2..{n_dirs} (the number of subproblems), got {p['n_neighbors']}")
-        for key in ("prob_neighbor_mating", "cx_prob", "guided", "tail_prob"):
-            if not 0.0 <= float(p[key]) <= 1.0:
-                bad(f"{key} must lie in [0, 1], got {p[key]}")
-        if p["mut_moves"] < 1:
-            bad(f"mut_moves must be >= 1, got {p['mut_moves']}")
+            self.bad(f"n_neighbors must lie in 2..{n_dirs} (the number of subproblems), got {p['n_neighbors']}")
         if not 1 <= p["n_seeds"] <= n_dirs:
-            bad(f"n_seeds must lie in 1..{n_dirs}, got {p['n_seeds']}")
+            self.bad(f"n_seeds must lie in 1..{n_dirs}, got {p['n_seeds']}")
         if p["final_check"] < 1:
-            bad(f"final_check must be >= 1, got {p['final_check']}")
+            self.bad(f"final_check must be >= 1, got {p['final_check']}")
         ref = tuple(float(v) for v in p["hv_ref"])
         if len(ref) != 3 or min(ref) <= 0:
-            bad(f"hv_ref must be 3 positive numbers, got {p['hv_ref']!r}")
-
-    def _fit(self, budget: int | None) -> None:
-        if budget is not None:
-            self.params["generations"] = int(budget)
+            self.bad(f"hv_ref must be 3 positive numbers, got {p['hv_ref']!r}")
 
     def objectives(self, tm: TourModel, G: np.ndarray) -> tuple[np.ndarray, dict[str, np.ndarray]]:
         """(P, 3) normalised objectives of genomes ``G`` and the raw evaluation."""
@@ -226,92 +219,19 @@ class MOEADPlanner(OfflinePlanner):
                       ev["conflicts"] / tm.U], 1).astype(np.float64)
         return F, ev
 
-    def _plan(self, starts: np.ndarray) -> np.ndarray:
-        # pymoo is imported here only (pinned API, see STYLE.md)
-        from pymoo.algorithms.moo.moead import ParallelMOEAD
-        from pymoo.core.crossover import Crossover
-        from pymoo.core.mutation import Mutation
-        from pymoo.core.problem import Problem
-        from pymoo.core.sampling import Sampling
-        from pymoo.decomposition.tchebicheff import Tchebicheff
-        from pymoo.indicators.hv import HV
-        from pymoo.optimize import minimize
-        from pymoo.util.ref_dirs import get_reference_directions
-
+    def search(self, tm: TourModel, starts: np.ndarray, anchor: np.ndarray | None) -> Found:
         p = self.params
-        tm = TourModel(self.scenario, starts)
-        # a map on blocks: darp's partition as tours of blocks, in the first population and flown at the end
-        anchor = tm.normalise(tm.blocks.partition_genome(tm)) if tm.blocks is not None else None
         seed = int(np.random.SeedSequence([self.seed, *(int(s) for s in starts)]).generate_state(1)[0])
-        if tm.N < 2:
-            sch = schedule(tm, tm.decode(np.arange(tm.L)))
-            self.info.update(n_evals=0, hypervolume=0.0, front_size=0)
-            return sch.actions
-        planner = self
-        archive: dict[str, np.ndarray] = {"X": np.zeros((0, tm.L), np.int64), "F": np.zeros((0, 3))}
-        counter = {"n": 0}
-
-        class Tours(Problem):
-            def __init__(self) -> None:
-                super().__init__(n_var=tm.L, n_obj=3, xl=0, xu=tm.L - 1, vtype=int)
-
-            def _evaluate(self, X: np.ndarray, out: dict[str, Any], *args: Any, **kwargs: Any) -> None:
-                G = np.asarray(X).astype(np.int64)
-                F, _ = planner.objectives(tm, G)
-                out["F"] = F
-                counter["n"] += len(G)
-                AX, AF = np.concatenate([archive["X"], G]), np.concatenate([archive["F"], F])
-                keep = non_dominated(AF)
-                archive["X"], archive["F"] = AX[keep], AF[keep]
-
-        class SeedSampling(Sampling):
-            def _do(self, problem: Problem, n_samples: int, *args: Any, random_state: Any = None,
-                    **kwargs: Any) -> np.ndarray:
-                seeds = tm.seed_genomes(random_state, min(int(p["n_seeds"]), n_samples))
-                if p["greedy_seed"]:
-                    seeds = np.concatenate([tm.greedy_genome()[None], seeds])[:n_samples]
-                if anchor is not None:
-                    seeds = np.concatenate([seeds[: n_samples - 1], anchor[None]])
-                rest = seeds[np.arange(n_samples - len(seeds)) % len(seeds)]
-                G = np.concatenate([seeds, mutate_batch(rest, random_state, 3, nbr=tm.nbr, guided=0.8)])
-                return np.stack([tm.normalise(g) for g in G])  # each in the order it is flown
-
-        class OX(Crossover):
-            def __init__(self) -> None:
-                super().__init__(n_parents=2, n_offsprings=1, prob=1.0)
-
-            def _do(self, problem: Problem, X: np.ndarray, *args: Any, random_state: Any = None,
-                    **kwargs: Any) -> np.ndarray:
-                _, n, L = X.shape
-                X = np.asarray(X, np.int64)  # read only: no copy
-                Y = X[0].copy()
-                for i in np.flatnonzero(random_state.random(n) < float(p["cx_prob"])):
-                    Y[i] = cx_ordered(X[0, i], X[1, i], random_state)
-                return Y[None]
-
-        class TourMutation(Mutation):
-            def __init__(self) -> None:
-                super().__init__(prob=1.0)
-
-            def _do(self, problem: Problem, X: np.ndarray, *args: Any, random_state: Any = None,
-                    **kwargs: Any) -> np.ndarray:
-                X = X.astype(np.int64)
-                for i in np.flatnonzero(random_state.random(len(X)) < float(p["tail_prob"])):
-                    X[i] = mut_tail_exchange(X[i], random_state, tm.N)
-                return mutate_batch(X, random_state, int(p["mut_moves"]), nbr=tm.nbr, guided=float(p["guided"]))
-
         ref_dirs = get_reference_directions("das-dennis", 3, n_partitions=int(p["n_partitions"]))
-        problem = Tours()
-        hv = HV(ref_point=np.asarray(p["hv_ref"], np.float64))
+        problem = Tours(self, tm)
+        sampling, crossover, mutation = SeedSampling(self, tm, anchor), OX(float(p["cx_prob"])), TourMutation(tm, p)
         if p["engine"] == "pymoo":
             algo = ParallelMOEAD(ref_dirs, n_neighbors=int(p["n_neighbors"]), decomposition=Tchebicheff(),
-                                 prob_neighbor_mating=float(p["prob_neighbor_mating"]), sampling=SeedSampling(),
-                                 crossover=OX(), mutation=TourMutation())
+                                 prob_neighbor_mating=float(p["prob_neighbor_mating"]), sampling=sampling,
+                                 crossover=crossover, mutation=mutation)
             # generation 0 only evaluates the first population; pymoo counts it as generation 1
-            res = minimize(problem, algo, ("n_gen", int(p["generations"]) + 1), seed=seed, verbose=False)
-            del res
+            minimize(problem, algo, ("n_gen", int(p["generations"]) + 1), seed=seed, verbose=False)
         else:  # the same algorithm and random draws on plain arrays (see parallel_moead)
-            rs = np.random.default_rng(seed)
 
             def evaluate(X: np.ndarray) -> np.ndarray:
                 out: dict[str, Any] = {}
@@ -319,36 +239,110 @@ class MOEADPlanner(OfflinePlanner):
                 return np.asarray(out["F"])
 
             parallel_moead(ref_dirs, int(p["n_neighbors"]), float(p["prob_neighbor_mating"]), int(p["generations"]),
-                           rs, lambda r: SeedSampling()._do(problem, len(ref_dirs), random_state=r),
-                           lambda X, r: OX()._do(problem, X, random_state=r)[0],
-                           lambda X, r: TourMutation()._do(problem, X, random_state=r), evaluate)
+                           np.random.default_rng(seed), lambda r: sampling._do(problem, len(ref_dirs), random_state=r),
+                           lambda X, r: crossover._do(problem, X, random_state=r)[0],
+                           lambda X, r: mutation._do(problem, X, random_state=r), evaluate)
+        return self.flown_candidates(tm, problem, anchor, len(ref_dirs))
 
-        # ---- the flown plan from the archive's front ----
-        X, F = archive["X"], archive["F"]
+    def flown_candidates(self, tm: TourModel, problem: Tours, anchor: np.ndarray | None, population: int) -> Found:
+        """The archive's front members with the smallest f1 (ties: f3, then f2), then the greedy flight's
+        tours (the first population's first) and the anchor, each with its objectives (the energy f2 breaks
+        ties)."""
+        p = self.params
+        X, F = problem.archive_X, problem.archive_F
         order = np.lexsort((F[:, 1], F[:, 2], F[:, 0]))[: int(p["final_check"])]
         cand, cand_f = X[order], F[order]
-        if p["greedy_seed"]:  # the greedy flight's tours (the first population's first), last: never worse
-            g0 = tm.normalise(tm.greedy_genome())
-            if not (cand == g0).all(1).any():
-                cand = np.concatenate([cand, g0[None]])
-                cand_f = np.concatenate([cand_f, planner.objectives(tm, g0[None])[0]])
-        if anchor is not None and not (cand == anchor).all(1).any():
-            cand = np.concatenate([cand, anchor[None]])
-            cand_f = np.concatenate([cand_f, planner.objectives(tm, anchor[None])[0]])
-        best, best_key, best_j = None, None, -1
-        for j, g in enumerate(cand):
-            sch = schedule(tm, tm.decode(g))
-            key = (sch.makespan, sch.forced, float(cand_f[j, 1]), j)
-            if best_key is None or key < best_key:
-                best, best_key, best_j = sch, key, j
-        assert best is not None
+        extra = [tm.normalise(tm.greedy_genome())] if p["greedy_seed"] else []
+        for g in [*extra, anchor]:
+            cand, added = append_missing(cand, g)
+            if added:
+                cand_f = np.concatenate([cand_f, self.objectives(tm, np.asarray(g)[None])[0]])
         self.front = {"X": X.copy(), "F": F.copy()}
-        self.info.update(
-            n_evals=int(counter["n"]), generations=int(p["generations"]), population=len(ref_dirs),
-            hypervolume=round(float(hv(F)), 4), hv_ref=[float(v) for v in p["hv_ref"]],
-            front_size=len(F), front_f1_min=round(float(F[:, 0].min()), 4),
-            front_f2_min=round(float(F[:, 1].min()), 4), front_f3_min=round(float(F[:, 2].min()), 4),
-            flown_objectives=[round(float(v), 4) for v in cand_f[best_j]], scheduled_makespan=best.full_step,
-            waits=best.waits,
-        )
-        return best.actions
+        hv = HV(ref_point=np.asarray(p["hv_ref"], np.float64))
+
+        def summary(j: int) -> dict[str, Any]:
+            return dict(n_evals=int(problem.n_evals), generations=int(p["generations"]), population=population,
+                        hypervolume=round(float(hv(F)), 4), hv_ref=[float(v) for v in p["hv_ref"]],
+                        front_size=len(F), front_f1_min=round(float(F[:, 0].min()), 4),
+                        front_f2_min=round(float(F[:, 1].min()), 4), front_f3_min=round(float(F[:, 2].min()), 4),
+                        flown_objectives=[round(float(v), 4) for v in cand_f[j]])
+
+        return Found(cand, cand_f[:, 1], summary)
+
+
+# ---- the tour problem and operators, as pymoo classes ---------------------------------------------------------
+class _Shared:
+    """Not copied by ``copy.deepcopy`` (``minimize`` copies the algorithm): they hold the plan's tour model."""
+
+    def __deepcopy__(self, memo: dict[int, Any]) -> Any:
+        return self
+
+
+class Tours(Problem):
+    """The three objectives of tour genomes (:meth:`MOEADPlanner.objectives`); every genome evaluated joins an
+    external archive of the non-dominated ones (``archive_X``, ``archive_F``)."""
+
+    def __init__(self, planner: MOEADPlanner, tm: TourModel) -> None:
+        super().__init__(n_var=tm.L, n_obj=3, xl=0, xu=tm.L - 1, vtype=int)
+        self.planner, self.tm = planner, tm
+        self.archive_X = np.zeros((0, tm.L), np.int64)
+        self.archive_F = np.zeros((0, 3))
+        self.n_evals = 0
+
+    def _evaluate(self, X: np.ndarray, out: dict[str, Any], *args: Any, **kwargs: Any) -> None:
+        G = np.asarray(X).astype(np.int64)
+        F, _ = self.planner.objectives(self.tm, G)
+        out["F"] = F
+        self.n_evals += len(G)
+        AX, AF = np.concatenate([self.archive_X, G]), np.concatenate([self.archive_F, F])
+        keep = non_dominated(AF)
+        self.archive_X, self.archive_F = AX[keep], AF[keep]
+
+
+class SeedSampling(_Shared, Sampling):
+    """The first population (:meth:`planners.search.SearchPlanner.seed_population`), from pymoo's generator."""
+
+    def __init__(self, planner: MOEADPlanner, tm: TourModel, anchor: np.ndarray | None) -> None:
+        super().__init__()
+        self.planner, self.tm, self.anchor = planner, tm, anchor
+
+    def _do(self, problem: Problem, n_samples: int, *args: Any, random_state: Any = None, **kwargs: Any) -> np.ndarray:
+        tm = self.tm
+
+        def mutate(rest: np.ndarray) -> np.ndarray:
+            return mutate_batch(rest, random_state, 3, nbr=tm.nbr, guided=0.8)
+
+        return self.planner.seed_population(tm, random_state, n_samples, self.anchor, mutate)[0]
+
+
+class OX(_Shared, Crossover):
+    """Order crossover with probability ``cx_prob`` (else the first parent unchanged), one child per pair."""
+
+    def __init__(self, cx_prob: float) -> None:
+        super().__init__(n_parents=2, n_offsprings=1, prob=1.0)
+        self.cx_prob = cx_prob
+
+    def _do(self, problem: Problem, X: np.ndarray, *args: Any, random_state: Any = None, **kwargs: Any) -> np.ndarray:
+        _, n, L = X.shape
+        X = np.asarray(X, np.int64)  # read only: no copy
+        Y = X[0].copy()
+        for i in np.flatnonzero(random_state.random(n) < self.cx_prob):
+            Y[i] = cx_ordered(X[0, i], X[1, i], random_state)
+        return Y[None]
+
+
+class TourMutation(_Shared, Mutation):
+    """A tail exchange with probability ``tail_prob``, then 1..``mut_moves`` moves aimed at grid neighbours."""
+
+    def __init__(self, tm: TourModel, p: dict[str, Any]) -> None:
+        super().__init__(prob=1.0)
+        self.tm, self.tail_prob = tm, float(p["tail_prob"])
+        self.mut_moves, self.guided = int(p["mut_moves"]), float(p["guided"])
+
+    def _do(self, problem: Problem, X: np.ndarray, *args: Any, random_state: Any = None, **kwargs: Any) -> np.ndarray:
+        X = X.astype(np.int64)
+        for i in np.flatnonzero(random_state.random(len(X)) < self.tail_prob):
+            X[i] = mut_tail_exchange(X[i], random_state, self.tm.N)
+        return mutate_batch(X, random_state, self.mut_moves, nbr=self.tm.nbr, guided=self.guided)
+
+

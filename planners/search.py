@@ -1,0 +1,144 @@
+"""The shared skeleton of the tour search planners (``ga`` on DEAP, ``moead`` on pymoo): a template method.
+
+:meth:`SearchPlanner._plan` does what every search does, and a subclass implements only :meth:`search`:
+
+1. the tour model of the starts (:class:`planners.tours.TourModel`); with fewer than 2 targets there is
+   nothing to search: the one tour is timed and flown (:attr:`trivial_info` says so);
+2. on a map planned on blocks, ``darp``'s partition as tours of blocks (the *anchor*: seeded, and flown when
+   best);
+3. :meth:`search` (the subclass): the first population from :meth:`seed_population`, the generations, and
+   the candidates to fly (:class:`Found`);
+4. "time the best few, fly the best" (:meth:`fly_best`): each candidate timed collision-free by
+   :func:`planners.tours.schedule`; the one that reaches full coverage first is flown (ties: fewer forced
+   collisions, then less energy, then the candidates' order).
+
+Settings are checked once, before any work: the ones every search has (:meth:`check_params`) and the
+subclass's own (:meth:`check_own`); the tour tables' size too (:func:`planners.tours.check_size`).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from typing import Any, ClassVar
+
+import numpy as np
+
+from planners.base import OfflinePlanner
+from planners.tours import Schedule, TourModel, check_size, schedule
+
+
+@dataclass
+class Found:
+    """What a search hands back: the genomes to time and fly, a tie-break key each (energy), and what to
+    report for the one flown (``summary(j)`` -> ``info`` entries)."""
+
+    candidates: np.ndarray  #: (k, L) genomes, best first
+    energy: np.ndarray  #: (k,) the energy of each (the tie-break after makespan and forced collisions)
+    summary: Callable[[int], dict[str, Any]] = field(default=lambda j: {})
+
+
+def append_missing(cand: np.ndarray, g: np.ndarray | None) -> tuple[np.ndarray, bool]:
+    """``cand`` with genome ``g`` appended when it is not among them yet (and whether it was)."""
+    if g is None or (cand == g).all(1).any():
+        return cand, False
+    return np.concatenate([cand, g[None]]), True
+
+
+class SearchPlanner(OfflinePlanner):
+    """Base of the tour search planners (module docstring); subclasses implement :meth:`search`."""
+
+    #: integer settings (checked as integers), probabilities (checked in [0, 1]), in the order checked
+    int_settings: ClassVar[tuple[str, ...]] = ()
+    prob_settings: ClassVar[tuple[str, ...]] = ()
+    #: ``info`` of a plan with nothing to search (fewer than 2 targets)
+    trivial_info: ClassVar[dict[str, Any]] = {}
+
+    def __init__(self, config: Any, seed: int = 0, **params: Any):
+        super().__init__(config, seed, **params)
+        self.check_params()
+        check_size(self.scenario, self.name)  # refuse a map too large for the tour tables before any work
+
+    # ---- settings ---------------------------------------------------------------------------------
+    def bad(self, msg: str) -> None:
+        """Refuse the settings with one line."""
+        raise ValueError(f"planner {self.name!r}: {msg}")
+
+    def check_params(self) -> None:
+        """The checks every search shares (integers, the greedy seed switch, generations, probabilities,
+        mutation moves), then :meth:`check_own`."""
+        p = self.params
+        for key in self.int_settings:
+            if not isinstance(p[key], (int, np.integer)) or isinstance(p[key], bool):
+                self.bad(f"{key} must be an integer, got {p[key]!r}")
+        if not isinstance(p["greedy_seed"], bool):
+            self.bad(f"greedy_seed must be true or false, got {p['greedy_seed']!r}")
+        self.check_own(p, early=True)
+        if p["generations"] < 0:
+            self.bad(f"generations must be >= 0, got {p['generations']}")
+        for key in self.prob_settings:
+            if not 0.0 <= float(p[key]) <= 1.0:
+                self.bad(f"{key} must lie in [0, 1], got {p[key]}")
+        if p["mut_moves"] < 1:
+            self.bad(f"mut_moves must be >= 1, got {p['mut_moves']}")
+        self.check_own(p, early=False)
+
+    def check_own(self, p: dict[str, Any], early: bool) -> None:
+        """The subclass's own checks: those before the shared generation, probability and mutation checks
+        (``early``), then the rest."""
+
+    def _fit(self, budget: int | None) -> None:
+        if budget is not None:
+            self.params["generations"] = int(budget)
+
+    # ---- the template -----------------------------------------------------------------------------
+    def model(self, starts: np.ndarray) -> TourModel:
+        """The tour model of these starts."""
+        return TourModel(self.scenario, starts)
+
+    def _plan(self, starts: np.ndarray) -> np.ndarray:
+        tm = self.model(starts)
+        if tm.N < 2:  # nothing to optimise
+            sch = schedule(tm, tm.decode(np.arange(tm.L)))
+            self.info.update(self.trivial_info)
+            return sch.actions
+        # a map on blocks: darp's partition as tours of blocks, in the first population and flown at the end
+        anchor = tm.normalise(tm.blocks.partition_genome(tm)) if tm.blocks is not None else None
+        found = self.search(tm, starts, anchor)
+        best, j = self.fly_best(tm, found.candidates, found.energy)
+        self.info.update(found.summary(j))
+        self.info.update(scheduled_makespan=best.full_step, waits=best.waits)
+        return best.actions
+
+    def search(self, tm: TourModel, starts: np.ndarray, anchor: np.ndarray | None) -> Found:
+        """The search proper (the subclass): the genomes to fly, best first."""
+        raise NotImplementedError
+
+    def seed_population(self, tm: TourModel, rng: np.random.Generator, size: int, anchor: np.ndarray | None,
+                        mutate: Callable[[np.ndarray], np.ndarray], n_insertion: int = 0) -> tuple[np.ndarray, int]:
+        """The first population of ``size`` genomes and how many are constructions: the greedy flight's tours
+        (``greedy_seed``), ``n_seeds`` nearest-neighbour tours (jittered), ``n_insertion`` farthest-first
+        insertions, the anchor, then ``mutate``\\ d copies of them; each re-ordered as flown."""
+        p = self.params
+        seeds = tm.seed_genomes(rng, min(int(p["n_seeds"]), size))
+        if p["greedy_seed"]:
+            seeds = np.concatenate([tm.greedy_genome()[None], seeds])[:size]
+        if n_insertion:
+            seeds = np.concatenate([seeds, tm.insertion_genomes(rng, n_insertion, jitter=2.0)])[:size]
+        if anchor is not None:
+            seeds = np.concatenate([seeds[: size - 1], anchor[None]])
+        G = np.concatenate([seeds, mutate(seeds[np.arange(size - len(seeds)) % len(seeds)])])
+        return np.stack([tm.normalise(g) for g in G]), len(seeds)
+
+    @staticmethod
+    def fly_best(tm: TourModel, cand: np.ndarray, energy: np.ndarray) -> tuple[Schedule, int]:
+        """Time every candidate collision-free and pick the one to fly: the earliest full coverage, then fewer
+        forced collisions, then less energy, then the first. Returns its schedule and index."""
+        best, best_key, best_j = None, None, -1
+        for j, g in enumerate(cand):
+            sch = schedule(tm, tm.decode(g))
+            key = (sch.makespan, sch.forced, float(energy[j]), j)
+            if best_key is None or key < best_key:
+                best, best_key, best_j = sch, key, j
+        assert best is not None
+        return best, best_j
