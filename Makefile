@@ -42,7 +42,7 @@ bench-env: venv
 	$(BIN)/uavbench bench env --markdown
 
 bench-plan: venv
-	OMP_NUM_THREADS=1 $(BIN)/python -m bench.planbench
+	OMP_NUM_THREADS=1 $(BIN)/uavbench bench plan
 
 test: venv
 	$(BIN)/python -m pytest -q

@@ -22,27 +22,20 @@ import numpy as np
 from bench.atomic import write_text
 from envs.config import EnvConfig
 
-#: search spaces per planner: name -> (kind, low, high[, log]) or ("cat", choices)
-SPACES: dict[str, dict[str, tuple[Any, ...]]] = {
-    "ppo": {
-        "learning_rate": ("float", 1e-4, 3e-3, True),
-        "ent_coef": ("float", 1e-4, 5e-2, True),
-        "clip_range": ("float", 0.1, 0.4),
-        "gamma": ("float", 0.9, 0.999),
-        "n_steps": ("cat", [32, 64, 128]),
-        "batch_size": ("cat", [256, 512, 1024, 2048]),
-        "n_epochs": ("int", 1, 6),
-    },
-}
-# A2C and PG make one gradient step per rollout: the rollout size (copies x steps) sets how many updates a
-# budget buys, so it is searched with the step size
-SPACES["a2c"] = {k: SPACES["ppo"][k] for k in ("learning_rate", "ent_coef", "gamma")} | {
-    "n_steps": ("cat", [5, 8, 16, 32]), "n_copies": ("cat", [4, 8, 16, 32]),
-    "gae_lambda": ("float", 0.9, 1.0), "max_grad_norm": ("float", 0.5, 5.0, True)}
-SPACES["pg"] = {k: SPACES["ppo"][k] for k in ("learning_rate", "ent_coef", "gamma")} | {
-    "n_steps": ("cat", [256, 512, 1024]), "n_copies": ("cat", [4, 8, 16, 32]),
-    "max_grad_norm": ("float", 0.5, 5.0, True)}  # n_steps > i_max: only finished episodes are learned from
-SPACES["recurrent_ppo"] = dict(SPACES["ppo"]) | {"lstm_hidden_size": ("cat", [32, 64, 128])}
+
+def space(planner: str) -> dict[str, tuple[Any, ...]]:
+    """The search space of a registered planner: its settings dataclass's ``search_space``
+    (:mod:`planners.rl.settings`); a one-line ``ValueError`` for a planner that has none."""
+    from planners import PLANNERS
+    from planners.settings import search_space
+
+    if planner not in PLANNERS:
+        raise ValueError(f"unknown planner {planner!r} (known: {', '.join(PLANNERS)})")
+    out = search_space(PLANNERS[planner])
+    if not out:
+        tunable = [n for n in PLANNERS if PLANNERS[n].learns and search_space(PLANNERS[n])]
+        raise ValueError(f"no search space for planner {planner!r} (tunable: {', '.join(tunable)})")
+    return out
 
 
 def sample(trial: Any, space: dict[str, tuple[Any, ...]]) -> dict[str, Any]:
@@ -76,7 +69,7 @@ def open_storage(path: str | Path) -> Any:
     if st is not None and not stat.S_ISREG(st.st_mode):
         kind = "a folder" if stat.S_ISDIR(st.st_mode) else "not a regular file (a device, FIFO or socket)"
         raise ValueError(f"{p}: --storage is {kind}; give a journal file (.log) or an SQLite file (.db)")
-    from bench.cli import check_out
+    from bench.cli.common import check_out
 
     check_out(p, "file", "--storage")
     p.parent.mkdir(parents=True, exist_ok=True)
@@ -94,10 +87,10 @@ def objective_factory(planner: str, config: EnvConfig, timesteps: int, eval_maps
     from planners import PLANNERS
 
     cls = PLANNERS[planner]
-    space = SPACES[planner]
+    searched = space(planner)
 
     def objective(trial: Any) -> float:
-        params = {**fixed, **sample(trial, space)}
+        params = {**fixed, **sample(trial, searched)}
         p = cls(config, seed=seed, **params).fit(timesteps)
         scores = []
         for m in eval_maps:
@@ -118,10 +111,7 @@ def run_tune(planner: str, trials: int, storage: str | Path, study_name: str | N
 
     from planners import PLANNERS
 
-    if planner not in PLANNERS:
-        raise ValueError(f"unknown planner {planner!r} (known: {', '.join(PLANNERS)})")
-    if planner not in SPACES:
-        raise ValueError(f"no search space for planner {planner!r} (tunable: {', '.join(SPACES)})")
+    space(planner)
     if trials < 1 or timesteps < 1 or episodes < 1:
         raise ValueError("--trials, --timesteps and --episodes must be >= 1")
     optuna.logging.set_verbosity(optuna.logging.WARNING)
@@ -165,11 +155,12 @@ def write_defaults(study: Any, path: str | Path, planner: str) -> Path:
     return write_text(p, json.dumps(data, indent=1, sort_keys=True) + "\n")
 
 
-def register(sub: Any) -> None:
-    from bench.cli import add_unreachable_arg, int_in
+def add_tune(t: argparse.ArgumentParser) -> None:
+    """The options of ``uavbench tune``."""
+    from bench.cli.common import add_unreachable_arg, int_in
 
-    t = sub.add_parser("tune", help="search a learner's hyper-parameters with Optuna (resumable)")
-    t.add_argument("--planner", default="ppo", help=f"planner to tune ({', '.join(SPACES)})")
+    t.add_argument("--planner", default="ppo", help="planner to tune: a learner (`uavbench planners`; "
+                   "its search space: `uavbench planners NAME`)")
     t.add_argument("--trials", type=int_in(1, 100_000), default=20, help="finished trials wanted in the study")
     t.add_argument("--storage", default="results/tuning/ppo.log",
                    help="journal file (.log/.jsonl) or SQLite (.db); a rerun resumes from it")
@@ -187,24 +178,14 @@ def register(sub: Any) -> None:
 
 
 def cmd_tune(args: argparse.Namespace) -> int:
-    from bench.cli import _parse_settings, check_out, task_map
+    from bench.cli.common import check_out, parse_settings, task_map
 
     if args.write_defaults:
         check_out(args.write_defaults, "file", "--write-defaults")
     study = run_tune(args.planner, args.trials, args.storage, args.study_name, task_map(args), args.uavs,
-                     args.timesteps, args.eval_maps, args.episodes, args.seed, _parse_settings(args.set))
+                     args.timesteps, args.eval_maps, args.episodes, args.seed, parse_settings(args.set))
     best = study.best_trial
     print(json.dumps({"best_trial": best.number, "score": best.value, "settings": best.params}, sort_keys=True))
     if args.write_defaults:
         print(f"wrote {write_defaults(study, args.write_defaults, args.planner)}", file=sys.stderr)
     return 0
-
-
-def _register_command() -> None:
-    from bench import cli
-
-    if register not in cli.EXTRA_COMMANDS:
-        cli.EXTRA_COMMANDS.append(register)
-
-
-_register_command()

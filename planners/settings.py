@@ -43,20 +43,14 @@ class Setting:
 
     def text(self) -> str:
         """The range in words (``> 0 and <= 1``, ``one of 'ego', 'full'``, ``1..8 items, each >= 1``)."""
-        parts = []
-        if self.choices:
-            parts.append("one of " + ", ".join(repr(c) for c in self.choices))
-        if self.lo is not None:
-            parts.append(f"{'>' if self.lo_open else '>='} {self.lo:g}")
-        if self.hi is not None:
-            parts.append(f"<= {self.hi:g}")
-        if self.length is not None:
-            parts.append(f"{self.length[0]}..{self.length[1]} items")
-        if self.items is not None and self.items.text():
-            parts.append(f"each {self.items.text()}")
-        if self.optional:
-            parts.append("or null")
-        return " and ".join(parts[:2]) + "".join(f", {p}" for p in parts[2:])
+        bounds = [f"{'>' if self.lo_open else '>='} {self.lo:g}"] if self.lo is not None else []
+        bounds += [f"<= {self.hi:g}"] if self.hi is not None else []
+        parts = ["one of " + ", ".join(repr(c) for c in self.choices)] if self.choices else []
+        parts += [" and ".join(bounds)] if bounds else []
+        parts += [f"{self.length[0]}..{self.length[1]} items"] if self.length is not None else []
+        parts += [f"each {self.items.text()}"] if self.items is not None and self.items.text() else []
+        parts += ["or null"] if self.optional else []
+        return ", ".join(parts)
 
 
 def _kind_of(default: Any) -> type | None:

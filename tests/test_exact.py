@@ -94,7 +94,7 @@ def test_cached_table_is_consistent():
 
 
 def test_planbench_reports_the_gap_to_the_best_bound():
-    from bench import planbench
+    from bench.speed import plan_tables as planbench
 
     bounds = planbench.best_bounds()
     if ("E3", 3) not in bounds:

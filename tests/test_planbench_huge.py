@@ -1,8 +1,8 @@
-"""``python -m bench.planbench --huge`` (issue 15): every planner in its own process, peak memory recorded."""
+"""``uavbench bench plan --huge`` (issue 15): every planner in its own process, peak memory recorded."""
 
 import json
 
-from bench import planbench
+from bench.speed import plan as planbench
 
 
 def test_huge_table_measures_each_planner_in_its_own_process(monkeypatch, tmp_path, capsys):

@@ -55,7 +55,7 @@ def test_tune_rejects_unknown_planner(capsys):
 @pytest.mark.parametrize("planner", ["a2c", "pg", "recurrent_ppo"])
 def test_every_learner_has_a_search_space_that_trains(planner, tmp_path):
     """One tiny trial per space: every sampled setting is one the planner accepts."""
-    from bench.tune import SPACES, run_tune
+    from bench.tune import run_tune, space
 
     study = run_tune(planner, 1, tmp_path / "s.log", timesteps=96, episodes=1, fixed={"threads": 1})
-    assert set(study.best_trial.params) == set(SPACES[planner]) and 0 <= study.best_value <= 1
+    assert set(study.best_trial.params) == set(space(planner)) and 0 <= study.best_value <= 1

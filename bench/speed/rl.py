@@ -1,4 +1,5 @@
-"""``uavbench bench-rl`` (also ``python -m bench.rlbench``): RL training throughput and decision latency.
+"""``uavbench bench rl`` (also ``uavbench bench-rl``, ``python -m bench.speed.rl``): RL training throughput and
+decision latency.
 
 Throughput, side by side in one run: ``../shared/reference/sketch_ppo.py`` (plain SB3 PPO with a small CNN
 on the sketch step) and uavbench's ``ppo`` planner with its default settings, each in a fresh subprocess
@@ -38,7 +39,9 @@ import time
 from pathlib import Path
 from typing import Any
 
-DEFAULT_SKETCH = Path(__file__).resolve().parents[1].parent / "shared" / "reference" / "sketch_ppo.py"
+from bench.results.provenance import load_avg
+
+DEFAULT_SKETCH = Path(__file__).resolve().parents[2].parent / "shared" / "reference" / "sketch_ppo.py"
 
 
 # ---- throughput ---------------------------------------------------------------------------------------------
@@ -76,7 +79,7 @@ def _worker(planner: str, timesteps: int, threads: int, settings: dict[str, Any]
 
 
 def _run_ours(timesteps: int, threads: int, settings: dict[str, Any]) -> dict[str, Any]:
-    cmd = [sys.executable, "-m", "bench.rlbench", "--worker", "ppo", "--timesteps", str(timesteps),
+    cmd = [sys.executable, "-m", "bench.speed.rl", "--worker", "ppo", "--timesteps", str(timesteps),
            "--threads", str(threads), "--settings", json.dumps(settings)]
     env = {**os.environ, "OMP_NUM_THREADS": str(threads), "MKL_NUM_THREADS": str(threads)}
     out = subprocess.run(cmd, capture_output=True, text=True, env=env, cwd=Path(__file__).resolve().parents[1])
@@ -251,13 +254,13 @@ def run_eval(planners: list[str], episodes: int, seed: int, sizes: list[int], ua
 
 # ---- command --------------------------------------------------------------------------------------------------
 def machine() -> dict[str, Any]:
-    load = os.getloadavg() if hasattr(os, "getloadavg") else None
+    """The machine and its load now (stated before and after the measurements: timings are noisy)."""
     return {"cpu_count": os.cpu_count(), "platform": platform.platform(), "python": platform.python_version(),
-            "load_avg": [round(v, 2) for v in load] if load else None}
+            "load_avg": load_avg()}
 
 
 def cmd_bench_rl(args: argparse.Namespace) -> int:
-    from bench.cli import UsageError, check_out, parse_json, task_map
+    from bench.cli.common import UsageError, check_out, parse_json, task_map
 
     settings = parse_json(args.settings, "--settings") if args.settings else {}
     if not isinstance(settings, dict):
@@ -273,7 +276,7 @@ def cmd_bench_rl(args: argparse.Namespace) -> int:
         import tempfile
 
         with tempfile.TemporaryDirectory() as tmp:
-            res["eval"] = run_eval(args.planners, args.episodes, args.seed, args.sizes, args.uav_counts,
+            res["eval"] = run_eval(args.planners or learners(), args.episodes, args.seed, args.sizes, args.uav_counts,
                                    args.general, Path(tmp), args.model)
     if args.what in ("all", "latency"):
         res["latency"] = run_latency(args.planner, task_map(args), args.uavs, args.calls, args.threads, args.model,
@@ -300,7 +303,7 @@ def cmd_bench_rl(args: argparse.Namespace) -> int:
         print(line)
     res["machine_after"] = machine()
     from bench.atomic import write_text
-    from bench.cli import dumps
+    from bench.cli.common import dumps
 
     if args.json:
         print(dumps(res, indent=1, default=str))
@@ -310,11 +313,11 @@ def cmd_bench_rl(args: argparse.Namespace) -> int:
 
 
 def add_arguments(b: argparse.ArgumentParser) -> None:
-    from bench.cli import add_unreachable_arg, int_in
+    from bench.cli.common import add_unreachable_arg, int_in
 
     b.add_argument("what", nargs="?", choices=("all", "throughput", "latency", "eval"), default="all",
                    help="all = throughput + latency; eval = the shipped models on E1-E3 and beyond")
-    b.add_argument("--planners", nargs="+", default=["ppo", "a2c", "recurrent_ppo", "pg"], help="for eval")
+    b.add_argument("--planners", nargs="+", help="for eval (default: every learner in the registry)")
     b.add_argument("--general", default="ppo", help="planner whose generalisation eval measures")
     b.add_argument("--episodes", type=int_in(1, 100_000), default=20, help="episodes per eval cell (default 20)")
     b.add_argument("--seed", type=int_in(0, 2**32 - 1), default=0)
@@ -341,14 +344,21 @@ def add_arguments(b: argparse.ArgumentParser) -> None:
     b.add_argument("--out", help="also write the JSON record here")
 
 
-def register(sub: Any) -> None:
-    b = sub.add_parser("bench-rl", help="RL training throughput (vs the reference sketch) and decision latency")
+def learners() -> list[str]:
+    """The registered planners that learn (the registry's ``learns`` flag), in registry order."""
+    from planners import PLANNERS
+
+    return [n for n in PLANNERS if PLANNERS[n].learns]
+
+
+def add_rl(b: argparse.ArgumentParser) -> None:
+    """The options of ``uavbench bench rl`` (and of ``uavbench bench-rl``)."""
     add_arguments(b)
     b.set_defaults(func=cmd_bench_rl)
 
 
 def main(argv: list[str] | None = None) -> int:
-    ap = argparse.ArgumentParser(prog="python -m bench.rlbench")
+    ap = argparse.ArgumentParser(prog="python -m bench.speed.rl")
     ap.add_argument("--worker", help=argparse.SUPPRESS)
     add_arguments(ap)
     args = ap.parse_args(argv)

@@ -1,17 +1,22 @@
-"""``uavbench models show MODEL [--curve] [--json]``: what a model file records, read without loading it.
+"""``uavbench models show|inspect|convert``: what a model file records, read without loading it, and old model
+files rewritten without pickled objects.
 
-The record is the JSON a model zip stores (:func:`planners.rl.persistence.read_meta`; nothing is unpickled
-and no weights are read): the planner, the task it was trained on, its settings, the agent-step counter,
-the training's wall time (the last point of its learning curve), the package versions, and with ``--curve``
-the learning curve itself (one row per point: agent-steps, wall seconds, episodes, mean coverage and
-return). ``evaluate --json`` leaves the curve out (issue 15); this is where to read it.
+``models show MODEL [--curve] [--json]`` prints the record: the JSON a model zip stores
+(:func:`planners.rl.persistence.read_meta`; nothing is unpickled and no weights are read): the planner, the
+task it was trained on, its settings, the agent-step counter, the training's wall time (the last point of its
+learning curve), the package versions, and with ``--curve`` the learning curve itself (one row per point:
+agent-steps, wall seconds, episodes, mean coverage and return). ``evaluate --json`` leaves the curve out
+(issue 15); this is where to read it.
 """
 
 from __future__ import annotations
 
+import argparse
 import math
 from pathlib import Path
 from typing import Any
+
+from bench.cli.common import UsageError, dumps
 
 #: the curve's columns, in the order printed (a model may lack some: older ones, other learners)
 CURVE_COLUMNS = ("timesteps", "wall_s", "episodes", "coverage", "episode_return")
@@ -86,3 +91,47 @@ def format_record(rec: dict[str, Any]) -> str:
 def _hms(seconds: float) -> str:
     s = int(round(seconds))
     return f"{seconds:.1f} s ({s // 3600}:{s // 60 % 60:02d}:{s % 60:02d})"
+
+
+def add_models(mo: argparse.ArgumentParser) -> None:
+    """The options of ``uavbench models``."""
+    mo.add_argument("action", choices=("show", "inspect", "convert"))
+    mo.add_argument("files", nargs="+", metavar="FILE", help="model .zip files")
+    mo.add_argument("--out", help="convert: write here instead of in place (one FILE)")
+    mo.add_argument("--curve", action="store_true", help="show: print the training curve too")
+    mo.add_argument("--json", action="store_true", help="show: print the record as JSON")
+    mo.set_defaults(func=cmd_models)
+
+
+def cmd_models(args: argparse.Namespace) -> int:
+    """``models convert``: rewrite model zips pickle-free; ``models inspect``: what a model file holds;
+    ``models show``: its record (settings, task, agent-steps, wall time) and, with ``--curve``, its curve."""
+    from planners.rl import persistence
+
+    if args.out and len(args.files) != 1:
+        raise UsageError("models convert --out takes one FILE")
+    if args.action != "convert" and args.out:
+        raise UsageError(f"models {args.action}: --out applies to models convert only")
+    if args.action != "show" and (args.curve or args.json):
+        raise UsageError(f"models {args.action}: --{'curve' if args.curve else 'json'} applies to models show only")
+    if args.action == "show":
+        recs = [model_record(f, curve=args.curve) for f in args.files]
+        if args.json:
+            print(dumps(recs[0] if len(recs) == 1 else recs, sort_keys=True))
+        else:
+            print("\n".join(format_record(r) for r in recs))
+        return 0
+    for f in args.files:
+        path = Path(f)
+        if args.action == "inspect":
+            meta = persistence.read_meta(path)
+            persistence.read_weights(path)
+            pickles = "yes (ignored when loading; `uavbench models convert` removes them)" \
+                if persistence.holds_pickles(path) else "no"
+            print(f"{path}: planner {meta['planner']}, {meta['num_timesteps']} agent-steps, trained on "
+                  f"{meta['config'].get('map')!r} with {meta['config'].get('n_uavs')} UAVs; pickled values: {pickles}")
+            continue
+        had = persistence.holds_pickles(path)
+        out = persistence.convert(path, args.out)
+        print(f"{'converted' if had else 'rewrote'} {path} -> {out} (pickle-free)")
+    return 0

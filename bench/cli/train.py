@@ -1,5 +1,5 @@
-"""``uavbench train``: train an RL planner, with a progress bar, TensorBoard logs, steps/s, atomic
-checkpoints and ``--resume``.
+"""``uavbench train`` (and ``uavbench recipes``): train an RL planner, with a progress bar, TensorBoard logs,
+steps/s, atomic checkpoints and ``--resume``.
 
 Output folder (``--out``, default ``runs/<planner>__<map>__<U>uav__<mode>__s<seed>``)::
 
@@ -32,11 +32,17 @@ from typing import Any
 
 import numpy as np
 
-from bench import cli
 from bench.atomic import write_text
-from bench.cli import UsageError
-
-RL_PLANNERS = ("ppo", "a2c", "recurrent_ppo", "pg")
+from bench.cli.common import (
+    UsageError,
+    add_task_args,
+    check_out,
+    dumps,
+    env_config,
+    float_in,
+    int_in,
+    parse_settings,
+)
 
 
 def _default_out(args: argparse.Namespace) -> Path:
@@ -111,63 +117,15 @@ def _sigterm(signum: int, frame: Any) -> None:
 
 
 def cmd_train(args: argparse.Namespace) -> int:
-    from planners import PLANNERS
-
     recipe = _apply_recipe(args) if args.recipe else None
-    if args.planner is None:
-        raise UsageError("train: give --planner or --recipe")
-    if args.timesteps is None:
-        args.timesteps = 1_000_000
-    if args.planner not in PLANNERS:
-        raise UsageError(f"unknown planner {args.planner!r} (known: {', '.join(PLANNERS)})")
-    cls = PLANNERS[args.planner]
-    if not cls.learns:
-        raise UsageError(f"planner {args.planner!r} does not learn; nothing to train")
-    if args.timesteps < 1:
-        raise UsageError(f"--timesteps must be >= 1, got {args.timesteps}")
-    cfg = cli._env_config(args)
-    params = {**(recipe.settings if recipe else {}), **cli._parse_settings(args.set)}
-    explicit = dict(params)
-    params["mode"] = args.mode
-    if args.threads is not None:
-        params["threads"] = args.threads
-    if args.max_minutes is not None and not (math.isfinite(args.max_minutes) and args.max_minutes > 0):
-        raise UsageError(f"--max-minutes must be > 0, got {args.max_minutes}")
-    out = Path(args.out) if args.out else _default_out(args)
-    cli.check_out(out)  # before any work: a file, a read-only folder or a name too long is refused now
+    planner, explicit, out = _make_planner(args, recipe)
     ckpt, final = out / "checkpoint.zip", out / "model.zip"
-    from planners.rl.sb3_planners import make_rl_planner
-
-    try:
-        planner = make_rl_planner(args.planner, cfg, seed=args.seed, **params)
-    except ValueError as exc:
-        raise UsageError(str(exc)) from None
-
     if ckpt.exists() and not args.resume:
         raise UsageError(f"{ckpt} exists: pass --resume to continue it, or another --out")
-    cls.check_budget(args.timesteps)
+    type(planner).check_budget(args.timesteps)
     legs: list[dict[str, Any]] = []
     if args.resume and ckpt.exists():
-        from planners.rl.sb3_planners import read_meta
-
-        legs = _earlier_legs(out / "train.json")
-        meta = read_meta(ckpt)
-        want = planner.train_config().to_dict()
-        for key in ("map", "n_uavs", "actions", "reward", "footprint"):
-            if meta["config"].get(key) != want.get(key):
-                raise UsageError(f"{ckpt} was trained with {key}={meta['config'].get(key)!r}, the command asks "
-                                 f"{key}={want.get(key)!r}")
-        if meta["params"].get("mode") != args.mode:
-            raise UsageError(f"{ckpt} is {meta['params'].get('mode')}, the command asks --mode {args.mode}")
-        planner.seed = int(meta["seed"])
-        planner.load(ckpt)  # the checkpoint's settings replace the command's ...
-        for key in RESUME_OVERRIDES:  # ... except what may change between legs of a training (fine-tuning)
-            if key in explicit and explicit[key] != planner.params.get(key):
-                print(f"resuming with {key}={explicit[key]!r} (checkpoint: {planner.params.get(key)!r})",
-                      file=sys.stderr)
-                planner.params[key] = explicit[key]
-        planner.model.set_env(planner.make_env(seed=planner.seed + planner.num_timesteps))
-        print(f"resuming {ckpt} at {planner.num_timesteps} agent-steps", file=sys.stderr)
+        legs = _resume(args, planner, explicit, ckpt, out / "train.json")
     elif args.resume:
         print(f"no checkpoint in {out}: starting fresh", file=sys.stderr)
     if planner.model is None:  # built before OUT exists, so that a bad setting leaves no folder behind
@@ -180,35 +138,8 @@ def cmd_train(args: argparse.Namespace) -> int:
         write_text(out / "recipe.toml", recipe.text)
 
     start = planner.num_timesteps
-    todo = args.timesteps - start
     t0 = time.perf_counter()
-    interrupted = stopped = False
-    if todo > 0:
-        max_s = args.max_minutes * 60 if args.max_minutes else None
-        cb = _TrainCallback.make(planner, args.timesteps, args.checkpoint_every, ckpt, not args.no_progress, max_s)
-        callbacks = [cb]
-        if validation is not None:
-            from bench.validation import make_callback
-
-            vcb = make_callback(planner, validation, out / "best.zip", out / "validation.json")
-            callbacks.append(vcb)
-        old = signal.signal(signal.SIGTERM, _sigterm)
-        try:
-            planner.learn(todo, callback=callbacks, tb_log_name=args.planner)
-        except KeyboardInterrupt:
-            interrupted = True
-        finally:
-            signal.signal(signal.SIGTERM, old)
-        stopped = cb.stopped
-        if validation is not None and not interrupted and vcb.last < planner.num_timesteps:
-            vcb.evaluate_now()  # the final policy is a candidate too
-        if validation is not None and not interrupted:
-            from bench.validation import final_selection
-
-            fs = final_selection(planner, validation, out / "best.zip", out / "validation.json")
-            if fs is not None:
-                print(f"final selection on {fs['episodes']} episodes per validation map: kept the {fs['kept']} "
-                      f"policy ({fs[fs['kept']]['timesteps']:,} agent-steps)", file=sys.stderr)
+    interrupted, stopped = _learn(args, planner, validation, out, args.timesteps - start)
     wall = time.perf_counter() - t0
     planner.save(ckpt)
     sps = (planner.num_timesteps - start) / wall if wall > 0 else 0.0
@@ -223,7 +154,7 @@ def cmd_train(args: argparse.Namespace) -> int:
         record["validation_best"] = vlog.get("best")
         record["validation_s"] = round(sum(p.get("seconds", 0.0) for p in vlog.get("points", [])), 2)
     # the last leg at the top (what the docs and older readers use), every leg of the training in ``legs``
-    write_text(out / "train.json", cli.dumps({**record, "legs": [*legs, record]}, indent=1, sort_keys=True) + "\n")
+    write_text(out / "train.json", dumps({**record, "legs": [*legs, record]}, indent=1, sort_keys=True) + "\n")
     if interrupted:
         print(f"interrupted at {planner.num_timesteps} agent-steps; checkpoint {ckpt} (--resume continues)",
               file=sys.stderr)
@@ -234,6 +165,100 @@ def cmd_train(args: argparse.Namespace) -> int:
     print(f"trained {args.planner} to {planner.num_timesteps} agent-steps in {wall:.1f} s "
           f"({sps:.0f} agent-steps/s); model {final}")
     return 0
+
+
+def _make_planner(args: argparse.Namespace, recipe: Any) -> tuple[Any, dict[str, Any], Path]:
+    """The learner the command (and its recipe) asks for, its explicit settings, and the output folder
+    (checked, not created)."""
+    from planners import PLANNERS
+    from planners.rl.sb3_planners import make_rl_planner
+
+    if args.planner is None:
+        raise UsageError("train: give --planner or --recipe")
+    if args.timesteps is None:
+        args.timesteps = 1_000_000
+    if args.planner not in PLANNERS:
+        raise UsageError(f"unknown planner {args.planner!r} (known: {', '.join(PLANNERS)})")
+    if not PLANNERS[args.planner].learns:
+        raise UsageError(f"planner {args.planner!r} does not learn; nothing to train")
+    if args.timesteps < 1:
+        raise UsageError(f"--timesteps must be >= 1, got {args.timesteps}")
+    cfg = env_config(args)
+    params = {**(recipe.settings if recipe else {}), **parse_settings(args.set)}
+    explicit = dict(params)
+    params["mode"] = args.mode
+    if args.threads is not None:
+        params["threads"] = args.threads
+    if args.max_minutes is not None and not (math.isfinite(args.max_minutes) and args.max_minutes > 0):
+        raise UsageError(f"--max-minutes must be > 0, got {args.max_minutes}")
+    out = Path(args.out) if args.out else _default_out(args)
+    check_out(out)  # before any work: a file, a read-only folder or a name too long is refused now
+    try:
+        planner = make_rl_planner(args.planner, cfg, seed=args.seed, **params)
+    except ValueError as exc:
+        raise UsageError(str(exc)) from None
+    return planner, explicit, out
+
+
+def _resume(args: argparse.Namespace, planner: Any, explicit: dict[str, Any], ckpt: Path,
+            train_json: Path) -> list[dict[str, Any]]:
+    """Load the checkpoint into ``planner`` (refused when it was trained on another task or mode); the legs
+    of the training so far."""
+    from planners.rl.sb3_planners import read_meta
+
+    legs = _earlier_legs(train_json)
+    meta = read_meta(ckpt)
+    want = planner.train_config().to_dict()
+    for key in ("map", "n_uavs", "actions", "reward", "footprint"):
+        if meta["config"].get(key) != want.get(key):
+            raise UsageError(f"{ckpt} was trained with {key}={meta['config'].get(key)!r}, the command asks "
+                             f"{key}={want.get(key)!r}")
+    if meta["params"].get("mode") != args.mode:
+        raise UsageError(f"{ckpt} is {meta['params'].get('mode')}, the command asks --mode {args.mode}")
+    planner.seed = int(meta["seed"])
+    planner.load(ckpt)  # the checkpoint's settings replace the command's ...
+    for key in RESUME_OVERRIDES:  # ... except what may change between legs of a training (fine-tuning)
+        if key in explicit and explicit[key] != planner.params.get(key):
+            print(f"resuming with {key}={explicit[key]!r} (checkpoint: {planner.params.get(key)!r})",
+                  file=sys.stderr)
+            planner.params[key] = explicit[key]
+    planner.model.set_env(planner.make_env(seed=planner.seed + planner.num_timesteps))
+    print(f"resuming {ckpt} at {planner.num_timesteps} agent-steps", file=sys.stderr)
+    return legs
+
+
+def _learn(args: argparse.Namespace, planner: Any, validation: Any, out: Path, todo: int) -> tuple[bool, bool]:
+    """Train ``todo`` more agent-steps (checkpoints, validation, SIGTERM and Ctrl-C saved as interrupts);
+    whether it was interrupted, and whether ``--max-minutes`` stopped it."""
+    if todo <= 0:
+        return False, False
+    interrupted = False
+    max_s = args.max_minutes * 60 if args.max_minutes else None
+    cb = _TrainCallback.make(planner, args.timesteps, args.checkpoint_every, out / "checkpoint.zip",
+                             not args.no_progress, max_s)
+    callbacks = [cb]
+    if validation is not None:
+        from bench.validation import make_callback
+
+        vcb = make_callback(planner, validation, out / "best.zip", out / "validation.json")
+        callbacks.append(vcb)
+    old = signal.signal(signal.SIGTERM, _sigterm)
+    try:
+        planner.learn(todo, callback=callbacks, tb_log_name=args.planner)
+    except KeyboardInterrupt:
+        interrupted = True
+    finally:
+        signal.signal(signal.SIGTERM, old)
+    if validation is not None and not interrupted and vcb.last < planner.num_timesteps:
+        vcb.evaluate_now()  # the final policy is a candidate too
+    if validation is not None and not interrupted:
+        from bench.validation import final_selection
+
+        fs = final_selection(planner, validation, out / "best.zip", out / "validation.json")
+        if fs is not None:
+            print(f"final selection on {fs['episodes']} episodes per validation map: kept the {fs['kept']} "
+                  f"policy ({fs[fs['kept']]['timesteps']:,} agent-steps)", file=sys.stderr)
+    return interrupted, cb.stopped
 
 
 def _earlier_legs(path: Path) -> list[dict[str, Any]]:
@@ -308,35 +333,31 @@ def cmd_recipes(args: argparse.Namespace) -> int:
     return 0
 
 
-def register(sub: Any) -> None:
-    rc = sub.add_parser("recipes", help="list the training recipes (uavbench train --recipe NAME)")
+def add_recipes(rc: argparse.ArgumentParser) -> None:
+    """The options of ``uavbench recipes`` (none)."""
     rc.set_defaults(func=cmd_recipes)
-    t = sub.add_parser("train", help="train an RL planner (progress bar, TensorBoard, checkpoints, --resume)")
-    cli._add_task_args(t, planner=False)
-    t.add_argument("--planner", help=f"learning planner ({', '.join(RL_PLANNERS)})")
+
+
+def add_train(t: argparse.ArgumentParser) -> None:
+    """The options of ``uavbench train``."""
+    add_task_args(t, planner=False)
+    t.add_argument("--planner", help="a learning planner (`uavbench planners` marks them: learns)")
     t.add_argument("--recipe", help="a training recipe (built-in name, `uavbench recipes`, or a TOML path): "
                                     "planner, task, budget, settings, validation maps")
-    t.add_argument("--timesteps", type=cli.int_in(1, 10**10), help="total agent-steps (default 1e6, or the recipe's)")
+    t.add_argument("--timesteps", type=int_in(1, 10**10), help="total agent-steps (default 1e6, or the recipe's)")
     t.add_argument("--val-maps", nargs="+", metavar="MAP",
                    help="validation maps (e.g. maze:16:16:9001-9004): OUT/best.zip keeps the best checkpoint")
-    t.add_argument("--val-every", type=cli.int_in(1), default=250_000, help="agent-steps between validations")
-    t.add_argument("--val-episodes", type=cli.int_in(1, 10_000), default=2, help="episodes per validation map")
+    t.add_argument("--val-every", type=int_in(1), default=250_000, help="agent-steps between validations")
+    t.add_argument("--val-episodes", type=int_in(1, 10_000), default=2, help="episodes per validation map")
     t.add_argument("--mode", choices=("centralized", "decentralized"), default="centralized",
                    help="one shared actor-critic (default) or one per UAV")
     t.add_argument("--out", help="output folder (default runs/<planner>__<map>__<U>uav__<mode>__s<seed>)")
     t.add_argument("--resume", action="store_true", help="continue from OUT/checkpoint.zip")
-    t.add_argument("--checkpoint-every", type=cli.int_in(0), default=50_000,
+    t.add_argument("--checkpoint-every", type=int_in(0), default=50_000,
                    help="agent-steps between checkpoints (0: only at the end)")
-    t.add_argument("--max-minutes", type=cli.float_in(0, 10**7),
+    t.add_argument("--max-minutes", type=float_in(0, 10**7),
                    help="stop after this much wall time, > 0 (saves the model)")
-    t.add_argument("--threads", type=cli.int_in(1, 1024), help="torch threads (default: the planner's, 1)")
+    t.add_argument("--threads", type=int_in(1, 1024), help="torch threads (default: the planner's, 1)")
     t.add_argument("--no-progress", action="store_true", help="no progress bar")
     t.add_argument("--set", action="append", metavar="KEY=VALUE", help="planner setting (repeatable)")
     t.set_defaults(func=cmd_train)
-
-
-if register not in cli.EXTRA_COMMANDS:
-    cli.EXTRA_COMMANDS.append(register)
-    from bench import rlbench  # noqa: E402  (``uavbench bench-rl``)
-
-    cli.EXTRA_COMMANDS.append(rlbench.register)

@@ -16,6 +16,7 @@ fraction of agent-steps/s lost.
 
 from __future__ import annotations
 
+import argparse
 import importlib.util
 import os
 import sys
@@ -25,11 +26,12 @@ from typing import Any
 
 import numpy as np
 
+from bench.cli.common import UsageError, add_unreachable_arg, dumps, float_in, int_in, sensing_arg, task_map
 from bench.results.provenance import machine_description
 from envs.config import EnvConfig
 from envs.sim import CoverageSim
 
-DEFAULT_REFERENCE = Path(__file__).resolve().parents[1].parent / "shared" / "reference" / "sketch_env.py"
+DEFAULT_REFERENCE = Path(__file__).resolve().parents[2].parent / "shared" / "reference" / "sketch_env.py"
 
 
 def _rate(step: Any, n_agents: int, seconds: float) -> float:
@@ -168,3 +170,34 @@ def to_markdown(res: dict[str, Any]) -> str:
     lines.append(f"agent-steps/s, {res['seconds_per_cell']:g} s per cell, one core pinned; {m['cpu']}, "
                  f"{m['cores']} cores, Python {m['python']}, numpy {m['numpy']}.")
     return "\n".join(lines)
+
+
+def add_env(b: argparse.ArgumentParser) -> None:
+    """The options of ``uavbench bench env``."""
+    b.add_argument("--json", action="store_true", help="print the result as JSON")
+    b.add_argument("--markdown", action="store_true", help="print the result as a markdown table")
+    b.add_argument("--seconds", type=float_in(0, 3600), default=2.0, help="seconds per measured cell")
+    b.add_argument("--copies", type=int_in(1, 4096), nargs="+", default=[1, 16, 64, 256])
+    b.add_argument("--uavs", type=int_in(1, 64), nargs="+", default=[3, 8])
+    b.add_argument("--map", default="E1")
+    add_unreachable_arg(b)
+    b.add_argument("--sensing", type=sensing_arg, default="known", metavar="R|known",
+                   help="also time the simulator on the unknown map with sensor radius R (the cost of sensing)")
+    b.add_argument("--reference", help="path to the reference sketch_env.py")
+    b.add_argument("--no-reference", action="store_true", help="skip the reference sketch")
+    b.set_defaults(func=cmd_env)
+
+
+def cmd_env(args: argparse.Namespace) -> int:
+    ref = Path(args.reference) if args.reference else (DEFAULT_REFERENCE if DEFAULT_REFERENCE.exists() else None)
+    if ref is not None and not ref.is_file():
+        raise UsageError(f"{ref}: no such reference sketch (not a regular file)")
+    if args.no_reference:
+        ref = None
+    res = run_env_bench(copies=tuple(args.copies), uavs=tuple(args.uavs), seconds=args.seconds,
+                        map_name=task_map(args), reference=ref, sensing=args.sensing)
+    if args.json:
+        print(dumps(res, indent=1))
+    if args.markdown:
+        print(to_markdown(res))
+    return 0
