@@ -9,7 +9,8 @@ import pytest
 
 from bench.cli import main
 from envs import EnvConfig
-from envs.maps import GENERATORS, MapError, load_map, reachable_from, rooms_map
+from envs.graph import reachable_from
+from envs.maps import GENERATORS, MapError, load_map, rooms_map
 from planners import make_planner
 from planners.rl.vec_env import EpisodeMapSampler, EpisodeMapsVecEnv, parse_episode_maps
 

@@ -1,0 +1,127 @@
+"""Loading maps by name, generator reference or path, and the map references tasks hold (``reachable:REF``)."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+from envs.maps.files import FileRefused, read_regular_file
+from envs.maps.generators import GENERATORS, generated_map
+from envs.maps.grid import (
+    MAX_SIDE,
+    REACHABLE_PREFIX,
+    UNREACHABLE_RULES,
+    GridMap,
+    MapError,
+    _check_decodes,
+    _check_pockets_rule,
+    check_actions,
+    parse_text,
+)
+from envs.maps.movingai import MOVINGAI_MAX_SIDE, is_movingai, movingai_map
+
+BUILTIN_DIR = Path(__file__).parent
+"""The built-in maps (E1-E3): the ``.txt`` files of this package."""
+
+
+def parse_map(data: bytes | str, source: str = "<string>", name: str | None = None,
+              pockets: str = "error") -> GridMap:
+    """Parse and validate map text (or a Moving AI map, :func:`movingai_map` with its defaults); raise
+    :class:`MapError` on the first problem found. ``pockets="obstacle"``: see :func:`drop_pockets`."""
+    _check_pockets_rule(pockets)
+    text = _check_decodes(data, source) if isinstance(data, bytes) else data
+    if text.startswith("\ufeff"):  # a BOM from some editors
+        text = text[1:]
+    if is_movingai(text):
+        return movingai_map(text, source, name, pockets=pockets)
+    return parse_text(text, source, name, pockets)
+
+
+def builtin_maps() -> list[str]:
+    """Names of the maps shipped with uavbench (usable wherever a map is taken)."""
+    return sorted(p.stem for p in BUILTIN_DIR.glob("*.txt"))
+
+
+def max_map_bytes() -> int:
+    """The most bytes a map file may hold: the largest Moving AI map read (whose crop must fit MAX_SIDE),
+    with CRLF line ends, a BOM and room for its header, trailing blank lines and spaces. Anything longer is
+    refused unread (``/dev/zero`` would otherwise fill memory)."""
+    return 4 * max(MAX_SIDE, MOVINGAI_MAX_SIDE) * (max(MAX_SIDE, MOVINGAI_MAX_SIDE) + 2) + 4096
+
+
+def read_map_file(path: str | Path) -> bytes:
+    """The bytes of a map file (:func:`read_regular_file` with :func:`max_map_bytes`); :class:`MapError`
+    when it is missing, not a regular file or too large."""
+    try:
+        return read_regular_file(path, max_map_bytes(), "map file")
+    except FileNotFoundError:
+        known = ", ".join(builtin_maps())
+        raise MapError(str(path), f"no such map file or built-in map (built-in: {known})") from None
+    except FileRefused as exc:
+        raise MapError(str(path), str(exc)) from None
+
+
+def load_map(map_ref: str | Path | GridMap, pockets: str = "error") -> GridMap:
+    """Load a map by built-in name (``"E1"``), by generator reference (``"maze:24:24:7"``, see
+    :func:`generated_map`) or by path (text or Moving AI ``.map``); a :class:`GridMap` is returned as is. A
+    path must be a regular file of at most :func:`max_map_bytes` (a folder, FIFO or device is refused
+    without reading it). ``pockets``: see :func:`parse_map`; ``reachable:REF`` loads ``REF`` with
+    ``pockets="obstacle"`` (:func:`with_unreachable`)."""
+    if isinstance(map_ref, GridMap):
+        return map_ref
+    _check_pockets_rule(pockets)
+    ref = str(map_ref)
+    if ref.startswith(REACHABLE_PREFIX):  # the reachable part of the map named after the prefix
+        ref, pockets = ref[len(REACHABLE_PREFIX):], "obstacle"
+    if not ref or "\x00" in ref:
+        raise MapError(repr(ref), "not a map name or path")
+    if ref.split(":", 1)[0] in GENERATORS:
+        return generated_map(ref)
+    builtin = BUILTIN_DIR / f"{ref}.txt"
+    if "/" not in ref and "\\" not in ref and not ref.endswith(".txt") and _exists(builtin):
+        return parse_map(read_map_file(builtin), source=f"builtin:{ref}", name=ref)
+    return parse_map(read_map_file(ref), source=ref, name=Path(ref).stem, pockets=pockets)
+
+
+def with_unreachable(map_ref: str, rule: str) -> str:
+    """The map reference a task with this ``unreachable`` rule holds: ``map_ref`` for ``error``,
+    ``reachable:map_ref`` for ``ignore`` (:data:`REACHABLE_PREFIX`; given twice it stays one prefix)."""
+    if rule not in UNREACHABLE_RULES:
+        raise ValueError(f"unreachable must be one of {', '.join(UNREACHABLE_RULES)}, got {rule!r}")
+    ref = str(map_ref)
+    if rule == "error" or ref.startswith(REACHABLE_PREFIX):
+        return ref
+    return REACHABLE_PREFIX + ref
+
+
+def map_file_of(map_ref: str) -> str:
+    """The file (or built-in name, or generator reference) a map reference reads: ``map_ref`` without
+    :data:`REACHABLE_PREFIX`."""
+    ref = str(map_ref)
+    return ref[len(REACHABLE_PREFIX):] if ref.startswith(REACHABLE_PREFIX) else ref
+
+
+def _exists(path: Path) -> bool:
+    try:
+        return path.exists()
+    except OSError:  # a name too long for the filesystem, say: not a built-in map
+        return False
+
+
+def map_digest(map_ref: str | Path | GridMap) -> str:
+    """A short hash of a map's content (its validated grid, not its path or file name): records and model
+    caches key on it, so editing a map file reruns what used it."""
+    import hashlib
+
+    gm = load_map(map_ref)
+    return hashlib.sha256(gm.to_text().encode()).hexdigest()[:16]
+
+
+def check_starts(gm: GridMap, n_uavs: int, actions: int = 4) -> None:
+    """Raise :class:`MapError` when the map has start cells but fewer than ``n_uavs`` of them, fewer
+    coverable cells than UAVs, or cells only diagonal moves reach and the task has fewer than 8 actions."""
+    if gm.starts and len(gm.starts) < n_uavs:
+        raise MapError(gm.source or gm.name,
+                       f"{len(gm.starts)} start cell(s) but {n_uavs} UAVs requested")
+    if n_uavs > gm.n_coverable:
+        raise MapError(gm.source or gm.name, f"{n_uavs} UAVs but only {gm.n_coverable} coverable cells")
+    check_actions(gm, actions)
