@@ -17,7 +17,9 @@ A failure names the metric, the planner and the map with both intervals, and the
 
 from __future__ import annotations
 
+import argparse
 import json
+import os
 import sys
 import tempfile
 import time
@@ -28,14 +30,13 @@ import numpy as np
 
 from bench.atomic import write_text
 from bench.experiment import load_experiment
-from bench.report import Row, aggregate
+from bench.results.aggregate import Row, aggregate
+from bench.results.metrics import FLOORS  # the checked metrics: their smallest difference of means that fails
 from bench.results.provenance import git_commit, machine, package_versions
-from bench.runner import load_records, records_path, run_experiment
+from bench.results.store import load_records, records_path
+from bench.run import run_experiment
 from bench.stats import t_half_width, t_interval
 
-#: checked metrics and the smallest difference of means that may fail them (absolute, in the metric's unit)
-FLOORS: dict[str, float] = {"coverage": 0.01, "full_coverage_rate": 0.05, "steps": 1.0, "makespan_ratio": 0.02,
-                            "collisions_obstacle": 0.5, "collisions_uav": 0.5, "nfz_entries": 0.5, "energy": 2.0}
 RULE = "intervals overlap: mean ± max(floor / 2, t_{0.975, n-1} * sd / sqrt(n)), baseline and run alike"
 
 
@@ -153,3 +154,21 @@ def run_check(baseline: str | Path, experiment: str = "quick", out: str | Path |
     print(f"uavbench check {verdict}: {len(failures)} of {n_metrics} metric intervals apart, {len(base['cells'])} "
           f"cells of {exp.name} against {baseline} ({wall:.0f}s)", file=stream)
     return 1 if failures else 0
+
+
+def cmd_check(args: argparse.Namespace) -> int:
+    return run_check(baseline=args.baseline, experiment=args.experiment, out=args.out, jobs=args.jobs,
+                     write_baseline=args.write_baseline)
+
+
+def add_check(c: argparse.ArgumentParser) -> None:
+    """``uavbench check``'s options (``c`` is its parser)."""
+    from bench.cli import int_in
+
+    c.add_argument("--baseline", required=True, help="baseline JSON (results/baseline/quick.json)")
+    c.add_argument("--experiment", default="quick", help="experiment to run (default quick)")
+    c.add_argument("--out", help="where the check's records go (default: a temporary folder)")
+    c.add_argument("--jobs", type=int_in(1, 256), default=min(2, os.cpu_count() or 1))
+    c.add_argument("--write-baseline", action="store_true",
+                   help="write the baseline from this run instead of checking against it")
+    c.set_defaults(func=cmd_check)

@@ -30,19 +30,13 @@ import math
 from pathlib import Path
 from typing import Any
 
-from bench import cli
 from bench.atomic import write_text
-from bench.stats import quality_score
+from bench.results.metrics import MARL_EVAL_EPISODE, MARL_EVAL_MEAN
+from bench.results.record import Record
+from bench.stats import quality_score, record_scores
 
 FORMATS = ("marl-eval",)
 ENV_NAME = "uavbench"
-#: marl-eval metric -> the episode's key in a record (``full_coverage`` is a bool there)
-_EPISODE_METRICS = {"coverage": "coverage", "full_coverage": "full_coverage", "steps": "steps",
-                    "makespan_ratio": "makespan_ratio", "energy": "energy",
-                    "collisions_obstacle": "collisions_obstacle", "collisions_uav": "collisions_uav",
-                    "nfz_entries": "nfz_entries", "return": "episode_return"}
-#: the same, from a run's means (a record read back from runs.csv has no episodes)
-_MEAN_METRICS = {**_EPISODE_METRICS, "full_coverage": "full_coverage_rate"}
 
 
 def _finite(v: Any) -> float | None:
@@ -52,66 +46,55 @@ def _finite(v: Any) -> float | None:
 
 def episode_lists(episodes: list[dict[str, Any]]) -> dict[str, list[float | None]]:
     """Metric -> one value per episode."""
-    out: dict[str, list[float | None]] = {m: [_finite(e[k]) for e in episodes] for m, k in _EPISODE_METRICS.items()
+    out: dict[str, list[float | None]] = {m: [_finite(e[k]) for e in episodes] for m, k in MARL_EVAL_EPISODE.items()
                                           if all(k in e for e in episodes)}
     out["quality"] = [_finite(quality_score(e["coverage"], e["makespan_ratio"])) for e in episodes]
     return out
 
 
-def _mean_lists(rec: dict[str, Any]) -> dict[str, list[float | None]]:
-    from bench.stats import record_scores
-
-    m = rec.get("metrics", {})
-    out: dict[str, list[float | None]] = {name: [_finite(m[k])] for name, k in _MEAN_METRICS.items() if k in m}
+def _mean_lists(rec: Record) -> dict[str, list[float | None]]:
+    m = rec.metrics or {}
+    out: dict[str, list[float | None]] = {name: [_finite(m[k])] for name, k in MARL_EVAL_MEAN.items() if k in m}
     out["quality"] = [_finite(record_scores(rec)["quality"])]
     return out
 
 
-def _names(records: list[dict[str, Any]]) -> tuple[dict[str, str], dict[str, str]]:
+def _names(records: list[Record]) -> tuple[dict[str, str], dict[str, str]]:
     """Record id -> algorithm name, record id -> task name (suffixes only where they tell runs apart)."""
-    ok = [r for r in records if r.get("status") == "ok"]
-
-    def own(r: dict[str, Any]) -> str:  # a variant's own name (``[planners.ppo_paper]``), else the planner's
-        return str(r["cell"].get("variant") or r["cell"]["planner"])
-
-    def cfg(r: dict[str, Any]) -> tuple[Any, ...]:
-        c = r["cell"]
-        return own(r), c["train_map"], c["budget"]
-
+    ok = [r for r in records if r.ok]
     per_planner: dict[str, set[tuple[Any, ...]]] = {}
-    for r in ok:
-        per_planner.setdefault(own(r), set()).add(cfg(r))
-    vary = len({(r["cell"]["actions"], r["cell"]["reward"]) for r in ok}) > 1
+    for r in ok:  # a variant by its own name (``[planners.ppo_paper]``), else the planner's
+        per_planner.setdefault(r.cell.name, set()).add((r.cell.name, r.cell.train_map, r.cell.budget))
+    vary = len({(r.cell.actions, r.cell.reward) for r in ok}) > 1
     algs, tasks = {}, {}
     for r in ok:
-        c = r["cell"]
-        name = own(r)
+        c = r.cell
+        name = c.name
         same = per_planner[name]
         if len({x[2] for x in same}) > 1:
-            name += f"_b{c['budget'] if c['budget'] is not None else 'default'}"
+            name += f"_b{c.budget if c.budget is not None else 'default'}"
         if len({x[1] for x in same}) > 1:
-            name += f"_on_{c['train_map']}"
-        task = f"{Path(c['test_map']).stem}_{c['uavs']}uav"
+            name += f"_on_{c.train_map}"
+        task = f"{Path(c.test_map).stem}_{c.uavs}uav"
         if vary:
-            task += f"_a{c['actions']}_{c['reward']}"
-        algs[r["id"]], tasks[r["id"]] = name.lower(), task.lower()
+            task += f"_a{c.actions}_{c.reward}"
+        algs[r.id], tasks[r.id] = name.lower(), task.lower()
     return algs, tasks
 
 
-def marl_eval(records: list[dict[str, Any]], env_name: str = ENV_NAME) -> dict[str, Any]:
+def marl_eval(records: list[Record], env_name: str = ENV_NAME) -> dict[str, Any]:
     """The marl-eval object for the finished records (skipped ones are left out)."""
     algs, tasks = _names(records)
     env: dict[str, Any] = {}
-    for r in sorted((r for r in records if r.get("status") == "ok"), key=lambda r: r["cell"]["seed"]):
-        c = r["cell"]
-        eps = r.get("episodes") or []
+    for r in sorted((r for r in records if r.ok), key=lambda r: r.cell.seed):
+        eps = r.episodes or []
         metrics = episode_lists(eps) if eps else _mean_lists(r)
-        trained = r.get("info", {}).get("trained_steps")
-        step = {"step_count": int(trained) if c["learns"] and isinstance(trained, int | float) else 0, **metrics}
-        absolute = r.get("absolute") or {}
+        trained = r.trained_steps
+        step = {"step_count": int(trained) if r.cell.learns and isinstance(trained, int | float) else 0, **metrics}
+        absolute = r.absolute or {}
         abs_metrics = episode_lists(absolute["episodes"]) if absolute.get("episodes") else metrics
         run = {"step_1": step, "absolute_metrics": abs_metrics}
-        env.setdefault(tasks[r["id"]], {}).setdefault(algs[r["id"]], {})[f"run_{c['seed']}"] = run
+        env.setdefault(tasks[r.id], {}).setdefault(algs[r.id], {})[f"run_{r.cell.seed}"] = run
     return {env_name.lower(): env}
 
 
@@ -135,14 +118,14 @@ def layout_problems(data: dict[str, Any]) -> list[str]:
 def export(experiment: str, out: str | Path, results: str | Path = "results", records: str | Path | None = None,
            fmt: str = "marl-eval", env_name: str = ENV_NAME) -> tuple[Path, dict[str, Any], list[str]]:
     """Write the export; return its path, the object written and notes (layout problems, absolute metrics)."""
-    from bench.report import read_inputs
+    from bench.results.inputs import read_inputs
 
     if fmt not in FORMATS:
         raise ValueError(f"--format must be one of {', '.join(FORMATS)}, got {fmt!r}")
     inp = read_inputs(experiment, results, records)
     data = marl_eval(inp.records, env_name)
-    ok = [r for r in inp.records if r.get("status") == "ok"]
-    with_abs = sum(1 for r in ok if (r.get("absolute") or {}).get("episodes"))
+    ok = [r for r in inp.records if r.ok]
+    with_abs = sum(1 for r in ok if (r.absolute or {}).get("episodes"))
     notes = layout_problems(data)
     notes.append(f"absolute_metrics: {with_abs} of {len(ok)} runs re-evaluated with more episodes; the others "
                  "repeat their own evaluation" + (" (per-run means from runs.csv)" if inp.from_csv else ""))
@@ -161,8 +144,8 @@ def cmd_export(args: argparse.Namespace) -> int:
     return 0
 
 
-def register(sub: Any) -> None:
-    e = sub.add_parser("export", help="an experiment's raw results in another tool's layout (marl-eval JSON)")
+def add_export(e: argparse.ArgumentParser) -> None:
+    """``uavbench export``'s options (``e`` is its parser)."""
     e.add_argument("experiment", nargs="?", default="paper", help="experiment name (default paper)")
     e.add_argument("--format", choices=FORMATS, default="marl-eval")
     e.add_argument("--results", default="results", help="folder holding runs/ or tables/runs.csv (default results)")
@@ -170,6 +153,3 @@ def register(sub: Any) -> None:
     e.add_argument("--out", help="the JSON file (default RESULTS/export/NAME.FORMAT.json)")
     e.add_argument("--env-name", default=ENV_NAME, help=f"marl-eval environment name (default {ENV_NAME})")
     e.set_defaults(func=cmd_export)
-
-
-cli.EXTRA_COMMANDS.append(register)

@@ -27,10 +27,13 @@ import math
 import zlib
 from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 import scipy.stats
+
+if TYPE_CHECKING:
+    from bench.results.record import Record
 
 #: task -> the scores of its runs (one per seed)
 TaskScores = Mapping[Any, Sequence[float] | np.ndarray]
@@ -67,14 +70,14 @@ def quality_score(coverage: float, makespan_ratio: float) -> float:
     return float(coverage) / float(makespan_ratio)
 
 
-def record_scores(rec: Mapping[str, Any]) -> dict[str, float]:
+def record_scores(rec: Record) -> dict[str, float]:
     """A run's normalised scores: the means over its episodes (over its metrics where no episodes are kept)."""
-    eps = rec.get("episodes") or []
+    eps = rec.episodes or []
     if eps:
         cov = [float(e["coverage"]) for e in eps]
         qual = [quality_score(e["coverage"], e["makespan_ratio"]) for e in eps]
         return {"coverage": float(np.mean(cov)), "quality": float(np.mean(qual))}
-    m = rec.get("metrics", {})
+    m = rec.metrics or {}
     if "quality" in m:
         q = float(m["quality"])
     else:  # exact when the seed's episodes share their lower bound and all or none cover fully

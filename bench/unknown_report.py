@@ -10,6 +10,10 @@ the known map), and writes
   full), UAV and obstacle collisions, decision time (every replan included), mean ± the 95% Student-t
   half-width over runs (one run: one seed on one map, the mean of its episodes);
 - ``OUT/figures/sensing.png``: the same against the radius, one line per planner.
+
+``uavbench report`` reads these two files into the unknown-maps section of REPORT.md
+(:func:`report_section`) when it writes the report of the folder above (``results/REPORT.md`` for
+``results/unknown``); this module writes only its own files.
 """
 
 from __future__ import annotations
@@ -92,11 +96,9 @@ def to_markdown(rows: list[dict[str, Any]]) -> str:
 
 
 def figure(rows: list[dict[str, Any]], path: Path) -> Path:
-    import matplotlib
+    from bench.report.figures import pyplot, save_png
 
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
+    plt = pyplot()
     shown = [("coverage", "Coverage %"), ("makespan_ratio", "Steps / lower bound"),
              ("collisions_uav", "UAV collisions / episode"), ("decision_ms", "Decision + replan (ms)")]
     fig, axes = plt.subplots(1, len(shown), figsize=(4.2 * len(shown), 3.6))
@@ -119,9 +121,7 @@ def figure(rows: list[dict[str, Any]], path: Path) -> Path:
     axes[0].legend(fontsize=8)
     fig.suptitle("Unknown maps: each planner against the sensor radius (mean, 95% t interval over runs)")
     fig.tight_layout()
-    from bench.report import _save
-
-    return _save(fig, path)
+    return save_png(fig, path)
 
 
 def write(experiment: str = "unknown", out: str | Path = "results/unknown") -> list[Path]:
@@ -144,9 +144,6 @@ def write(experiment: str = "unknown", out: str | Path = "results/unknown") -> l
     return [md, cs, figure(rows, out / "figures" / "sensing.png")]
 
 
-UNKNOWN_BEGIN, UNKNOWN_END = "<!-- unknown -->", "<!-- /unknown -->"
-
-
 def _lead(rows: list[dict[str, str]]) -> str:
     """One computed line: the learner against the frontier baseline at each radius both played."""
     by = {(r["planner"], r["sensing"]): r for r in rows}
@@ -164,7 +161,7 @@ def _lead(rows: list[dict[str, str]]) -> str:
 
 def report_section(report_dir: str | Path, sub: str = "unknown") -> str:
     """results/REPORT.md's section on unknown maps, from ``REPORT_DIR/SUB/tables/sensing.{md,csv}`` (written by
-    this module); empty when that experiment has not been reported there."""
+    this module; read by ``uavbench report``); empty when that experiment has not been reported there."""
     base = Path(report_dir) / sub
     md, cs = base / "tables" / "sensing.md", base / "tables" / "sensing.csv"
     if not (md.exists() and cs.exists()):
@@ -186,16 +183,6 @@ def report_section(report_dir: str | Path, sub: str = "unknown") -> str:
     return "\n".join(lines)
 
 
-def refresh_report(report_dir: str | Path, sub: str = "unknown") -> Path | None:
-    """Rewrite the unknown-maps section of ``REPORT_DIR/REPORT.md`` (if both exist), before its differences."""
-    from bench.markdown import refresh_section
-
-    section = report_section(report_dir, sub)
-    if not section:
-        return None
-    return refresh_section(Path(report_dir) / "REPORT.md", UNKNOWN_BEGIN, UNKNOWN_END, section)
-
-
 def main(argv: Sequence[str] | None = None) -> int:
     p = argparse.ArgumentParser(prog="python -m bench.unknown_report", description=__doc__.split("\n")[0])
     p.add_argument("--experiment", default="unknown")
@@ -203,10 +190,6 @@ def main(argv: Sequence[str] | None = None) -> int:
     args = p.parse_args(argv)
     for path in write(args.experiment, args.out):
         print(f"wrote {path}")
-    out = Path(args.out)
-    rep = refresh_report(out.parent, out.name)  # results/REPORT.md carries the section too
-    if rep:
-        print(f"updated the unknown-maps section of {rep}")
     return 0
 
 

@@ -220,15 +220,15 @@ def test_probe_in_a_subprocess(argv: list[str], d: Path) -> None:
 
 
 def test_large_experiment_runs_with_yes(d: Path, capsys: pytest.CaptureFixture[str], monkeypatch) -> None:
-    import bench.runner
+    import bench.run
 
     seen = {}
 
     def fake_run(exp: Any, **kw: Any) -> Any:
         seen["cells"] = exp.n_cells()
-        return bench.runner.RunSummary(0, 0, 0, [], Path(), 0.0)
+        return bench.run.RunSummary(0, 0, 0, [], Path(), 0.0)
 
-    monkeypatch.setattr(bench.runner, "run_experiment", fake_run)
+    monkeypatch.setattr(bench.run, "run_experiment", fake_run)
     assert main(["run", str(d / "needs_yes.toml"), "--out", str(d / "yes"), "--yes"]) == 0
     assert seen["cells"] == 6000
 
@@ -259,7 +259,7 @@ BAD_RECORDS = {
 
 @pytest.mark.parametrize("bad", list(BAD_RECORDS), ids=list(BAD_RECORDS))
 def test_bad_record_is_reported_and_not_counted(bad: str, tmp_path: Path, capsys: pytest.CaptureFixture[str]):
-    from bench.runner import load_records
+    from bench.results.store import load_records
 
     rec_dir = tmp_path / "runs" / "recs" / "records"
     rec_dir.mkdir(parents=True)
@@ -275,12 +275,12 @@ def test_bad_record_is_reported_and_not_counted(bad: str, tmp_path: Path, capsys
 
 
 def test_bare_nan_record_and_fifo_record_are_skipped(tmp_path: Path, capsys: pytest.CaptureFixture[str]):
-    from bench.runner import load_records
+    from bench.results.store import load_records
 
     (tmp_path / "nan.json").write_text(json.dumps(_good_record(0)).replace("150.0", "NaN"))
     os.mkfifo(tmp_path / "fifo.json")
     (tmp_path / "ok.json").write_text(json.dumps(_good_record(1)))
-    assert [r["id"] for r in load_records(tmp_path)] == ["greedy-E1-1"]
+    assert [r.id for r in load_records(tmp_path)] == ["greedy-E1-1"]
     assert capsys.readouterr().err.count("skipped") == 2
 
 
@@ -302,19 +302,20 @@ def _strict(text: str) -> Any:
 
 def test_json_output_and_records_are_strict(tmp_path: Path, capsys: pytest.CaptureFixture[str]):
     from bench.cli import dumps
-    from bench.runner import write_record
+    from bench.results.record import Record
+    from bench.results.store import write_record
 
     assert dumps({"a": math.nan, "b": [math.inf, 1.0], "c": np.float64("nan"), "d": np.array([np.inf, 2.0])}) == \
         '{"a": null, "b": [null, 1.0], "c": null, "d": [null, 2.0]}'
     rec = {**_good_record(0), "info": {"x": math.nan}}
-    _strict(write_record(tmp_path, rec).read_text())
+    _strict(write_record(tmp_path, Record.from_json(rec)).read_text())
     assert main(["evaluate", "--planner", "greedy", "--episodes", "1", "--json"]) == 0
     _strict(capsys.readouterr().out)
 
 
 # ---- part 3: right answers ----------------------------------------------------------------------------------
 def _run(exp: Path, out: Path) -> Any:
-    from bench.runner import run_experiment
+    from bench.run import run_experiment
 
     return run_experiment(load_experiment(exp), out=out, stream=open(os.devnull, "w"))
 
@@ -328,10 +329,10 @@ def test_editing_a_map_reruns_its_cells(tmp_path: Path):
     assert _run(exp, tmp_path).ran == 0  # unchanged: nothing to do
     m.write_text("S..#.\n..##.\n.....\n....S\n")  # same path, other content
     assert _run(exp, tmp_path).ran == 1
-    from bench.runner import load_records
+    from bench.results.store import load_records
 
     recs = load_records(tmp_path / "runs" / "edit" / "records")
-    assert len({r["cell"]["test_map_sha"] for r in recs}) == 2
+    assert len({r.cell.extra["test_map_sha"] for r in recs}) == 2
 
 
 def test_model_cache_key_follows_the_train_map_content(tmp_path: Path):
@@ -347,7 +348,7 @@ def test_model_cache_key_follows_the_train_map_content(tmp_path: Path):
 
 
 def test_second_run_on_one_folder_refuses(tmp_path: Path, capsys: pytest.CaptureFixture[str]):
-    from bench.runner import run_lock
+    from bench.results.store import run_lock
 
     with run_lock(tmp_path / "runs" / "quick"):  # as a first `uavbench run quick --out tmp_path` does
         assert main(["run", "quick", "--out", str(tmp_path)]) == 2
@@ -357,13 +358,13 @@ def test_second_run_on_one_folder_refuses(tmp_path: Path, capsys: pytest.Capture
 
 
 def test_lock_is_held_across_processes(tmp_path: Path):
-    code = ("import sys, time; from pathlib import Path; from bench.runner import run_lock\n"
+    code = ("import sys, time; from pathlib import Path; from bench.results.store import run_lock\n"
             "with run_lock(Path(sys.argv[1])):\n    print('locked', flush=True); time.sleep(30)\n")
     holder = subprocess.Popen([sys.executable, "-c", code, str(tmp_path)], stdout=subprocess.PIPE, text=True,
                               cwd=REPO)
     try:
         assert holder.stdout is not None and holder.stdout.readline().strip() == "locked"
-        from bench.runner import RunLocked, run_lock
+        from bench.results.store import RunLocked, run_lock
 
         with pytest.raises(RunLocked, match=f"pid {holder.pid}"), run_lock(tmp_path):
             pass
@@ -377,7 +378,8 @@ def test_lock_is_held_across_processes(tmp_path: Path):
 def test_set_deterministic_overrides_the_stored_model_setting(capsys: pytest.CaptureFixture[str]):
     import argparse
 
-    from bench.cli import _build_planner, build_parser
+    from bench.cli import build_parser
+    from bench.cli import build_planner as _build_planner
     from planners.rl.persistence import read_meta
 
     model = REPO / "results" / "models" / "ppo_E1_3uav.zip"

@@ -128,7 +128,7 @@ def test_train_resume_on_a_crafted_checkpoint_is_safe(tmp_path, small_model):
 
 
 def test_the_runner_model_cache_is_safe(tmp_path, small_model):
-    from bench.runner import _try_load
+    from bench.run.models import try_load as _try_load
 
     marker = tmp_path / "marker"
     evil = _evil_copy(small_model, tmp_path / "cached.zip", marker, "weights")

@@ -18,7 +18,10 @@ import pytest
 from bench.check import band, compare, run_check
 from bench.cli import main
 from bench.export import layout_problems, marl_eval
-from bench.report import Row, aggregate, estimate, fmt, fmt_est, mean_ci, write_report
+from bench.report import write_report
+from bench.report.format import fmt, fmt_est
+from bench.results.aggregate import Row, aggregate, estimate, mean_ci
+from bench.results.record import Record
 from envs.sim import CoverageSim
 from planners import PLANNERS
 from planners.base import Planner
@@ -208,13 +211,13 @@ def test_variants_are_their_own_rows_in_aggregates_and_export(records_dir):
         v["cell"].update(variant="greedy_slow", label="Greedy (slow)")
         v["metrics"]["makespan_ratio"] = 2.0
         recs.append(v)
-    rows = aggregate(recs)
-    from bench.report import task_scores
+    rows = aggregate([Record.from_json(r) for r in recs])
+    from bench.report.aggregates import task_scores
 
     scores = task_scores(rows, "quality")
     assert scores["Greedy (slow)"]["E1 (3 UAVs)"] == [0.5] * 5
     assert scores["Greedy (BFS)"]["E1 (3 UAVs)"] == pytest.approx([1 / 1.2] * 5)
-    assert {"greedy", "greedy_slow"} <= set(marl_eval(recs)["uavbench"]["e1_3uav"])
+    assert {"greedy", "greedy_slow"} <= set(marl_eval([Record.from_json(r) for r in recs])["uavbench"]["e1_3uav"])
 
 
 # ---- uavbench export --format marl-eval ---------------------------------------------------------------
@@ -228,7 +231,7 @@ def test_export_marl_eval_layout(tmp_path):
                 ppo["absolute"] = {"factor": 10, "episodes": ppo["episodes"] * 10}
             recs += [ppo, _record("ga", "GA", m, s, 1.0, offline=True, budget=50, episodes=2)]
     recs.append({**recs[0], "id": "skipped-one", "status": "skipped", "reason": "x"})
-    data = marl_eval(recs)
+    data = marl_eval([Record.from_json(r) for r in recs])
     assert list(data) == ["uavbench"]
     env = data["uavbench"]
     assert set(env) == {"e1_3uav", "e2_3uav"}
@@ -287,7 +290,7 @@ def test_report_leaves_out_cells_no_longer_in_the_experiment(tmp_path):
 def test_aggregate_ignores_skipped(records_dir):
     recs = [json.loads(p.read_text()) for p in (records_dir / "runs" / "synthetic" / "records").glob("*.json")]
     recs.append({**recs[0], "status": "skipped", "reason": "x"})
-    rows = aggregate(recs)
+    rows = aggregate([Record.from_json(r) for r in recs])
     assert len(rows) == 9 and all(r.n == 5 for r in rows)
 
 
@@ -406,7 +409,9 @@ class TinyLearner(Planner):
 
 
 def test_absolute_metric_in_the_runner_and_the_export(tmp_path, monkeypatch):
-    from bench.runner import absolute_metric, load_records, records_path, run_experiment
+    from bench.results.store import load_records, records_path
+    from bench.run import run_experiment
+    from bench.run.groups import absolute_metric
 
     monkeypatch.setitem(PLANNERS._entries, "tiny_learner", "tests.test_report:TinyLearner")  # type: ignore[attr-defined]
     monkeypatch.setitem(PLANNERS._cache, "tiny_learner", TinyLearner)  # type: ignore[attr-defined]
@@ -418,10 +423,10 @@ def test_absolute_metric_in_the_runner_and_the_export(tmp_path, monkeypatch):
 
     assert run_experiment(load_experiment(str(exp)), out=tmp_path, stream=open(os.devnull, "w")).ok
     recs = load_records(records_path(tmp_path, "absx"))
-    tiny = [r for r in recs if r["cell"]["planner"] == "tiny_learner"]
-    assert len(tiny) == 2 and all(r["absolute"]["factor"] == 3 and len(r["absolute"]["episodes"]) == 6 for r in tiny)
-    assert all(0 <= r["absolute"]["metrics"]["coverage"] <= 1 for r in tiny)
-    assert not any("absolute" in r for r in recs if r["cell"]["planner"] == "random")  # learners only
+    tiny = [r for r in recs if r.cell.planner == "tiny_learner"]
+    assert len(tiny) == 2 and all(r.absolute["factor"] == 3 and len(r.absolute["episodes"]) == 6 for r in tiny)
+    assert all(0 <= r.absolute["metrics"]["coverage"] <= 1 for r in tiny)
+    assert not any(r.absolute is not None for r in recs if r.cell.planner == "random")  # learners only
     data = marl_eval(recs)["uavbench"]["e1_3uav"]
     assert len(data["tiny_learner"]["run_1"]["absolute_metrics"]["coverage"]) == 6
     assert len(data["random"]["run_1"]["absolute_metrics"]["coverage"]) == 2

@@ -17,7 +17,8 @@ import pytest
 
 from bench.cli import main
 from bench.experiment import ExperimentError, load_experiment, parse_experiment
-from bench.runner import load_records, run_experiment
+from bench.results.store import load_records
+from bench.run import run_experiment
 from envs.sim import CoverageSim
 from planners import PLANNERS
 from planners.base import Planner
@@ -115,15 +116,15 @@ def test_records_have_manifest_and_rerun_skips(tmp_path):
     s = run_experiment(exp, out=tmp_path, jobs=1, stream=open(os.devnull, "w"))
     assert s.ok and s.ran == 8
     recs = load_records(tmp_path / "runs" / "small" / "records")
-    assert len(recs) == 8 and {r["status"] for r in recs} == {"ok"}
+    assert len(recs) == 8 and {r.status for r in recs} == {"ok"}
     r = recs[0]
-    m = r["manifest"]
+    m = r.manifest.to_json()
     for key in ("config_hash", "seed", "git", "packages", "machine", "wall_s", "group_cpu_s", "budget", "started",
                 "finished", "threads"):
         assert key in m, key
     assert m["machine"]["cpu"] and m["packages"]["numpy"] and "commit" in m["git"]
-    assert 0 <= r["metrics"]["coverage"] <= 1 and r["metrics"]["decision_ms"] > 0
-    assert len(r["episodes"]) == 1
+    assert 0 <= r.metrics["coverage"] <= 1 and r.metrics["decision_ms"] > 0
+    assert len(r.episodes) == 1
     mtimes = {p.name: p.stat().st_mtime_ns for p in (tmp_path / "runs" / "small" / "records").iterdir()}
     s2 = run_experiment(exp, out=tmp_path, jobs=1, stream=open(os.devnull, "w"))
     assert s2.ran == 0 and s2.skipped_done == 8
@@ -137,7 +138,7 @@ def test_same_seed_same_metrics(tmp_path):
     run_experiment(exp, out=tmp_path / "b", stream=devnull)
 
     def metrics(d: Path) -> dict[str, Any]:
-        return {r["id"]: {k: v for k, v in r["metrics"].items() if k not in ("decision_ms", "plan_s", "fit_s")}
+        return {r.id: {k: v for k, v in r.metrics.items() if k not in ("decision_ms", "plan_s", "fit_s")}
                 for r in load_records(d / "runs" / "small" / "records")}
 
     assert metrics(tmp_path / "a") == metrics(tmp_path / "b")
@@ -254,18 +255,18 @@ def test_learner_trains_once_per_group_and_transfers(tmp_path, toy_learner):
     s = run_experiment(exp, out=tmp_path, stream=open(os.devnull, "w"))
     assert s.ok and s.ran == 12
     assert FITS == [("E1", 100), ("E1", 100)]  # one training per seed, shared by the three test maps
-    recs = [r for r in load_records(tmp_path / "runs" / "learn" / "records") if r["cell"]["planner"] == "toy_learner"]
-    assert len(recs) == 6 and {r["cell"]["train_map"] for r in recs} == {"E1"}
-    assert {r["cell"]["test_map"] for r in recs} == {"E1", "E2", "E3"}
-    assert all(r["info"]["trained_on"] == "E1" and r["cell"]["budget_unit"] == "agent-steps" for r in recs)
+    recs = [r for r in load_records(tmp_path / "runs" / "learn" / "records") if r.cell.planner == "toy_learner"]
+    assert len(recs) == 6 and {r.cell.train_map for r in recs} == {"E1"}
+    assert {r.cell.test_map for r in recs} == {"E1", "E2", "E3"}
+    assert all(r.info["trained_on"] == "E1" and r.cell.budget_unit == "agent-steps" for r in recs)
     # a lost record of a trained group: the model comes from the cache, no new training
-    victim = next(r for r in recs if r["cell"]["test_map"] == "E3" and r["cell"]["seed"] == 0)
-    (tmp_path / "runs" / "learn" / "records" / f"{victim['id']}.json").unlink()
+    victim = next(r for r in recs if r.cell.test_map == "E3" and r.cell.seed == 0)
+    (tmp_path / "runs" / "learn" / "records" / f"{victim.id}.json").unlink()
     s2 = run_experiment(exp, out=tmp_path, stream=open(os.devnull, "w"))
     assert s2.ran == 1 and FITS == [("E1", 100), ("E1", 100)]
-    again = next(r for r in load_records(tmp_path / "runs" / "learn" / "records") if r["id"] == victim["id"])
-    assert again["manifest"]["model"] == "loaded from cache"
-    assert again["metrics"]["coverage"] == victim["metrics"]["coverage"]
+    again = next(r for r in load_records(tmp_path / "runs" / "learn" / "records") if r.id == victim.id)
+    assert again.manifest.model == "loaded from cache"
+    assert again.metrics["coverage"] == victim.metrics["coverage"]
 
 
 def test_refused_combination_is_skipped_with_reason(tmp_path, monkeypatch):
@@ -283,9 +284,9 @@ def test_refused_combination_is_skipped_with_reason(tmp_path, monkeypatch):
     exp = load_experiment(write(tmp_path, 'name = "skip"\ntest_maps = ["E1"]\nactions = [4, 8]\nepisodes = 1\n'
                                           '[planners.four_only]\nbudgets = [1]\n'))
     s = run_experiment(exp, out=tmp_path, stream=open(os.devnull, "w"))
-    recs = {r["cell"]["actions"]: r for r in load_records(tmp_path / "runs" / "skip" / "records")}
-    assert s.ok and recs[4]["status"] == "ok"
-    assert recs[8]["status"] == "skipped" and recs[8]["reason"] == "only the 4-action set"
+    recs = {r.cell.actions: r for r in load_records(tmp_path / "runs" / "skip" / "records")}
+    assert s.ok and recs[4].status == "ok"
+    assert recs[8].status == "skipped" and recs[8].reason == "only the 4-action set"
 
 
 # ---- backends ----------------------------------------------------------------------------------------
@@ -297,12 +298,12 @@ def test_pool_backend_matches_inline(tmp_path):
     assert s.ok and s.ran == 8
 
     def cov(d: Path) -> dict[str, float]:
-        return {r["id"]: r["metrics"]["coverage"] for r in load_records(d / "runs" / "small" / "records")}
+        return {r.id: r.metrics["coverage"] for r in load_records(d / "runs" / "small" / "records")}
 
     assert cov(tmp_path / "inline") == cov(tmp_path / "pool")
     recs = load_records(tmp_path / "pool" / "runs" / "small" / "records")
-    assert {r["manifest"]["threads"] for r in recs} == {max(1, (os.cpu_count() or 1) // 2)}
-    assert len({r["manifest"]["pid"] for r in recs}) >= 1 and all(r["manifest"]["pid"] != os.getpid() for r in recs)
+    assert {r.manifest.threads for r in recs} == {max(1, (os.cpu_count() or 1) // 2)}
+    assert len({r.manifest.pid for r in recs}) >= 1 and all(r.manifest.pid != os.getpid() for r in recs)
 
 
 def test_ray_backend_on_a_local_instance(tmp_path):
@@ -314,11 +315,11 @@ def test_ray_backend_on_a_local_instance(tmp_path):
                        ray_init={"num_cpus": 2, "object_store_memory": 80 * 1024 * 1024})
     assert s.ok and s.ran == 8
     run_experiment(exp, out=tmp_path / "local", jobs=1, stream=devnull)
-    ray_recs = {r["id"]: r for r in load_records(tmp_path / "ray" / "runs" / "ray" / "records")}
-    local = {r["id"]: r for r in load_records(tmp_path / "local" / "runs" / "ray" / "records")}
+    ray_recs = {r.id: r for r in load_records(tmp_path / "ray" / "runs" / "ray" / "records")}
+    local = {r.id: r for r in load_records(tmp_path / "local" / "runs" / "ray" / "records")}
     assert ray_recs.keys() == local.keys()
-    assert all(ray_recs[k]["metrics"]["coverage"] == local[k]["metrics"]["coverage"] for k in local)
-    assert {r["manifest"]["backend"] for r in ray_recs.values()} == {"ray"}
+    assert all(ray_recs[k].metrics["coverage"] == local[k].metrics["coverage"] for k in local)
+    assert {r.manifest.backend for r in ray_recs.values()} == {"ray"}
 
 
 def test_ray_backend_joins_a_running_cluster_by_address(tmp_path):
@@ -335,4 +336,4 @@ def test_ray_backend_joins_a_running_cluster_by_address(tmp_path):
         ray.shutdown()
     assert res.returncode == 0, res.stderr[-2000:]
     recs = load_records(tmp_path / "runs" / "addr" / "records")
-    assert len(recs) == 2 and {r["manifest"]["backend"] for r in recs} == {"ray"}
+    assert len(recs) == 2 and {r.manifest.backend for r in recs} == {"ray"}

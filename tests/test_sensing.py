@@ -275,15 +275,16 @@ def test_runner_skips_an_offline_planner_on_an_unknown_map_with_the_reason(tmp_p
     import os
 
     from bench.experiment import parse_experiment
-    from bench.runner import load_records, run_experiment
+    from bench.results.store import load_records
+    from bench.run import run_experiment
 
     exp = parse_experiment({"name": "unk", "test_maps": ["E1"], "uavs": [3], "seeds": [0], "episodes": 1,
                             "env": {"sensing": 1},
                             "planners": {"ga": {"budgets": [2]}, "frontier": {}}})
     run_experiment(exp, out=tmp_path, jobs=1, stream=open(os.devnull, "w"))
-    recs = {r["cell"]["planner"]: r for r in load_records(tmp_path / "runs" / "unk" / "records")}
-    assert recs["ga"]["status"] == "skipped" and "cannot play an unknown map" in recs["ga"]["reason"]
-    assert recs["frontier"]["status"] == "ok" and recs["frontier"]["metrics"]["coverage"] == 1.0
+    recs = {r.cell.planner: r for r in load_records(tmp_path / "runs" / "unk" / "records")}
+    assert recs["ga"].status == "skipped" and "cannot play an unknown map" in recs["ga"].reason
+    assert recs["frontier"].status == "ok" and recs["frontier"].metrics["coverage"] == 1.0
 
 
 def test_unknown_report_summarises_by_planner_and_radius(tmp_path):
@@ -311,7 +312,7 @@ def test_unknown_report_summarises_by_planner_and_radius(tmp_path):
 def test_unknown_section_goes_into_the_main_report_once(tmp_path):
     import csv
 
-    from bench.unknown_report import UNKNOWN_BEGIN, refresh_report, report_section, write
+    from bench.unknown_report import report_section, write
 
     rows = [{"status": "ok", "planner": p, "variant": v, "test_map": "E1", "coverage": "1",
              "full_coverage_rate": str(f), "makespan_ratio": str(x), "collisions_uav": "0",
@@ -327,12 +328,7 @@ def test_unknown_section_goes_into_the_main_report_once(tmp_path):
     section = report_section(tmp_path)
     assert "| frontier | r = 1 |" in section and "![sensing](unknown/figures/sensing.png)" in section
     assert "r = 1: PPO 50% of runs fully covered in 2.00 x LB, frontier 100% in 1.50 x LB" in section
-    rep = tmp_path / "REPORT.md"
-    rep.write_text("# r\n\n## Differences from the paper\n\n- x\n")
-    refresh_report(tmp_path)
-    refresh_report(tmp_path)
-    text = rep.read_text()
-    assert text.count(UNKNOWN_BEGIN) == 1 and text.index(UNKNOWN_BEGIN) < text.index("## Differences")
+    assert not (tmp_path / "REPORT.md").exists()  # uavbench report reads the section; nothing writes it back
 
 
 @pytest.mark.parametrize("value", [0, -1, "far"])

@@ -36,8 +36,8 @@ def test_t_interval_edges():
 
 
 def test_report_and_planbench_share_the_interval():
-    from bench.planbench import ci95
-    from bench.report import mean_ci
+    from bench.results.aggregate import mean_ci
+    from bench.speed.plan_tables import t_interval as ci95
 
     x = [0.2, 0.5, 0.4, 0.9, 0.7, 0.1, 0.3, 0.8, 0.6, 0.55, 0.45]  # 10 dof: planbench used 1.96 here
     assert mean_ci(x) == ci95(x) == stats.t_interval(x)
@@ -52,12 +52,15 @@ def test_quality_score_from_the_lower_bound():
 
 
 def test_record_scores_average_episodes():
-    rec = {"episodes": [{"coverage": 1.0, "makespan_ratio": 1.25}, {"coverage": 0.6, "makespan_ratio": 3.0}],
-           "metrics": {"coverage": 0.8, "makespan_ratio": 2.125}}
-    got = stats.record_scores(rec)
+    from types import SimpleNamespace as Rec  # what record_scores reads of a Record
+
+    rec = Rec(episodes=[{"coverage": 1.0, "makespan_ratio": 1.25}, {"coverage": 0.6, "makespan_ratio": 3.0}],
+              metrics={"coverage": 0.8, "makespan_ratio": 2.125})
+    got = stats.record_scores(rec)  # type: ignore[arg-type]
     assert got["coverage"] == pytest.approx(0.8)
     assert got["quality"] == pytest.approx((0.8 + 0.2) / 2)  # not 0.8 / 2.125: the mean of per-episode scores
-    assert stats.record_scores({"metrics": {"coverage": 1.0, "makespan_ratio": 1.25}})["quality"] == 0.8
+    no_episodes = Rec(episodes=None, metrics={"coverage": 1.0, "makespan_ratio": 1.25})
+    assert stats.record_scores(no_episodes)["quality"] == 0.8  # type: ignore[arg-type]
 
 
 # ---- aggregates: hand cases ---------------------------------------------------------------------------

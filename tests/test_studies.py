@@ -10,11 +10,15 @@ from pathlib import Path
 
 import pytest
 
-from bench import studies
+from bench.atomic import atomic_write
 from bench.cli import main
-from bench.report import mean_ci
-from bench.runner import load_records, records_path, run_experiment
-from bench.studies import STUDIES, Fig, Study, Variant
+from bench.experiment import EXPERIMENTS_DIR
+from bench.results.aggregate import mean_ci
+from bench.results.store import load_records, records_path
+from bench.run import run_experiment
+from bench.studies import cost, definitions, markdown, points, variants
+from bench.studies.definitions import STUDIES, Fig, Study, Variant
+from bench.studies.summary import _trend, summary
 from envs.maps import load_map, random_map
 
 TINY = """
@@ -54,21 +58,21 @@ def tiny(tmp_path_factory: pytest.TempPathFactory) -> tuple[Path, Path]:
     path = tmp / "study_tiny.toml"
     path.write_text(TINY)
     out = tmp / "out"
-    run = studies.combined(TINY_STUDY, path)
+    run = variants.combined(TINY_STUDY, path)
     res = run_experiment(run, out=out, jobs=1, stream=open(os.devnull, "w"))  # noqa: SIM115
     assert res.ok
     return path, out
 
 
 def test_every_study_file_loads_with_its_variants_and_fits_the_budget():
-    files = sorted(p.stem for p in studies.EXPERIMENTS_DIR.glob("study_*.toml"))
+    files = sorted(p.stem for p in EXPERIMENTS_DIR.glob("study_*.toml"))
     assert files == sorted(STUDIES)
     total = 0.0
     for s in STUDIES.values():
-        run = studies.combined(s)
+        run = variants.combined(s)
         assert {e.name for e in run.parts} == {s.name}  # one records folder per study
         assert len(run.parts) == 1 + len(s.variants)  # no study variant equals its base
-        total += studies.estimate(s, run=run)["worker_s"]
+        total += cost.estimate(s, run=run)["worker_s"]
     assert total / 2 < 100 * 60, "training alone must leave room for evaluation in ~2 h with 2 jobs"
     papers = {f.paper for s in STUDIES.values() for f in s.figures}
     assert {f"Fig {n}" for n in range(5, 21)} <= papers
@@ -76,18 +80,18 @@ def test_every_study_file_loads_with_its_variants_and_fits_the_budget():
 
 def test_sweep_centre_is_one_cell_shared_by_every_sweep():
     s = STUDIES["study_ppo_sweeps"]
-    run = studies.combined(s)
+    run = variants.combined(s)
     cells = run.cells()
     per_seed = len(cells) // 3
-    assert per_seed == 1 + sum(len(v) for v in studies.SWEEPS.values())
+    assert per_seed == 1 + sum(len(v) for v in definitions.SWEEPS.values())
     assert len({c.config_hash for c in cells}) == len(cells)
 
 
 def test_generated_maps_are_the_generators_output(tmp_path: Path):
-    for name, h, w, seed in studies.MAPS:
-        committed = (studies.MAPS_DIR / name).read_text()
+    for name, h, w, seed in definitions.MAPS:
+        committed = (definitions.MAPS_DIR / name).read_text()
         assert committed == random_map(h, w, seed).to_text(), name
-        assert load_map(str(studies.MAPS_DIR / name)).shape == (h, w)
+        assert load_map(str(definitions.MAPS_DIR / name)).shape == (h, w)
     out = tmp_path / "m.txt"
     assert main(["genmap", "--size", "10", "--width", "14", "--seed", "3", "--out", str(out)]) == 0
     first = out.read_bytes()
@@ -117,7 +121,7 @@ def test_tiny_study_figures_csv_and_markdown(tiny: tuple[Path, Path]):
     recs = load_records(records_path(out, "study_tiny"))
     # base: ga, greedy, random x 2 maps x 2 UAV counts x 2 seeds; the population=12 variant adds 8 GA cells
     assert len(recs) == 3 * 8 + 8
-    written = studies.write_study(TINY_STUDY, out, path)
+    written = markdown.write_study(TINY_STUDY, out, path)
     figs = out / "figures"
     for stem in ("tiny_coverage", "tiny_steps", "tiny_sweep"):
         assert (figs / f"{stem}.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
@@ -126,8 +130,8 @@ def test_tiny_study_figures_csv_and_markdown(tiny: tuple[Path, Path]):
 
     # the CSV holds the mean and CI over seeds of the records (nothing typed in)
     rows = list(csv.DictReader(open(figs / "tiny_coverage.csv")))
-    want = [100 * r["metrics"]["coverage"] for r in recs if r["cell"]["planner"] == "random"
-            and r["cell"]["uavs"] == 4 and r["cell"]["test_map"] == "E2" and r["cell"]["settings"] == {}]
+    want = [100 * r.metrics["coverage"] for r in recs if r.cell.planner == "random"
+            and r.cell.uavs == 4 and r.cell.test_map == "E2" and r.cell.settings == {}]
     got = next(r for r in rows if r["series"] == "Random" and r["x"] == "4" and r["panel"] == "E2")
     assert float(got["mean"]) == pytest.approx(mean_ci(want)[0], rel=1e-5)
     assert float(got["ci95"]) == pytest.approx(mean_ci(want)[1], rel=1e-5)
@@ -147,8 +151,8 @@ def test_studies_md_keeps_other_sections_and_writes_atomically(tiny: tuple[Path,
                                                                monkeypatch: pytest.MonkeyPatch):
     _, out = tiny
     md = out / "STUDIES.md"
-    studies.update_section(md, "study_other", "## study_other\n\nkept\n")
-    studies.update_section(md, "study_tiny", "## study_tiny\n\nnew\n")
+    markdown.update_section(md, "study_other", "## study_other\n\nkept\n")
+    markdown.update_section(md, "study_tiny", "## study_tiny\n\nnew\n")
     text = md.read_text()
     assert "kept" in text and "new" in text and text.count("<!-- study:study_tiny -->") == 1
 
@@ -157,7 +161,7 @@ def test_studies_md_keeps_other_sections_and_writes_atomically(tiny: tuple[Path,
 
     before = md.read_bytes()
     with pytest.raises(OSError):
-        studies.atomic_write(md, boom)
+        atomic_write(md, boom)
     assert md.read_bytes() == before
     assert not [p for p in out.iterdir() if p.name.startswith(".")]
 
@@ -169,7 +173,7 @@ def test_cli_list_and_figures(tiny: tuple[Path, Path], capsys: pytest.CaptureFix
     path, out = tiny
     monkeypatch.setitem(STUDIES, "study_tiny", TINY_STUDY)
     monkeypatch.setattr(Study, "path", property(lambda self: path if self.name == "study_tiny"
-                                                else studies.EXPERIMENTS_DIR / f"{self.name}.toml"))
+                                                else EXPERIMENTS_DIR / f"{self.name}.toml"))
     assert main(["studies", "figures", "tiny", "--out", str(out)]) == 0
     assert "tiny_coverage.png" in capsys.readouterr().out
 
@@ -192,37 +196,40 @@ def test_curve_points_bin_the_training_curves_by_agent_steps():
     base = {"learns": True, "label": "PPO", "seed": 0}
     a = {**base, "curve": {"timesteps": [10, 20, 40], "episodes": [1, 3, 2], "coverage": [0.2, 0.6, 0.9]}}
     b = {**base, "seed": 1, "curve": {"timesteps": [30], "episodes": [4], "coverage": [0.5]}}
-    pts = studies.curve_points("curve:coverage", [a, b], bins=2)
+    pts = points.curve_points("curve:coverage", [a, b], bins=2)
     got = sorted((p["seed"], p["train_steps"], round(p["curve:coverage"], 6)) for p in pts)
     assert got == [(0, 20, round((0.2 + 3 * 0.6) / 4, 6)), (0, 40, 0.9), (1, 40, 0.5)]
-    assert studies.curve_points("curve:coverage", [{**base, "curve": {}}]) == []
+    assert points.curve_points("curve:coverage", [{**base, "curve": {}}]) == []
     # rollouts without episodes carry None and are skipped; the clock takes the span's last rollout
     c = {"timesteps": [10, 20, 30, 40], "episodes": [0, 2, 0, 1], "coverage": [None, 0.4, None, 0.8],
          "wall_s": [1.0, 2.0, 3.0, 4.5]}
-    pts = studies.curve_points("curve:coverage", [{**base, "curve": c}], bins=2)
+    pts = points.curve_points("curve:coverage", [{**base, "curve": c}], bins=2)
     assert sorted((p["train_steps"], p["curve:coverage"]) for p in pts) == [(20, 0.4), (40, 0.8)]
-    pts = studies.curve_points("curve:wall_s", [{**base, "curve": c}], bins=2)
+    pts = points.curve_points("curve:wall_s", [{**base, "curve": c}], bins=2)
     assert sorted((p["train_steps"], p["curve:wall_s"]) for p in pts) == [(20, 2.0), (40, 4.5)]
 
 
 def test_trend_wording_says_when_a_change_is_within_the_ci():
-    s = studies.Series("", "GA", False, xs=[1, 2], stats=[(1.0, 5.0, [0]), (10.0, 5.0, [0])])
-    assert studies._trend(s) == ("rises", True)
+    s = points.Series("", "GA", False, xs=[1, 2], stats=[(1.0, 5.0, [0]), (10.0, 5.0, [0])])
+    assert _trend(s) == ("rises", True)
     s.stats = [(1.0, 20.0, [0]), (10.0, 20.0, [0])]
-    assert studies._trend(s) == ("rises", False)
-    line = studies.summary(Fig("f", "Fig X", "t", "steps", "uavs", claim="-"), [s])
+    assert _trend(s) == ("rises", False)
+    line = summary(Fig("f", "Fig X", "t", "steps", "uavs", claim="-"), [s])
     assert "rises (within the 95% CI)" in line and "flat" not in line
 
 
 def test_report_md_shows_every_study_figure_with_its_line(tiny: tuple[Path, Path]):
+    """STUDIES.md flows one way: `studies figures` writes it (never REPORT.md), the report reads it."""
+    from bench.report.markdown import studies_markdown
+
     path, out = tiny
     rep = out / "REPORT.md"
     rep.write_text("# report\n\n## Differences from the paper\n\n- one\n")
-    studies.write_study(TINY_STUDY, out, path)
-    text = rep.read_text()
-    assert text.index("<!-- studies -->") < text.index("## Differences from the paper")
+    markdown.write_study(TINY_STUDY, out, path)
+    assert rep.read_text() == "# report\n\n## Differences from the paper\n\n- one\n"  # not written back
+    text = studies_markdown(out)
     for stem in ("tiny_coverage", "tiny_steps", "tiny_sweep"):
         assert f"![{stem}](figures/{stem}.png)" in text
         assert next(x for x in text.splitlines() if x.startswith(f"**Fig T** `{stem}`"))
-    studies.write_study(TINY_STUDY, out, path)  # a second run replaces the section, it does not add one
-    assert rep.read_text().count("<!-- studies -->") == 1 and rep.read_text().endswith("- one\n")
+    markdown.write_study(TINY_STUDY, out, path)  # a second run replaces the study's section, it does not add one
+    assert studies_markdown(out) == text

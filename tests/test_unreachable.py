@@ -12,7 +12,8 @@ import pytest
 
 from bench.cli import main
 from bench.experiment import ExperimentError, parse_experiment
-from bench.runner import load_records, run_experiment
+from bench.results.store import load_records
+from bench.run import run_experiment
 from envs.config import EnvConfig
 from envs.maps import MapError, load_map, map_file_of, with_unreachable
 from envs.sim import CoverageSim
@@ -86,9 +87,8 @@ def test_render_and_maps_take_the_option(pocketed, tmp_path, capsys):
 
 
 def test_train_parser_takes_the_option():
-    from bench.cli import _load_extra_commands, build_parser, task_map
+    from bench.cli import build_parser, task_map
 
-    _load_extra_commands()
     args = build_parser().parse_args(["train", "--planner", "ppo", "--map", "x.map", "--unreachable", "ignore"])
     assert task_map(args) == "reachable:x.map"
 
@@ -105,7 +105,7 @@ def test_experiment_unreachable_key(pocketed, tmp_path):
     s = run_experiment(exp, out=tmp_path / "out", jobs=1, stream=open(os.devnull, "w"))
     assert s.ok and s.ran == 1
     (rec,) = load_records(tmp_path / "out" / "runs" / "pk" / "records")
-    assert rec["metrics"]["unreachable_cells"] == 16 and rec["metrics"]["coverage"] == 1.0
+    assert rec.metrics["unreachable_cells"] == 16 and rec.metrics["coverage"] == 1.0
     # editing the map file changes the cell's config hash (the digest reads the file behind the prefix)
     first = exp.cells()[0].config_hash
     pocketed.write_text(POCKETED.replace("SSS#..", "SSS.#."))
