@@ -28,7 +28,7 @@ bench-full: venv
 	$(BIN)/uavbench run paper_full --out results/full --jobs $(JOBS) $(BENCH_ARGS)
 	$(BIN)/uavbench report paper_full --out results/full
 
-# the paper's studies, Figs 5-20 (bench/experiments/study_*.toml, bench/studies.py): runs every study
+# the paper's studies, Figs 5-20 (bench/experiments/study_*.toml, bench/studies/): runs every study
 # (~2 h on 2 cores; resumable: rerun after a kill), then writes results/figures/fig*.{png,csv} and
 # results/STUDIES.md; the figures are drawn even when some cells failed. `uavbench studies list` shows the cost.
 # STUDIES="study_uavs study_lstm" runs a subset; BENCH_ARGS="--backend ray --address auto" runs on a cluster.

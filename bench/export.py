@@ -31,11 +31,26 @@ from pathlib import Path
 from typing import Any
 
 from bench.atomic import write_text
-from bench.results.metrics import MARL_EVAL_EPISODE, MARL_EVAL_MEAN
+from bench.results import metrics
 from bench.results.record import Record
 from bench.stats import quality_score, record_scores
 
 FORMATS = ("marl-eval",)
+#: the order of the metrics in an export (as earlier exports had them); a new metric of
+#: :data:`bench.results.metrics.METRICS` with a ``marl_eval`` name comes after these
+_ORDER = ("coverage", "full_coverage", "steps", "makespan_ratio", "energy", "collisions_obstacle", "collisions_uav",
+          "nfz_entries", "return")
+
+
+def _ordered(names: dict[str, str]) -> dict[str, str]:
+    rank = {m: i for i, m in enumerate(_ORDER)}
+    return dict(sorted(names.items(), key=lambda kv: rank.get(kv[0], len(rank))))
+
+
+#: marl-eval metric -> the episode's key in a record (``full_coverage`` is a bool there)
+_EPISODE_METRICS = _ordered(metrics.MARL_EVAL_EPISODE)
+#: the same, from a run's means (a record read back from runs.csv has no episodes)
+_MEAN_METRICS = _ordered(metrics.MARL_EVAL_MEAN)
 ENV_NAME = "uavbench"
 
 
@@ -46,7 +61,7 @@ def _finite(v: Any) -> float | None:
 
 def episode_lists(episodes: list[dict[str, Any]]) -> dict[str, list[float | None]]:
     """Metric -> one value per episode."""
-    out: dict[str, list[float | None]] = {m: [_finite(e[k]) for e in episodes] for m, k in MARL_EVAL_EPISODE.items()
+    out: dict[str, list[float | None]] = {m: [_finite(e[k]) for e in episodes] for m, k in _EPISODE_METRICS.items()
                                           if all(k in e for e in episodes)}
     out["quality"] = [_finite(quality_score(e["coverage"], e["makespan_ratio"])) for e in episodes]
     return out
@@ -54,7 +69,7 @@ def episode_lists(episodes: list[dict[str, Any]]) -> dict[str, list[float | None
 
 def _mean_lists(rec: Record) -> dict[str, list[float | None]]:
     m = rec.metrics or {}
-    out: dict[str, list[float | None]] = {name: [_finite(m[k])] for name, k in MARL_EVAL_MEAN.items() if k in m}
+    out: dict[str, list[float | None]] = {name: [_finite(m[k])] for name, k in _MEAN_METRICS.items() if k in m}
     out["quality"] = [_finite(record_scores(rec)["quality"])]
     return out
 

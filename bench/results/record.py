@@ -19,27 +19,34 @@ SCHEMA = 1
 STATUSES = ("ok", "skipped", "failed")
 
 
-def _to_json(obj: Any) -> dict[str, Any]:
-    out: dict[str, Any] = {}
-    for f in dataclasses.fields(obj):
-        if f.name == "extra":
-            continue
-        v = getattr(obj, f.name)
-        if v is None and f.name not in obj.NULLABLE:
-            continue
-        out[f.name] = v.to_json() if hasattr(v, "to_json") else v
-    out.update(obj.extra)
-    return out
+class _JsonObject:
+    """A dataclass read from and written to a JSON object: its fields by name, unknown keys kept in
+    ``extra``; a field left None is not written unless it is one of ``NULLABLE``."""
 
+    NULLABLE: ClassVar[frozenset[str]] = frozenset()
+    extra: dict[str, Any]
 
-def _split(cls: type, d: dict[str, Any]) -> tuple[dict[str, Any], dict[str, Any]]:
-    """``d``'s keys that are fields of ``cls``, and the others (kept in ``extra``)."""
-    names = {f.name for f in dataclasses.fields(cls)} - {"extra"}
-    return {k: v for k, v in d.items() if k in names}, {k: v for k, v in d.items() if k not in names}
+    def to_json(self) -> dict[str, Any]:
+        out: dict[str, Any] = {}
+        for f in dataclasses.fields(self):  # type: ignore[arg-type]
+            if f.name == "extra":
+                continue
+            v = getattr(self, f.name)
+            if v is None and f.name not in self.NULLABLE:
+                continue
+            out[f.name] = v.to_json() if isinstance(v, _JsonObject) else v
+        out.update(self.extra)
+        return out
+
+    @classmethod
+    def from_json(cls, d: dict[str, Any]) -> Any:
+        names = {f.name for f in dataclasses.fields(cls)} - {"extra"}  # type: ignore[arg-type]
+        known = {k: v for k, v in d.items() if k in names}
+        return cls(**known, extra={k: v for k, v in d.items() if k not in names})  # type: ignore[call-arg]
 
 
 @dataclass
-class RunCell:
+class RunCell(_JsonObject):
     """What defines the run (the experiment's cell, as hashed) and what the planner is."""
 
     planner: str
@@ -63,14 +70,6 @@ class RunCell:
 
     NULLABLE: ClassVar[frozenset[str]] = frozenset({"train_map", "budget"})
 
-    def to_json(self) -> dict[str, Any]:
-        return _to_json(self)
-
-    @classmethod
-    def from_json(cls, d: dict[str, Any]) -> RunCell:
-        known, extra = _split(cls, d)
-        return cls(**known, extra=extra)
-
     @property
     def name(self) -> str:
         """The experiment's name of the row: its variant's, else the planner's."""
@@ -78,7 +77,7 @@ class RunCell:
 
 
 @dataclass
-class Manifest:
+class Manifest(_JsonObject):
     """How, where and when the run was made (the provenance stated beside its numbers)."""
 
     git: dict[str, Any]  #: ``commit``, ``dirty``
@@ -101,14 +100,6 @@ class Manifest:
 
     NULLABLE: ClassVar[frozenset[str]] = frozenset({"budget"})
 
-    def to_json(self) -> dict[str, Any]:
-        return _to_json(self)
-
-    @classmethod
-    def from_json(cls, d: dict[str, Any]) -> Manifest:
-        known, extra = _split(cls, d)
-        return cls(**known, extra=extra)
-
     @property
     def commit_text(self) -> str:
         """The commit's first 10 characters, `` (dirty)`` when tracked files differed from it."""
@@ -127,7 +118,7 @@ class Manifest:
 
 
 @dataclass
-class Record:
+class Record(_JsonObject):
     """One run's record (``OUT/runs/NAME/records/ID.json``)."""
 
     id: str
@@ -150,17 +141,12 @@ class Record:
 
     NULLABLE: ClassVar[frozenset[str]] = frozenset({"train_hash"})
 
-    def to_json(self) -> dict[str, Any]:
-        """The record file's JSON object (what :meth:`from_json` reads back)."""
-        return _to_json(self)
-
     @classmethod
     def from_json(cls, d: dict[str, Any]) -> Record:
-        """A record from a record file's object (checked first by :func:`bench.results.store.check_record`)."""
-        known, extra = _split(cls, d)
-        known["cell"] = RunCell.from_json(known["cell"])
-        known["manifest"] = Manifest.from_json(known["manifest"])
-        return cls(**known, extra=extra)
+        """A record from a record file's object (checked first by :func:`bench.results.store.check_record`);
+        :meth:`to_json` gives that object back."""
+        return super().from_json({**d, "cell": RunCell.from_json(d["cell"]),
+                                  "manifest": Manifest.from_json(d["manifest"])})
 
     @property
     def ok(self) -> bool:
