@@ -14,7 +14,7 @@ A tour of blocks is flown cell by cell: from where it is, the UAV follows the sh
 next block's centre until it enters the block, then covers the block's cells still to be seen with the
 Warnsdorff walk of ``darp`` (:func:`planners.darp.region_walk`, kept inside the block); cells seen on the
 way are skipped. The UAVs' walks are then flown together without UAV collisions by
-:func:`planners.darp.fly` (priority, holds as ``WAIT``, side steps), and the simulator gives the
+:func:`planners.flight.fly` (priority, holds as ``WAIT``, side steps), and the simulator gives the
 full-coverage step that ranks the candidates. The objectives see block-to-block legs, not the cells inside
 a block, so they rank tours rather than time them; the flown step count is what is reported.
 """
@@ -174,7 +174,7 @@ class Blocks:
     def schedule(self, model: Any, orders: list[list[int]]) -> Any:
         """The :class:`~planners.tours.Schedule` of per-UAV orders of block centres: walks flown together,
         timed by the simulator."""
-        from planners.darp import fly
+        from planners.flight import fly
         from planners.tours import Schedule
 
         sc = self.sc

@@ -22,16 +22,15 @@ node tables), so it plans a 256x256 map with 64 UAVs (see docs/evolutionary.md).
 
 from __future__ import annotations
 
-from collections import deque
 from dataclasses import dataclass
 from typing import Any, ClassVar
 
 import numpy as np
 from numba import njit
 
-from envs.graph import MoveGraph, label, safe_move, shortest_path
-from envs.sim import IDLE, WAIT
+from envs.graph import MoveGraph, label, shortest_path
 from planners.base import OfflinePlanner, Setting
+from planners.flight import fly
 
 
 @njit(cache=True, nogil=True)
@@ -90,12 +89,79 @@ def _grow(nbr, passable, counts, stems, quota, owner, sizes, queues):  # pragma:
 
 
 @njit(cache=True, nogil=True)
+def _warnsdorff(nbr, heading_of, owner, u, cur, need, head_dir):  # pragma: no cover - compiled
+    """The neighbour of ``cur`` in part ``u`` still to be seen with the fewest such neighbours of its own,
+    keeping the heading on ties (-1: none)."""
+    M = nbr.shape[1]
+    best = -1
+    best_key = 0
+    for m in range(M):
+        n = nbr[cur, m]
+        if n < 0 or owner[n] != u or not need[n]:
+            continue
+        deg = 0
+        for m2 in range(M):
+            x = nbr[n, m2]
+            if x >= 0 and x != cur and owner[x] == u and need[x]:
+                deg += 1
+        key = deg * 2 + (0 if heading_of[m] == head_dir else 1)
+        if best < 0 or key < best_key:
+            best, best_key = n, key
+    return best
+
+
+@njit(cache=True, nogil=True)
+def _nearest_needed(nbr, owner, u, cur, need, nfz, queue, prev, mark, stamp):  # pragma: no cover - compiled
+    """The nearest cell still to be seen by breadth-first search through part ``u`` from ``cur``, outside
+    no-fly cells, else through them (-1: none), ``prev`` its search tree; and the last ``mark`` stamp used."""
+    M = nbr.shape[1]
+    found = -1
+    for avoid in (True, False):
+        stamp += 1
+        mark[cur] = stamp
+        prev[cur] = -1
+        qh, qt = 0, 1
+        queue[0] = cur
+        while qh < qt and found < 0:
+            c = queue[qh]
+            qh += 1
+            for m in range(M):
+                n = nbr[c, m]
+                if n < 0 or owner[n] != u or mark[n] == stamp or (avoid and nfz[n]):
+                    continue
+                mark[n] = stamp
+                prev[n] = c
+                if need[n]:
+                    found = n
+                    break
+                queue[qt] = n
+                qt += 1
+        if found >= 0:
+            break
+    return found, stamp
+
+
+@njit(cache=True, nogil=True)
+def _see(path, lo, hi, footprint, need, owner, u):  # pragma: no cover - compiled
+    """Mark the cells seen from ``path[lo:hi]`` as seen; the number of part ``u``'s cells among them."""
+    seen = 0
+    for i in range(lo, hi):
+        c = path[i]
+        for k in range(footprint.shape[1]):
+            x = footprint[c, k]
+            if need[x]:
+                need[x] = False
+                if owner[x] == u:
+                    seen += 1
+    return seen
+
+
+@njit(cache=True, nogil=True)
 def _walk(nbr, heading_of, owner, u, start, need, nfz, footprint, path, queue, prev):  # pragma: no cover
     """UAV ``u``'s coverage walk of its part (see :func:`region_walk`); ``need`` (HW + 1,) is cleared as
     cells are seen. Returns the number of cells written to ``path`` (the start excluded)."""
     HW, M = nbr.shape
-    F = footprint.shape[1]
-    for k in range(F):
+    for k in range(footprint.shape[1]):
         need[footprint[start, k]] = False
     left = 0
     for c in range(HW):
@@ -107,21 +173,7 @@ def _walk(nbr, heading_of, owner, u, start, need, nfz, footprint, path, queue, p
     mark = np.full(HW, -1, np.int64)
     stamp = 0
     while left > 0:
-        # a neighbour of the part still to be seen, the one with the fewest such neighbours first
-        best = -1
-        best_key = 0
-        for m in range(M):
-            n = nbr[cur, m]
-            if n < 0 or owner[n] != u or not need[n]:
-                continue
-            deg = 0
-            for m2 in range(M):
-                x = nbr[n, m2]
-                if x >= 0 and x != cur and owner[x] == u and need[x]:
-                    deg += 1
-            key = deg * 2 + (0 if heading_of[m] == head_dir else 1)
-            if best < 0 or key < best_key:
-                best, best_key = n, key
+        best = _warnsdorff(nbr, heading_of, owner, u, cur, need, head_dir)
         if best >= 0:
             for m in range(M):
                 if nbr[cur, m] == best:
@@ -130,30 +182,7 @@ def _walk(nbr, heading_of, owner, u, start, need, nfz, footprint, path, queue, p
             steps_to = 1
             path[n_path] = best
         else:
-            # the nearest cell still to be seen, by BFS through the part (outside no-fly cells, then through)
-            found = -1
-            for avoid in (True, False):
-                stamp += 1
-                mark[cur] = stamp
-                prev[cur] = -1
-                qh, qt = 0, 1
-                queue[0] = cur
-                while qh < qt and found < 0:
-                    c = queue[qh]
-                    qh += 1
-                    for m in range(M):
-                        n = nbr[c, m]
-                        if n < 0 or owner[n] != u or mark[n] == stamp or (avoid and nfz[n]):
-                            continue
-                        mark[n] = stamp
-                        prev[n] = c
-                        if need[n]:
-                            found = n
-                            break
-                        queue[qt] = n
-                        qt += 1
-                if found >= 0:
-                    break
+            found, stamp = _nearest_needed(nbr, owner, u, cur, need, nfz, queue, prev, mark, stamp)
             if found < 0:  # nothing left that the part can reach (cannot happen: parts are connected)
                 return n_path
             steps_to = 0
@@ -170,14 +199,7 @@ def _walk(nbr, heading_of, owner, u, start, need, nfz, footprint, path, queue, p
                 if nbr[last, m] == found:
                     head_dir = heading_of[m]
                     break
-        for i in range(n_path, n_path + steps_to):
-            c = path[i]
-            for k in range(F):
-                x = footprint[c, k]
-                if need[x]:
-                    need[x] = False
-                    if owner[x] == u:
-                        left -= 1
+        left -= _see(path, n_path, n_path + steps_to, footprint, need, owner, u)
         n_path += steps_to
         cur = path[n_path - 1]
     return n_path
@@ -251,138 +273,6 @@ def region_walk(g: MoveGraph, owner: np.ndarray, u: int, start: int) -> np.ndarr
     prev = np.empty(sc.HW, np.int64)
     n = _walk(g.nbr, g.heading, owner, u, int(start), need, sc.nfz, sc.footprint, path, queue, prev)
     return path[:n].copy()
-
-
-@dataclass
-class Flight:
-    """Walks flown together: actions and what happened on the way."""
-
-    actions: np.ndarray  #: (U, T) int, IDLE only once a UAV's walk is done
-    waits: int  #: steps some UAV held its cell or stepped aside for another
-    forced: int  #: steps some UAV could neither move nor hold (the simulator counts a collision)
-
-
-def fly(g: MoveGraph, starts: np.ndarray, walks: list[np.ndarray], limit: int) -> Flight:
-    """Fly each UAV along its walk (a path of neighbouring cells), step by step, without UAV collisions:
-    moves are committed in rounds (the longest walk first, a fixed order; a UAV held 3 steps or more goes first), a
-    move only into a cell no committed UAV will occupy, that no undecided UAV stands on, never a swap. A
-    UAV that cannot advance holds its cell (``WAIT``: a hover, or a stay where a wall or the border is next
-    to it); one in the way of another, or with nowhere to hold, steps aside and comes back. A UAV whose walk is
-    done lands (IDLE); a walk into a landed UAV goes round it."""
-    sc = g.sc
-    U = len(starts)
-    nxt_cell = sc.next_cell
-    hover = [a for a in range(sc.n_actions) if sc.action_hover[a]]
-    pos = [int(c) for c in starts]
-    todo = [deque(int(c) for c in w) for w in walks]
-    acts: list[list[int]] = [[] for _ in range(U)]
-    landed = [False] * U
-    stuck = [0] * U
-    waits = forced = 0
-    rank = {u: i for i, u in enumerate(sorted(range(U), key=lambda v: (-len(walks[v]), v)))}  # fixed: no livelock
-
-    def action(c: int, n: int) -> int:
-        for m, a in enumerate(g.moves):
-            if g.nbr[c, m] == n:
-                return a
-        raise AssertionError("not a neighbour")
-
-    def hold(c: int) -> int | None:  # a declared hold: a hover, or a stay against a wall or the border
-        return WAIT if hover or any(nxt_cell[c, a] == c for a in g.moves) else None
-
-    for _t in range(limit):
-        for u in range(U):  # walk done: land, unless on a cell another walk still crosses: park first
-            if landed[u] or todo[u]:
-                continue
-            busy = {c for v in range(U) if v != u for c in todo[v]} | {pos[v] for v in range(U) if v != u}
-            if pos[u] not in busy:
-                landed[u] = True
-                continue
-            allowed = g.passable.copy()
-            allowed[[pos[v] for v in range(U) if landed[v]]] = False
-            _, d = label(g, pos[u], allowed)
-            spots = [c for c in np.flatnonzero(d >= 0)[np.argsort(d[d >= 0], kind="stable")] if int(c) not in busy]
-            way = shortest_path(g, pos[u], int(spots[0]), allowed) if spots else None
-            if way:
-                todo[u].extend(way)
-            else:  # nowhere to park: land here (the others go round, below)
-                landed[u] = True
-        if all(landed):
-            break
-        here = {pos[v] for v in range(U) if landed[v]}
-        for u in range(U):  # a walk into a landed UAV: skip its cell, go round it (when there is a way)
-            if landed[u] or not todo[u] or todo[u][0] not in here:
-                continue
-            k = 0
-            while k < len(todo[u]) and todo[u][k] in here:
-                k += 1
-            if k == len(todo[u]):
-                todo[u].clear()
-                continue
-            allowed = g.passable.copy()
-            allowed[list(here)] = False
-            path = shortest_path(g, pos[u], todo[u][k], allowed)
-            if path is not None:
-                for _ in range(k + 1):
-                    todo[u].popleft()
-                todo[u].extendleft(reversed(path))
-        nxt = [pos[u] if landed[u] else -1 for u in range(U)]
-        choice = [IDLE] * U
-        order = sorted((u for u in range(U) if not landed[u] and todo[u]),
-                       key=lambda u: (0 if stuck[u] >= 3 else 1, rank[u]))
-        undecided = list(order)
-
-        while undecided:
-            progress = True
-            while progress:
-                progress = False
-                for u in list(undecided):
-                    n = todo[u][0]
-                    if safe_move(u, n, pos, nxt, undecided):
-                        choice[u], nxt[u] = action(pos[u], n), n
-                        undecided.remove(u)
-                        progress = True
-            if not undecided:
-                break
-            u = undecided.pop()  # the lowest priority UAV left yields
-            p = pos[u]
-            pushed = any(todo[v] and todo[v][0] == p for v in range(U) if v != u and not landed[v])
-            h = hold(p)
-            if h is not None and not pushed and stuck[u] < 2:
-                choice[u], nxt[u] = h, p
-            else:
-                side = [n for n in g.nbr[p] if n >= 0 and safe_move(u, int(n), pos, nxt, undecided)]
-                # step aside, away from the cells the others want, then come back
-                wanted = {todo[v][0] for v in range(U) if v != u and not landed[v] and todo[v]}
-                side.sort(key=lambda n: (int(n) in wanted, int(n)))
-                if side:
-                    n = int(side[0])
-                    choice[u], nxt[u] = action(p, n), n
-                    todo[u].appendleft(p)
-                elif h is not None:
-                    choice[u], nxt[u] = h, p
-                else:  # boxed in with nowhere to hold: the simulator counts what happens
-                    choice[u], nxt[u] = g.moves[0], p
-                    forced += 1
-            waits += 1
-        for u in range(U):
-            if landed[u]:
-                acts[u].append(IDLE)
-                continue
-            n = nxt[u]
-            acts[u].append(choice[u])
-            stuck[u] = stuck[u] + 1 if n == pos[u] else 0
-            if todo[u] and n == todo[u][0]:
-                todo[u].popleft()
-            pos[u] = n
-    T = max((len(a) for a in acts), default=0)
-    out = np.full((U, max(T, 1)), IDLE, np.int64)
-    for u in range(U):
-        out[u, : len(acts[u])] = acts[u]
-    # trailing columns where every UAV idles carry nothing
-    while out.shape[1] > 1 and (out[:, -1] == IDLE).all():
-        out = out[:, :-1]
-    return Flight(out, waits, forced)
 
 
 @dataclass
