@@ -24,8 +24,8 @@ meet.
 The model is stated as a mixed-integer program for HiGHS (``scipy.optimize.milp``: no extra dependency,
 enough for the small maps of the tests) and as the same clauses for OR-Tools' CP-SAT (the ``exact`` extra,
 ``ortools==9.15.6755``; stronger on these feasibility problems). Neither decides the 12x12 tasks of the
-benchmark within minutes (``results/optimum.json`` says which horizons were decided and how long each
-took).
+benchmark within minutes (``results/optimum.json``, written by ``python -m bench.optimum``, says which horizons
+were decided and how long each took).
 """
 
 from __future__ import annotations
@@ -338,86 +338,3 @@ def min_makespan(sc: Scenario, starts: np.ndarray, time_limit: float = 60.0, thr
     if res.upper is not None and res.lower >= res.upper:
         res.lower, res.optimal = res.upper, True
     return res
-
-
-# ---- the cached table: python -m planners.exact --------------------------------------------------------------
-DEFAULT_MAPS = ("E1", "E2", "E3", "random:12:12:1", "maze:12:12:1", "rooms:12:12:1")
-INCUMBENT_PLANNERS = ("ga", "moead", "boustrophedon", "greedy")
-
-
-def planner_steps(cfg: Any, seeds: int = 5) -> dict[str, int]:
-    """Each planner's fewest full-coverage steps over ``seeds`` seeds, from flown plans with no UAV collision
-    (valid plans of the problem solved here, so each is an upper bound on its minimum)."""
-    from bench.evaluate import evaluate
-    from planners import PLANNERS
-
-    out: dict[str, int] = {}
-    for name in INCUMBENT_PLANNERS:
-        cls = PLANNERS[name]
-        for seed in range(seeds if cls.offline else 1):
-            m = evaluate(cls(cfg, seed=seed).fit(), episodes=1, seed=seed, warmup=False).episodes[0]
-            if m.full_coverage and m.collisions_uav == 0:
-                out[name] = min(out.get(name, m.steps), m.steps)
-    return out
-
-
-def main(argv: list[str] | None = None) -> int:
-    import argparse
-    import json
-    import os
-    import platform
-    from pathlib import Path
-
-    from envs.config import EnvConfig
-
-    ap = argparse.ArgumentParser(prog="python -m planners.exact", description=__doc__.split("\n")[0])
-    ap.add_argument("--maps", nargs="+", default=list(DEFAULT_MAPS))
-    ap.add_argument("--uavs", type=int, default=3)
-    ap.add_argument("--time-limit", type=float, default=120.0, help="seconds per horizon")
-    ap.add_argument("--threads", type=int, default=1)
-    ap.add_argument("--backend", choices=("auto", "cpsat", "highs"), default="auto")
-    ap.add_argument("--max-horizons", type=int, default=4)
-    ap.add_argument("--out", help="write the table here as JSON (default: print it)")
-    a = ap.parse_args(argv)
-    backend = a.backend if a.backend != "auto" else ("cpsat" if have_cpsat() else "highs")
-    version = "scipy " + __import__("scipy").__version__
-    if backend == "cpsat":
-        import ortools
-
-        version = "ortools " + ortools.__version__
-    rows = []
-    for ref in a.maps:
-        cfg = EnvConfig(map=ref, n_uavs=a.uavs, actions=4)
-        sc = Scenario(cfg)
-        starts = sc.fixed_starts
-        assert starts is not None, f"{ref}: needs start cells"
-        steps = planner_steps(cfg)
-        upper = min(steps.values()) if steps else None
-        res = min_makespan(sc, starts, a.time_limit, a.threads, backend, upper=upper, max_horizons=a.max_horizons)
-        row = {"map": ref, "n_uavs": a.uavs, "actions": 4, "lower_bound_sim": int(sc.lower_bound(starts)),
-               "parity_bound": parity_bound(sc, starts), "lower": res.lower, "upper": res.upper,
-               "optimal": res.optimal, "gap": None if res.gap is None else round(res.gap, 4),
-               "incumbent": "solver" if res.paths is not None else
-               ",".join(k for k, v in steps.items() if v == upper),
-               "planner_steps": steps, "solve_s": round(res.solve_s, 1), "horizons": res.horizons,
-               "witness": res.paths}
-        print(f"{ref}: lower {res.lower}, upper {res.upper}, optimal {res.optimal}, planners {steps}, "
-              f"{res.solve_s:.0f} s", flush=True)
-        rows.append(row)
-    load = os.getloadavg() if hasattr(os, "getloadavg") else None
-    doc = {"problem": "minimum full-coverage makespan, UAV-UAV collisions ignored, pauses only by a blocked move or "
-                      "after landing (planners/exact.py)", "backend": backend, "solver": version,
-           "time_limit_s": a.time_limit, "threads": a.threads,
-           "machine": {"cpus": os.cpu_count(), "python": platform.python_version(),
-                       "load_avg_after": None if load is None else [round(v, 2) for v in load]},
-           "results": rows}
-    text = json.dumps(doc, indent=1, sort_keys=True) + "\n"
-    if a.out:
-        Path(a.out).write_text(text)
-    else:
-        print(text)
-    return 0
-
-
-if __name__ == "__main__":
-    raise SystemExit(main())

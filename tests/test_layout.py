@@ -7,9 +7,9 @@ import numpy as np
 
 ROOT = Path(__file__).resolve().parents[1]
 BELOW = {"envs": ("planners", "bench"), "planners": ("bench",)}
-#: known exceptions, each with its reason: the exact solver's table command (`python -m planners.exact`)
-#: flies the incumbent planners through bench.evaluate (to move under bench/ with the restructure, issue 13)
-ALLOWED = {("planners/exact.py", "bench")}
+#: known exceptions, each with its reason (none: the exact solver's table command, which flies the planners
+#: through bench.evaluate, is bench/optimum.py)
+ALLOWED: set[tuple[str, str]] = set()
 
 
 def _imports(path: Path) -> set[str]:
