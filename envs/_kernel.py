@@ -12,6 +12,9 @@ import numpy as np
 from numba import njit
 
 
+# One function of 123 lines on purpose (the exception to issue 13's 80-line limit): the whole step is one fused
+# loop over copies and UAVs, and the step's phases split into compiled calls would pass their (B, U) state
+# through arguments on every step of every copy; the numpy step in envs/sim/simulator.py is the readable form.
 @njit(cache=True, nogil=True)
 def step_kernel(a, pos, heading, run, covered, n_covered, t, full_step, c_obstacle, c_uav, c_nfz, c_revisit,
                 c_turns, c_wait, energy, ret, next_cell, blocked_tbl, action_heading, action_moves, action_idle,
