@@ -83,3 +83,22 @@ def test_console_script_and_module_entry_point():
     # the commands other modules register are there under ``python -m bench.cli`` too
     out = subprocess.run([sys.executable, "-m", "bench.cli", "tune", "--help"], capture_output=True, text=True)
     assert out.returncode == 0 and "--trials" in out.stdout
+
+
+def test_the_command_table_is_the_parser(monkeypatch):
+    """Every command of the one table is in ``uavbench --help``; a command module that does not import is an
+    error, never a command left out in silence."""
+    import bench.cli as cli
+
+    choices = cli.build_parser()._subparsers._group_actions[0].choices  # type: ignore[union-attr]
+    assert list(choices) == list(cli.COMMANDS)
+    monkeypatch.setitem(cli.COMMANDS, "broken", ("bench.no_such_module:add", "a command whose module is missing"))
+    with pytest.raises(ModuleNotFoundError):
+        cli.build_parser()
+
+
+def test_planners_name_lists_typed_settings(capsys):
+    assert main(["planners", "ppo"]) == 0
+    out = capsys.readouterr().out
+    assert "n_copies: int = 32  (>= 1 and <= 4096)" in out and "tune search space" in out
+    assert main(["planners", "nope"]) == 2

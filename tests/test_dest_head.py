@@ -8,7 +8,7 @@ import torch
 from envs.config import EnvConfig
 from envs.sim import CoverageSim
 from planners import make_planner
-from planners.rl.networks import DestinationScore, move_offsets
+from planners.rl.masking import DestinationScore, move_offsets
 
 
 def _tiny(name, actions=4, **kw):
@@ -92,7 +92,7 @@ def test_lr_decay_falls_to_zero_over_a_fit_and_survives_a_reload(tmp_path):
 
 
 def test_frontier_steps_read_the_sign_of_each_moves_distance_change():
-    from planners.rl.networks import frontier_steps
+    from planners.rl.masking import frontier_steps
 
     obs = np.zeros((1, 5, 5, 5), np.uint8)
     obs[0, 4] = 9

@@ -11,14 +11,9 @@ from envs import CoverageSim, EnvConfig
 from envs.maps import maze_map, random_map
 from envs.sim import Scenario
 from planners import PLANNERS, make_planner
-from planners.rl.networks import (
-    MASK_LOGIT,
-    MaskedActorCriticPolicy,
-    MaskedRecurrentActorCriticPolicy,
-    NumpyActor,
-    blocked_moves,
-    policy_logits,
-)
+from planners.rl.masking import MASK_LOGIT, MaskedActorCriticPolicy, MaskedRecurrentActorCriticPolicy, blocked_moves
+from planners.rl.networks import policy_logits
+from planners.rl.numpy_actor import NumpyActor
 
 RL = sorted(n for n in PLANNERS if PLANNERS[n].learns)
 TINY = {"n_copies": 2, "n_steps": 16, "threads": 1}

@@ -78,7 +78,7 @@ def test_same_seed_identical_parameters_and_metrics(name):
 
 def test_transfer_ego_policy_to_other_maps_and_uav_counts():
     from envs.maps import random_map
-    from planners.rl.sb3_planners import task_for_map
+    from planners.rl.common import task_for_map
 
     p = tiny("ppo")
     for cfg in (EnvConfig(map="E3", n_uavs=6), EnvConfig(map="E2", n_uavs=8)):
@@ -133,7 +133,7 @@ def test_reinforce_minibatch_steps_take_one_step_per_minibatch_and_are_seeded():
 
 
 def test_decentralized_networks_learn_only_from_their_own_uav():
-    from planners.rl.networks import split_agent_tag
+    from planners.rl.decentralized import split_agent_tag
 
     p = tiny("ppo", mode="decentralized")
     pol = p.model.policy
@@ -177,7 +177,8 @@ def test_model_records_its_config(tmp_path):
                                                  ("full", True, 0), ("ego", False, 11)])
 def test_numpy_actor_gives_the_torch_logits(view, frontier, patch):
     from envs import CoverageSim
-    from planners.rl.networks import NumpyActor, policy_logits
+    from planners.rl.networks import policy_logits
+    from planners.rl.numpy_actor import NumpyActor
 
     p = tiny("ppo", view=view, frontier=frontier, patch=patch)
     sim = CoverageSim(p.scenario, 2, seed=1)
@@ -221,7 +222,7 @@ def test_numpy_actor_reads_the_ego_windows_from_the_canvas(map_name, uavs, copie
     random trajectories."""
     from envs.maps import random_map
     from envs.sim import CoverageSim, Scenario
-    from planners.rl.networks import NumpyActor
+    from planners.rl.numpy_actor import NumpyActor
 
     p = tiny("ppo", EnvConfig(map="E1", view="ego"), frontier=frontier, patch=patch)
     with torch.no_grad():  # a tiny training leaves the patch weights near their start: make them count
@@ -248,7 +249,7 @@ def test_patch_needs_the_ego_view_and_a_window_that_holds_it():
 
 
 def test_train_map_seed_ranges_expand():
-    from planners.rl.sb3_planners import expand_train_maps
+    from planners.rl.common import expand_train_maps
 
     assert expand_train_maps(["E1", "maze:12:12:3-5", "random:8:8:2-2"]) == [
         "E1", "maze:12:12:3", "maze:12:12:4", "maze:12:12:5", "random:8:8:2"]

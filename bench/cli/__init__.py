@@ -1,9 +1,10 @@
 """The ``uavbench`` command line (also ``python -m bench`` and ``python -m bench.cli``): one command table.
 
-:data:`COMMANDS` names every command, as rl_zoo3's ``cli.py`` does: ``name -> ("module:function", help)``.
-For each, the parser is built as ``function(sub.add_parser(name, help=help))``: the function adds the command's
-options and ``set_defaults(func=cmd_...)``. Modules are imported when the parser is built; one that fails to
-import is an error, never a command skipped in silence. Adding a command is one line here.
+:data:`COMMANDS` names every command, as rl_zoo3's ``cli.py`` does: ``name -> ("module:function", help)``, read
+from the table ``_TABLE`` below, one line per command. The parser is built as
+``function(sub.add_parser(name, help=help))``: the function adds the command's options and
+``set_defaults(func=cmd_...)``. Modules are imported when the parser is built; one that fails to import is an
+error, never a command skipped in silence. Adding a command is one line in ``_TABLE``.
 
 Bad input (a malformed map, an unknown planner, a wrong value) is reported as one line on stderr with
 exit code 2, never as a traceback.
@@ -13,6 +14,7 @@ from __future__ import annotations
 
 import argparse
 import importlib
+import re
 import sys
 from collections.abc import Callable, Sequence
 from typing import Any
@@ -40,29 +42,36 @@ from bench.cli.common import (
     task_map,
 )
 
-#: every command, in ``uavbench --help`` order: name -> ("module:function", help)
-COMMANDS: dict[str, tuple[str, str]] = {
-    "maps": ("bench.cli.maps:add_maps", "list, show, validate or import maps"),
-    "models": ("bench.cli.models:add_models", "show or inspect model files, or rewrite old ones without pickled "
-               "objects"),
-    "planners": ("bench.cli.planners:add_planners", "list the registered planners (with NAME: its settings)"),
-    "evaluate": ("bench.cli.evaluate:add_evaluate", "run a planner and print its metrics"),
-    "render": ("bench.cli.evaluate:add_render", "draw a rollout as a GIF animation or a PNG picture"),
-    "bench": ("bench.speed:add_bench", "speed benchmarks: env (simulator), rl (training, decisions), plan "
-              "(offline planners)"),
-    "recipes": ("bench.cli.train:add_recipes", "list the training recipes (uavbench train --recipe NAME)"),
-    "train": ("bench.cli.train:add_train", "train an RL planner (progress bar, TensorBoard, checkpoints, --resume)"),
-    "bench-rl": ("bench.speed.rl:add_rl", "RL training throughput (vs the reference sketch) and decision latency "
-                 "(= bench rl)"),
-    "run": ("bench.run.cli:add_run", "run an experiment (resumable: finished cells are skipped)"),
-    "report": ("bench.report.cli:add_report", "tables, figures and REPORT.md from an experiment's records"),
-    "check": ("bench.check:add_check", "run quick.toml and compare with a baseline (non-zero exit on "
-              "regression)"),
-    "export": ("bench.export:add_export", "an experiment's raw results in another tool's layout (marl-eval JSON)"),
-    "tune": ("bench.tune:add_tune", "search a learner's hyper-parameters with Optuna (resumable)"),
-    "studies": ("bench.studies.cli:add_studies", "the paper's studies (Figs 5-20): list, run, figures, maps"),
-    "genmap": ("bench.studies.cli:add_genmap", "write a random connected map (same seed, same map)"),
-}
+#: every command, in ``uavbench --help`` order, one line each: its name, the "module:function" that fills its
+#: parser, and its help (columns apart by two spaces or more)
+_TABLE = """
+maps      bench.cli.maps:add_maps          list, show, validate or import maps
+models    bench.cli.models:add_models      show or inspect model files, or rewrite old ones without pickled objects
+planners  bench.cli.planners:add_planners  list the registered planners (with NAME: its settings)
+evaluate  bench.cli.evaluate:add_evaluate  run a planner and print its metrics
+render    bench.cli.evaluate:add_render    draw a rollout as a GIF animation or a PNG picture
+bench     bench.speed:add_bench            speed benchmarks: env (simulator), rl (learners), plan (offline planners)
+recipes   bench.cli.train:add_recipes      list the training recipes (uavbench train --recipe NAME)
+train     bench.cli.train:add_train        train an RL planner (progress bar, TensorBoard, checkpoints, --resume)
+bench-rl  bench.speed.rl:add_rl            RL training throughput (vs the reference sketch) and decision latency
+run       bench.run.cli:add_run            run an experiment (resumable: finished cells are skipped)
+report    bench.report.cli:add_report      tables, figures and REPORT.md from an experiment's records
+check     bench.check:add_check            run quick.toml and compare with a baseline (non-zero exit on regression)
+export    bench.export:add_export          an experiment's raw results in another tool's layout (marl-eval JSON)
+tune      bench.tune:add_tune              search a learner's hyper-parameters with Optuna (resumable)
+studies   bench.studies.cli:add_studies    the paper's studies (Figs 5-20): list, run, figures, maps
+genmap    bench.studies.cli:add_genmap     write a random connected map (same seed, same map)
+"""
+
+
+def _commands(table: str) -> dict[str, tuple[str, str]]:
+    """The table's lines as ``name -> ("module:function", help)``."""
+    rows = (re.split(r"\s{2,}", line.strip(), maxsplit=2) for line in table.strip().splitlines())
+    return {name: (target, help_) for name, target, help_ in rows}
+
+
+#: name -> ("module:function", help)
+COMMANDS: dict[str, tuple[str, str]] = _commands(_TABLE)
 
 
 def resolve(target: str) -> Callable[..., Any]:

@@ -316,7 +316,7 @@ def _validation_from_args(args: argparse.Namespace) -> Any:
     if not args.val_maps:
         return None
     from bench.validation import ValidationSet
-    from planners.rl.sb3_planners import expand_train_maps
+    from planners.rl.common import expand_train_maps
 
     return ValidationSet(maps=tuple(expand_train_maps(args.val_maps)), uavs=(args.uavs,),
                          episodes=args.val_episodes, every=args.val_every, seed=args.seed)

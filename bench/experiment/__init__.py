@@ -39,23 +39,8 @@ A cell's config hash covers the *content* of its maps (:func:`envs.maps.map_dige
 editing a map file reruns the cells that use it, and trains their learners again.
 """
 
-from bench.experiment.model import (
-    CONFIRM_AGENT_STEPS,
-    CONFIRM_CELLS,
-    DEFAULT_EXPERIMENT,
-    EXPERIMENTS_DIR,
-    MAX_CELLS,
-    MAX_EPISODES,
-    MAX_FILE_BYTES,
-    NAME_MAX,
-    SEED_MAX,
-    Cell,
-    Experiment,
-    ExperimentError,
-    PlannerSpec,
-)
+from bench.experiment.model import EXPERIMENTS_DIR, Cell, Experiment, ExperimentError, PlannerSpec
 from bench.experiment.parse import load_experiment, parse_experiment, resolve
 
-__all__ = ["CONFIRM_AGENT_STEPS", "CONFIRM_CELLS", "DEFAULT_EXPERIMENT", "EXPERIMENTS_DIR", "MAX_CELLS", "MAX_EPISODES",
-           "MAX_FILE_BYTES", "NAME_MAX", "SEED_MAX", "Cell", "Experiment", "ExperimentError", "PlannerSpec",
-           "load_experiment", "parse_experiment", "resolve"]
+__all__ = ["EXPERIMENTS_DIR", "Cell", "Experiment", "ExperimentError", "PlannerSpec", "load_experiment",
+           "parse_experiment", "resolve"]

@@ -10,7 +10,7 @@ with the same torch threads, alternating ``--repeats`` times; agent-steps/s = ti
 Latency of one joint decision (1 copy, ``--uavs`` UAVs, map ``--map``), median over ``--calls``:
 
 - ``raw_torch_us``: the policy network alone (torch, inference mode) on a prepared observation;
-- ``raw_numpy_us``: the same actor exported to numpy (:class:`planners.rl.networks.NumpyActor`);
+- ``raw_numpy_us``: the same actor exported to numpy (:class:`planners.rl.numpy_actor.NumpyActor`);
 - ``raw_numpy_canvas_us``: that actor reading the ego windows from the simulator's canvas (what ``act`` does),
   as one compiled call when numba is installed (:mod:`planners.rl.compiled_actor`);
 - ``raw_numpy_canvas_uncompiled_us``: the same with the numpy arithmetic (the compiled call's baseline);
@@ -152,7 +152,7 @@ def run_latency(planner_name: str, map_name: str, uavs: int, calls: int, threads
 
     from envs.config import EnvConfig
     from envs.sim import CoverageSim
-    from planners.rl.networks import NumpyActor
+    from planners.rl.numpy_actor import NumpyActor
     from planners.rl.sb3_planners import make_rl_planner
 
     torch.set_num_threads(threads)

@@ -1,4 +1,4 @@
-"""The exported actor of :class:`planners.rl.networks.NumpyActor` as one compiled call (numba).
+"""The exported actor of :class:`planners.rl.numpy_actor.NumpyActor` as one compiled call (numba).
 
 A 3-UAV decision is ~0.2M multiply-adds; in numpy it is ~20 calls (gathers, matmuls, adds) whose fixed
 costs, not the arithmetic, set the latency. Here the whole actor (convolutions, local patch, linear layers,
