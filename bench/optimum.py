@@ -56,7 +56,7 @@ def main(argv: list[str] | None = None) -> int:
     if backend == "cpsat":
         import ortools
 
-        version = "ortools " + ortools.__version__
+        version = "ortools " + ortools.__version__  # type: ignore[attr-defined]
     rows = []
     for ref in a.maps:
         cfg = EnvConfig(map=ref, n_uavs=a.uavs, actions=4)

@@ -23,14 +23,15 @@ node tables), so it plans a 256x256 map with 64 UAVs (see docs/evolutionary.md).
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import Any, ClassVar
+from typing import Any
 
 import numpy as np
 from numba import njit
 
 from envs.graph import MoveGraph, label, shortest_path
-from planners.base import OfflinePlanner, Setting
+from planners.base import OfflinePlanner
 from planners.flight import fly
+from planners.settings import PlannerSettings, setting
 
 
 @njit(cache=True, nogil=True)
@@ -330,13 +331,23 @@ def partition_walks(g: MoveGraph, starts: np.ndarray, rounds: int = 8, step: flo
     return best
 
 
+@dataclass
+class DARPSettings(PlannerSettings):
+    """``darp``'s settings."""
+
+    rounds: int = setting(8, "balancing rounds: partitions grown, each with new quotas from the walks' lengths",
+                          1, 1000)
+    seeds: bool = setting(True, "grow the parts round seeds spread over the map (each UAV flies to its own); "
+                          "false: round the starts")
+    step: float = setting(0.5, "exponent of the quota update, quota *= (mean / length) ** step", 0.0, 4.0)
+
+
 class DARPPlanner(OfflinePlanner):
     """Balanced partition grown from the starts (DARP-style) + one Warnsdorff coverage walk per part."""
 
     name = "darp"
     label = "DARP-style partition + walks (classical)"
-    defaults: ClassVar[dict[str, Any]] = {"rounds": 8, "seeds": True, "step": 0.5}
-    ranges: ClassVar[dict[str, Setting]] = {"rounds": Setting(1, 1000), "step": Setting(0.0, 4.0)}
+    settings = DARPSettings
 
     def _plan(self, starts: np.ndarray) -> np.ndarray:
         sc = self.scenario

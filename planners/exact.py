@@ -137,29 +137,29 @@ def _feasible_cpsat(sc: Scenario, starts: np.ndarray, T: int, time_limit: float,
     if len(targets) == 0:
         return "feasible", [[int(s)] * (T + 1) for s in starts], 0.0
     m = cp_model.CpModel()
-    x = [m.NewBoolVar("") for _ in range(n)]
-    idle = [[m.NewBoolVar("") for _ in range(T + 1)] for _ in range(U)]  # landed: stays for good
+    x = [m.new_bool_var("") for _ in range(n)]
+    idle = [[m.new_bool_var("") for _ in range(T + 1)] for _ in range(U)]  # landed: stays for good
     succ: list[list[int]] = [[] for _ in range(sc.HW)]
     for cell in range(sc.HW):
         for p in pred[cell]:
             succ[int(p)].append(cell)
     for u in range(U):
-        m.Add(idle[u][0] == 0)
+        m.add(idle[u][0] == 0)
         for t in range(T + 1):
-            m.AddExactlyOne([x[i] for i in var[u, t][var[u, t] >= 0]])
+            m.add_exactly_one([x[i] for i in var[u, t][var[u, t] >= 0]])
         for t in range(T):
-            m.AddImplication(idle[u][t], idle[u][t + 1])
+            m.add_implication(idle[u][t], idle[u][t + 1])
             for c in np.flatnonzero(var[u, t + 1] >= 0):  # came by a move, or has landed
                 pv = var[u, t, pred[c]]
-                m.AddBoolOr([x[var[u, t + 1, c]].Not(), idle[u][t + 1]] + [x[i] for i in pv[pv >= 0]])
+                m.add_bool_or([x[var[u, t + 1, c]].Not(), idle[u][t + 1]] + [x[i] for i in pv[pv >= 0]])
             for c in np.flatnonzero(var[u, t] >= 0):
                 # landed: the same cell; flying: on to a successor (implied; helps propagation)
-                m.AddBoolOr([idle[u][t + 1].Not(), x[var[u, t, c]].Not(), x[var[u, t + 1, c]]])
+                m.add_bool_or([idle[u][t + 1].Not(), x[var[u, t, c]].Not(), x[var[u, t + 1, c]]])
                 sv = var[u, t + 1, succ[c]]
-                m.AddBoolOr([x[var[u, t, c]].Not(), idle[u][t + 1], *[x[i] for i in sv[sv >= 0]]])
+                m.add_bool_or([x[var[u, t, c]].Not(), idle[u][t + 1], *[x[i] for i in sv[sv >= 0]]])
     for i in range(len(targets)):  # every target seen at some step >= 1 (a linear row: the LP sees it)
         idx = var[:, 1:, seers[i]].ravel()
-        m.Add(sum(x[j] for j in idx[idx >= 0]) >= 1)
+        m.add(sum(x[j] for j in idx[idx >= 0]) >= 1)
     solver = cp_model.CpSolver()
     solver.parameters.max_time_in_seconds = float(time_limit)
     solver.parameters.num_workers = int(threads)

@@ -24,14 +24,15 @@ cells, corrected every step as the map is revealed.
 
 from __future__ import annotations
 
+from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
 
 from envs.config import UNKNOWN
 from envs.sim import CoverageSim
-from planners.base import Setting
 from planners.reference import GreedyPlanner, assign_nearest, bfs
+from planners.settings import PlannerSettings, setting
 
 FREE, NFZ, OBSTACLE = 0, 1, 2
 
@@ -97,14 +98,24 @@ class BeliefGreedyPlanner(_BeliefMoves):
         return self._commit(pos, target, dist, first)
 
 
+@dataclass
+class FrontierSettings(PlannerSettings):
+    """``frontier``'s settings (module docstring, steps 2-4)."""
+
+    cost_weight: float = setting(0.25, "weight of a target's distance in moves against its utility", 0.0, 100.0)
+    gain: float = setting(1.0, "utility per unit fraction of unknown cells in the sensor window round a target",
+                          0.0, 100.0)
+    spread: int = setting(6, "Chebyshev radius round a chosen target whose utilities are discounted (0: none)", 0,
+                          64)
+
+
 class FrontierPlanner(_BeliefMoves):
     """Coordinated multi-UAV frontier exploration and coverage on the belief map (module docstring)."""
 
     name = "frontier"
     label = "Frontier (coordinated)"
     sensing_modes = frozenset({"known", "radius"})
-    defaults = {"cost_weight": 0.25, "gain": 1.0, "spread": 6}
-    ranges = {"cost_weight": Setting(0.0, 100.0), "gain": Setting(0.0, 100.0), "spread": Setting(0, 64)}
+    settings = FrontierSettings
 
     def __init__(self, config: Any, seed: int = 0, **params: Any):
         super().__init__(config, seed, **params)

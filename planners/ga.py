@@ -37,19 +37,49 @@ same plan, and no global random state is touched. ``fit(budget)`` sets the numbe
 
 from __future__ import annotations
 
+from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
 from deap import base, tools
 
-from planners.base import Setting
 from planners.search import Found, SearchPlanner, append_missing
+from planners.settings import PlannerSettings, setting
 from planners.tours import TourModel, cx_ordered, mut_tail_exchange, mutate_batch
 
 #: the most generations a plan may take (``fit(budget)`` included): about a minute per thousand on E1
 MAX_GENERATIONS = 100_000
-_PROB = Setting(0.0, 1.0)
-_WEIGHT = Setting(0.0, 1e9)
+
+
+@dataclass
+class GASettings(PlannerSettings):
+    """``ga``'s settings. The population is held as (population + offspring) x tour-length integers: the sizes
+    are bounded so that it fits memory."""
+
+    population: int = setting(32, "genomes kept per generation", 4, 4096)
+    generations: int = setting(60, "generations (fit(budget) overrides)", 0, MAX_GENERATIONS)
+    offspring: int = setting(64, "children per generation", 1, 16384)
+    cx_prob: float = setting(0.2, "probability that a child comes from order crossover", 0.0, 1.0)
+    tail_prob: float = setting(0.1, "probability of a tail exchange between two UAVs' tours (2-opt*) per child",
+                               0.0, 1.0)
+    mut_moves: int = setting(2, "at most this many inversion/relocation/swap moves per child", 1, 1000)
+    guided: float = setting(0.8, "share of mutation moves aimed at grid neighbours (see tours.mutate_batch)", 0.0,
+                            1.0)
+    tournament: int = setting(3, "tournament size of parent selection (at most the population)", 1, 4096)
+    n_seeds: int = setting(6, "nearest-neighbour constructions in the first population (the rest: their mutants)",
+                           1, 4096)
+    normalise_every: int = setting(5, "every so many generations the 4 best genomes are re-ordered as flown", 1,
+                                   MAX_GENERATIONS)
+    greedy_seed: bool = setting(True, "add the tours of a step-by-step greedy flight to the first population")
+    n_insertion: int = setting(0, "farthest-first insertion constructions added to the first population", 0, 4096)
+    final_check: int = setting(8, "best genomes timed collision-free at the end; the best of them is flown", 1,
+                               4096)
+    w_coverage: float = setting(100.0, "fitness weight per target reached after i_max", 0.0, 1e9)
+    w_time: float = setting(1.0, "fitness weight per step of makespan", 0.0, 1e9)
+    w_balance: float = setting(0.5, "fitness weight per step of the root-mean-square tour length (guides across "
+                               "makespan plateaus)", 0.0, 1e9)
+    w_energy: float = setting(0.02, "fitness weight per unit of energy (moves + turns, all UAVs)", 0.0, 1e9)
+    w_collision: float = setting(1.0, "fitness weight per UAV-UAV conflict before timing", 0.0, 1e9)
 
 
 class GAPlanner(SearchPlanner):
@@ -58,34 +88,7 @@ class GAPlanner(SearchPlanner):
     name = "ga"
     label = "GA (DEAP, tours)"
     max_budget = MAX_GENERATIONS
-    #: the population is held as (population + offspring) x tour-length integers: bounded so it fits memory
-    ranges = {"population": Setting(4, 4096), "offspring": Setting(1, 16384),
-              "generations": Setting(0, MAX_GENERATIONS), "cx_prob": _PROB, "tail_prob": _PROB, "guided": _PROB,
-              "mut_moves": Setting(1, 1000), "tournament": Setting(1, 4096), "n_seeds": Setting(1, 4096),
-              "normalise_every": Setting(1, MAX_GENERATIONS),
-              "n_insertion": Setting(0, 4096), "final_check": Setting(1, 4096),
-              **{k: _WEIGHT for k in ("w_coverage", "w_time", "w_balance", "w_energy", "w_collision")}}
-    defaults = {
-        "population": 32,  # genomes kept per generation
-        "generations": 60,  # generations (fit(budget) overrides)
-        "offspring": 64,  # children per generation
-        "cx_prob": 0.2,  # probability that a child comes from order crossover
-        "tail_prob": 0.1,  # probability of a tail exchange between two UAVs' tours (2-opt*) per child
-        "mut_moves": 2,  # at most this many inversion/relocation/swap moves per child
-        "guided": 0.8,  # share of mutation moves aimed at grid neighbours (see tours.mutate_batch)
-        "tournament": 3,  # tournament size of parent selection
-        "n_seeds": 6,  # nearest-neighbour constructions in the first population (the rest: their mutants)
-        "normalise_every": 5,  # every so many generations the 4 best genomes are re-ordered as flown
-        "greedy_seed": True,  # add the tours of a step-by-step greedy flight to the first population
-        "n_insertion": 0,  # farthest-first insertion constructions added to the first population
-        "final_check": 8,  # best genomes timed collision-free at the end; the best of them is flown
-        "w_coverage": 100.0,  # per target reached after i_max
-        "w_time": 1.0,  # per step of makespan
-        "w_balance": 0.5,  # per step of the root-mean-square tour length (guides across makespan plateaus)
-        "w_energy": 0.02,  # per unit of energy (moves + turns, all UAVs)
-        "w_collision": 1.0,  # per UAV-UAV conflict before timing
-    }
-
+    settings = GASettings
     int_settings = ("population", "offspring", "generations", "normalise_every", "n_insertion", "mut_moves",
                     "tournament", "final_check", "n_seeds")
     prob_settings = ("cx_prob", "tail_prob", "guided")

@@ -36,6 +36,7 @@ collision-free by :func:`planners.tours.schedule`; the one that reaches full cov
 
 from __future__ import annotations
 
+from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
@@ -50,8 +51,8 @@ from pymoo.indicators.hv import HV
 from pymoo.optimize import minimize
 from pymoo.util.ref_dirs import get_reference_directions
 
-from planners.base import Setting
 from planners.search import Found, SearchPlanner, append_missing
+from planners.settings import PlannerSettings, Setting, setting
 from planners.tours import TourModel, cx_ordered, mut_tail_exchange, mutate_batch
 
 
@@ -158,35 +159,44 @@ def _replace(X, F, Y, FY, neighbors, indices, ref_dirs, ideal):  # pragma: no co
                 F[nb[a]] = FY[k]
 
 
+@dataclass
+class MOEADSettings(PlannerSettings):
+    """``moead``'s settings. ``n_partitions`` p gives (p + 1)(p + 2) / 2 subproblems (the population); 30: 496,
+    every one evaluated per generation, and the archive's non-dominated sort is quadratic in its size, so
+    larger is refused."""
+
+    n_partitions: int = setting(8, "Das-Dennis partitions of the 3 objectives (8: 45 subproblems, the population)",
+                                1, 30)
+    generations: int = setting(250, "generations (fit(budget) overrides)", 0, 100_000)
+    n_neighbors: int = setting(10, "neighbourhood size of each subproblem (at most the number of subproblems)", 2,
+                               496)
+    prob_neighbor_mating: float = setting(0.9, "probability to mate inside the neighbourhood", 0.0, 1.0)
+    cx_prob: float = setting(0.2, "probability of order crossover (else the first parent is mutated alone)", 0.0,
+                             1.0)
+    tail_prob: float = setting(0.1, "probability of a tail exchange between two UAVs' tours (2-opt*) per child",
+                               0.0, 1.0)
+    mut_moves: int = setting(2, "at most this many mutation moves per child", 1, 1000)
+    guided: float = setting(0.8, "share of mutation moves aimed at grid neighbours", 0.0, 1.0)
+    greedy_seed: bool = setting(True, "add the tours of a step-by-step greedy flight to the first population")
+    n_seeds: int = setting(6, "nearest-neighbour constructions in the first population (at most the number of "
+                           "subproblems)", 1, 496)
+    final_check: int = setting(8, "front members timed collision-free; the best of them is flown", 1, 4096)
+    hv_ref: tuple[float, float, float] = setting(
+        (2.0, 2.0, 2.0), "hypervolume reference point in the normalised objectives (twice the lower bound, twice "
+        "one move per target, two conflicts per UAV)", items=Setting(0.0, 1e9, lo_open=True, kind=float),
+        length=(3, 3))
+    engine: str = setting("numpy", "numpy: pymoo's ParallelMOEAD loop on arrays (same draws, same plan); pymoo: "
+                          "pymoo's own loop (slower; the reference the numpy one is tested against)",
+                          choices=("numpy", "pymoo"))
+
+
 class MOEADPlanner(SearchPlanner):
     """MOEA/D (pymoo) over per-UAV cell tours: mission time, energy and collisions."""
 
     name = "moead"
     label = "MOEA/D (pymoo, tours)"
     max_budget = 100_000
-    #: n_partitions p gives (p + 1)(p + 2) / 2 subproblems (the population); 30: 496, every one evaluated per
-    #: generation and the archive's non-dominated sort is quadratic in its size, so larger is refused
-    ranges = {"n_partitions": Setting(1, 30), "generations": Setting(0, 100_000), "n_neighbors": Setting(2, 496),
-              "prob_neighbor_mating": Setting(0.0, 1.0), "cx_prob": Setting(0.0, 1.0), "tail_prob": Setting(0.0, 1.0),
-              "mut_moves": Setting(1, 1000), "guided": Setting(0.0, 1.0), "n_seeds": Setting(1, 496),
-              "final_check": Setting(1, 4096),
-              "hv_ref": Setting(items=Setting(0.0, 1e9, lo_open=True, kind=float), length=(3, 3)),
-              "engine": Setting(choices=("numpy", "pymoo"))}
-    defaults = {
-        "n_partitions": 8,  # Das-Dennis partitions of the 3 objectives: 45 subproblems (= population)
-        "generations": 250,  # generations (fit(budget) overrides)
-        "n_neighbors": 10,  # neighbourhood size of each subproblem
-        "prob_neighbor_mating": 0.9,  # probability to mate inside the neighbourhood
-        "cx_prob": 0.2,  # probability of order crossover (else the first parent is mutated alone)
-        "tail_prob": 0.1,  # probability of a tail exchange between two UAVs' tours (2-opt*) per child
-        "mut_moves": 2,  # at most this many mutation moves per child
-        "guided": 0.8,  # share of mutation moves aimed at grid neighbours
-        "greedy_seed": True,  # add the tours of a step-by-step greedy flight to the first population
-        "n_seeds": 6,  # nearest-neighbour constructions in the first population
-        "final_check": 8,  # front members timed collision-free; the best of them is flown
-        "hv_ref": (2.0, 2.0, 2.0),  # hypervolume reference point in the normalised objectives
-        "engine": "numpy",  # numpy: pymoo's ParallelMOEAD loop on arrays (same draws, same plan); pymoo: pymoo's
-    }
+    settings = MOEADSettings
 
     int_settings = ("n_partitions", "generations", "n_neighbors", "mut_moves", "n_seeds", "final_check")
     prob_settings = ("prob_neighbor_mating", "cx_prob", "guided", "tail_prob")

@@ -144,10 +144,12 @@ class OnlineTourPlanner(Planner):
 
 
 def _online(inner_cls: type[OfflinePlanner], name: str, label: str, generations: int) -> type[OnlineTourPlanner]:
+    # the inner planner's settings: its dataclass when it has one (docs and all), else its dicts
+    settings: dict[str, Any] = ({"settings": inner_cls.settings} if inner_cls.settings is not None else
+                                {"defaults": dict(inner_cls.defaults), "ranges": dict(inner_cls.ranges)})
     cls = type(f"{inner_cls.__name__}Online", (OnlineTourPlanner,), {
         "__doc__": f"{inner_cls.__name__} replanned on the belief map (receding horizon; planners/online.py).",
-        "__module__": __name__, "name": name, "label": label, "inner": inner_cls,
-        "defaults": dict(inner_cls.defaults), "ranges": dict(inner_cls.ranges),
+        "__module__": __name__, "name": name, "label": label, "inner": inner_cls, **settings,
         "max_budget": inner_cls.max_budget, "online_generations": generations})
     return cls
 
