@@ -47,7 +47,7 @@ TINY_STUDY = Study("study_tiny", (
     Fig("tiny_steps", "Fig T", "steps per map", "steps", "test_map", kind="bar", claim="-"),
     Fig("tiny_sweep", "Fig T", "GA population", "steps", "setting:population", series="base_label",
         groups=("population",), claim="-",
-        where=lambda p: p["planner"] == "ga" and p["uavs"] == 3 and p["test_map"] == "E1"),
+        where=({"planner": "ga", "uavs": 3, "test_map": "E1"},)),
 ), variants=(Variant("population", "ga", {"population": 12}, "population=12"),
              Variant("population", "ga", {"population": 8}, "population=8")))  # = the base: no new cells
 

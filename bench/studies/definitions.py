@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from collections.abc import Callable, Sequence
+from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -62,7 +62,8 @@ class Fig:
     panels: str | None = None
     kind: str = "line"  # line (with a 95% CI band) or bar (with 95% CI error bars)
     groups: tuple[str, ...] = ()  # variant groups drawn beside the base runs
-    where: Callable[[dict[str, Any]], bool] | None = None
+    #: the points drawn: those that match any one of these (point field -> value, all equal); () draws all
+    where: tuple[dict[str, Any], ...] = ()
     claim: str = ""  # what the paper says (its figures carry no numbers)
     expect: str | None = None  # rises | falls: the paper's direction along x, for learner series
     logx: bool = False
@@ -79,10 +80,6 @@ class Study:
     @property
     def path(self) -> Path:
         return Path(self.file) if self.file else EXPERIMENTS_DIR / f"{self.name}.toml"
-
-
-def _learner(p: dict[str, Any]) -> bool:
-    return bool(p["learns"])
 
 
 def _sweep(setting: str, values: Sequence[Any]) -> tuple[Variant, ...]:
@@ -106,24 +103,24 @@ _SWEEP_CLAIM = ("the paper shows the effect of the {what} on PPO's reward during
 STUDIES: dict[str, Study] = {s.name: s for s in (
     Study("study_uavs", (
         Fig("fig05_coverage_vs_uavs", "Fig 5", "Coverage against the number of UAVs (E1)", "coverage", "uavs",
-            where=lambda p: p["test_map"] == "E1",
+            where=({"test_map": "E1"},),
             claim="efficiency rises towards 100% with more UAVs", expect="rises"),
         Fig("fig11_steps_vs_uavs", "Fig 11", "Steps against the number of UAVs", "steps", "uavs",
             panels="test_map", claim="more UAVs finish the search in fewer steps", expect="falls"),
         Fig("fig12_reward_vs_uavs", "Fig 12", "Evaluation reward against the number of UAVs (PPO)",
-            "episode_return", "uavs", panels="test_map", where=lambda p: p["planner"] == "ppo",
+            "episode_return", "uavs", panels="test_map", where=({"planner": "ppo"},),
             claim="the mean reward usually rises with more UAVs", expect="rises"),
         Fig("fig13_coverage_vs_uavs_maps", "Fig 13", "Coverage against the number of UAVs on E1, E2, E3",
             "coverage", "uavs", panels="test_map",
             claim="coverage rises with the UAVs and is lower on E2 and E3 than on E1", expect="rises"),
         Fig("fig20_lstm_reward_vs_uavs", "Fig 20", "Evaluation reward of PPO + LSTM against the number of UAVs",
-            "episode_return", "uavs", panels="test_map", where=lambda p: p["planner"] == "recurrent_ppo",
+            "episode_return", "uavs", panels="test_map", where=({"planner": "recurrent_ppo"},),
             claim="the LSTM policy's reward against the UAVs (reward rises with more UAVs)", expect="rises"),
     )),
     Study("study_rewards", (
         Fig("fig06_collisions_vs_uavs_rewards", "Fig 6", "Collisions against the number of UAVs per reward (E1)",
             "collisions", "uavs", series="series_reward",
-            where=lambda p: p["learns"] or p["reward"] == "T3",  # the random planner ignores the reward
+            where=({"learns": True}, {"reward": "T3"}),  # the random planner ignores the reward
             claim="T2 and T3 need fewer corrections (collisions) than T1: they carry a collision penalty"),
     )),
     Study("study_learning", (
@@ -138,7 +135,7 @@ STUDIES: dict[str, Study] = {s.name: s for s in (
     )),
     Study("study_actions", (
         Fig("fig08_actions_reward", "Fig 8", "Evaluation reward per action set (E1, 3 UAVs)", "episode_return",
-            "actions", kind="bar", where=_learner,
+            "actions", kind="bar", where=({"learns": True},),
             claim="more actions lower the mean reward; hovering (5) is penalised, so 4 actions score best"),
         Fig("fig08b_actions_coverage", "Fig 8", "Coverage per action set (E1, 3 UAVs)", "coverage", "actions",
             kind="bar", claim="(companion of Fig 8: coverage, every planner)"),
@@ -157,7 +154,7 @@ STUDIES: dict[str, Study] = {s.name: s for s in (
     Study("study_ppo_sweeps", tuple(
         Fig(f"{num}_ppo_{setting}", paper, f"PPO: evaluation reward on E1 against the {what}", "episode_return",
             f"setting:{setting}", series="base_label", groups=(setting,),
-            where=lambda p: p["planner"] == "ppo", logx=setting in ("learning_rate", "batch_size", "n_steps"),
+            where=({"planner": "ppo"},), logx=setting in ("learning_rate", "batch_size", "n_steps"),
             claim=_SWEEP_CLAIM.format(what=what))
         for num, setting, paper, what in _SWEEP_FIGS),
         variants=tuple(v for s, vals in SWEEPS.items() for v in _sweep(s, vals))),
@@ -179,7 +176,7 @@ STUDIES: dict[str, Study] = {s.name: s for s in (
             claim="(not in the paper: it times 3 UAVs on the 12x12 E1 only)", expect="rises"),
         Fig("scaling_plan_time", "beyond the paper", "Planning time of the non-learners against map size",
             "once_s", "map_cells", panels="uavs", logx=True, logy=True,
-            where=lambda p: not p["learns"] and p["once_s"] > 0,
+            where=({"learns": False, "plans": True},),
             claim="(not in the paper: Tables 4 and 5 time 3 UAVs on E1 only)", expect="rises"),
     )),
 )}

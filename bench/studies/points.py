@@ -70,6 +70,7 @@ def _point(r: Record, g: set[str], labels: dict[str, str]) -> dict[str, Any]:
         p[k] = float(v)
     p["collisions"] = p.get("collisions_obstacle", 0.0) + p.get("collisions_uav", 0.0)
     p["once_s"] = p.get("plan_s", 0.0) + p.get("fit_s", 0.0)
+    p["plans"] = p["once_s"] > 0  # a planner that spends time before it flies
     p["trained_steps"] = r.trained_steps
     p["curve"] = r.curve
     return p
@@ -107,6 +108,11 @@ def curve_points(metric: str, pts: list[dict[str, Any]], bins: int = CURVE_BINS)
     return out
 
 
+def matches(fig: Fig, p: dict[str, Any]) -> bool:
+    """Whether the point is one ``fig`` draws: it matches one of ``fig.where`` (all of its fields equal)."""
+    return not fig.where or any(all(p.get(k) == v for k, v in cond.items()) for cond in fig.where)
+
+
 def _x_of(fig: Fig, p: dict[str, Any]) -> Any:
     if fig.x.startswith("setting:"):
         return p["settings"].get(fig.x.split(":", 1)[1])
@@ -134,7 +140,7 @@ def table(fig: Fig, pts: list[dict[str, Any]]) -> list[Series]:
     if fig.metric.startswith("curve:"):
         pts = curve_points(fig.metric, [p for p in pts if p["learns"]])
     keep = [p for p in pts if ("base" in p["groups"] or p["groups"] & set(fig.groups))
-            and (fig.where is None or fig.where(p)) and fig.metric in p and _x_of(fig, p) is not None]
+            and matches(fig, p) and fig.metric in p and _x_of(fig, p) is not None]
     if fig.x == "budget":
         keep = [p for p in keep if p["learns"]]
     # axes that vary among the points but are not drawn (x, panel, series) go into the series name, so
