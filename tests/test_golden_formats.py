@@ -1,4 +1,4 @@
-"""Golden files of the result formats: records, runs.csv, the report's tables and REPORT.md.
+"""Golden files of the result formats: records, runs.csv, the report's tables, REPORT.md and the export.
 
 ``tests/golden/tiny.toml`` (non-learners, 2 seeds, E1 and E2: seconds) is run and reported in a temporary
 folder; every record, table and REPORT.md is compared with ``tests/golden/out/`` after masking what depends
@@ -8,6 +8,7 @@ written by the code before the issue-13 restructure, so this test proves the for
 Regenerate (only when a format changes on purpose)::
 
     uavbench run tests/golden/tiny.toml --out /tmp/g --jobs 1 && uavbench report tests/golden/tiny.toml --out /tmp/g
+    uavbench export tests/golden/tiny.toml --results /tmp/g
     python tests/test_golden_formats.py /tmp/g
 """
 
@@ -83,6 +84,9 @@ def normalised(out: Path) -> dict[str, str]:
     for p in sorted((out / "tables").glob("*")):
         files[f"tables/{p.name}"] = _csv(p.read_text()) if p.suffix == ".csv" else _markdown(p.read_text())
     files["REPORT.md"] = _markdown((out / "REPORT.md").read_text())
+    export = out / "export" / "tiny.marl-eval.json"
+    if export.exists():  # per-episode values and names only: nothing to mask
+        files["export/tiny.marl-eval.json"] = export.read_text()
     return files
 
 
@@ -98,6 +102,7 @@ def test_formats_match_the_golden_files(tmp_path: Path) -> None:
 
     assert main(["run", str(EXPERIMENT), "--out", str(tmp_path), "--jobs", "1"]) == 0
     assert main(["report", str(EXPERIMENT), "--out", str(tmp_path)]) == 0
+    assert main(["export", str(EXPERIMENT), "--results", str(tmp_path)]) == 0
     got = normalised(tmp_path)
     want = {str(p.relative_to(GOLDEN / "out")): p.read_text() for p in sorted((GOLDEN / "out").rglob("*"))
             if p.is_file()}
