@@ -8,7 +8,8 @@ import sys
 import numpy as np
 import pytest
 
-from bench.cli import brief_summary, main
+from bench.cli import main
+from bench.cli.evaluate import brief_summary
 from envs import EnvConfig, Scenario
 from envs.maps import MAX_SIDE, MapError, check_actions, load_map, movingai_map, parse_map
 
