@@ -30,8 +30,9 @@ class RLSettings(PlannerSettings):
     train_starts: str = setting("random", "start rule while training: random (augmentation), map, or mixed (each "
                                 "episode one or the other)", choices=("map", "random", "mixed"))
     train_maps: list[str] = setting([], "extra training maps mixed with the task map, one per group of copies: "
-                                    "names, paths, random:H:W:SEED or maze:H:W:SEED (SEED may be a range A-B); "
-                                    "augmentation, off by default", items=Setting(kind=str))
+                                    "names, paths, random:H:W:SEED (envs.maps.random_map) or maze:H:W:SEED "
+                                    "(envs.maps.maze_map), SEED may be a range A-B; augmentation, off by default",
+                                    items=Setting(kind=str))
     n_copies: int = setting(32, "simulator copies while training (sub-envs = copies x UAVs)", 1, 4096)
     threads: int = setting(1, "torch threads (set explicitly; results depend on it)", 1, 1024)
     deterministic: bool = setting(False, "act by argmax (true) or by sampling from the planner's own generator "
@@ -47,31 +48,42 @@ class RLSettings(PlannerSettings):
                                         optional=True)
     reward_scale: float = setting(0.1, "the learner sees rewards x this (0.1: returns of ~-100 would otherwise "
                                   "make the value loss swamp the policy gradient)", 0, 1e6, lo_open=True)
-    inference: str = setting("numpy", "numpy: feed-forward centralized actors run as numpy arithmetic (same "
-                             "logits, less per-op overhead); torch: SB3's network", choices=("numpy", "torch"))
+    inference: str = setting("numpy", "numpy: feed-forward centralized actors run as numpy arithmetic (exported "
+                             "weights, same logits; torch's per-op overhead dominates a 3-UAV decision); torch: "
+                             "SB3's network", choices=("numpy", "torch"))
     frontier: bool = setting(False, "add the observation channel of moves to the nearest uncovered cell (not in "
                              "the paper; EnvConfig.frontier)")
     patch: int = setting(0, "radius of the local patch round the UAV fed to the linear layer beside the CNN "
                          "(0: none; ego view only)", 0, 32)
     curve_every: int = setting(4096, "agent-steps at least between two points of the learning curve (shorter "
                                "rollouts pooled)", 0, 10**12)
-    mask: bool = setting(False, "invalid-move masking (not in the paper): moves off the map or into an obstacle "
-                         "get a very low logit while training and acting (MaskedPolicyMixin)")
+    mask: bool = setting(False, "invalid-move masking (not in the paper; off by default): moves off the map or into "
+                         "an obstacle get logit MASK_LOGIT while training (sampling, log-prob, entropy) and acting, "
+                         "read from the observation's obstacle channel, so a masked policy never collides with an "
+                         "obstacle; no-fly zones and hover are never masked. Every learner, both views, both modes "
+                         "(planners.rl.masking.MaskedPolicyMixin)")
     dest_head: int = setting(0, "layers of a learned score of each move's destination cell, added to its logit "
-                             "(0: none; not in the paper; ego view, centralized)", 0, 8)
+                             "(0: none; not in the paper): shared 3x3 convolutions over the crop round the UAV, the "
+                             "same weights for every direction (planners.rl.masking.DestinationScore); ego view, "
+                             "centralized", 0, 8)
     frontier_step: bool = setting(False, "with frontier: a learned logit per sign of each move's change of the "
-                                  "frontier distance, added to the move's logit (not in the paper)")
+                                  "frontier distance (closer, level, further), added to the move's logit (not in "
+                                  "the paper; off by default; planners.rl.masking.frontier_steps)")
     frontier_nfz: bool = setting(False, "with frontier: its distances may pass through no-fly cells (not in the "
                                  "paper; EnvConfig.frontier_nfz)")
     lr_decay: bool = setting(False, "the learning rate falls linearly to zero over each fit/learn call (not in "
                              "the paper; LinearDecay)")
-    episode_maps: list[str] | str = setting([], "a new generated map every episode (not in the paper): specs "
-                                            "KIND:MIN-MAX or KIND:SIDE, KIND random, maze or rooms; ego view only",
-                                            kind=object)
+    episode_maps: list[str] | str = setting([], "a new generated map every episode (not in the paper; off by "
+                                            "default): specs KIND:MIN-MAX or KIND:SIDE, KIND random, maze or rooms "
+                                            "(envs.maps.GENERATORS); each such copy draws a spec, then height and "
+                                            "width in its range, then a map seed, from its own generator seeded by "
+                                            "the planner seed (same seed, same maps); ego view only "
+                                            "(planners.rl.vec_env.EpisodeMapsVecEnv)", kind=object)
     episode_share: float = setting(0.75, "with episode_maps: the fraction of n_copies that fly a new generated "
                                    "map every episode (rounded, at least one)", 0, 1, lo_open=True)
     pretrained: str = setting("", "a model file to load instead of training (fit loads it; its settings replace "
-                              "these)", kind=str)
+                              "these): a shipped model as one more row of an experiment, beside the ones trained "
+                              "in the run", kind=str)
     net_arch: list[int] = setting([64], "hidden layers of the policy and value heads",
                                   items=Setting(1, 4096, kind=int), length=(0, 8))
     learning_rate: float = setting(5e-4, "optimizer step size", 0, 1, lo_open=True)
