@@ -99,9 +99,6 @@ def run_group(group: Group, models_dir: str | None = None, threads: int = 1) -> 
     t_wall, t_cpu = time.perf_counter(), time.process_time()
     started = _now()
     head = group.head
-    records: list[Record] = []
-    fit_s, train_info, model_note = 0.0, {}, None
-
     # planners with a ``threads`` setting (the torch ones) get the worker's share unless the file sets it;
     # it is recorded in the manifest, not in the config hash, so changing --jobs does not rerun finished cells
     extra = {"threads": threads} if "threads" in cls.defaults and "threads" not in head.settings else {}
@@ -112,40 +109,55 @@ def run_group(group: Group, models_dir: str | None = None, threads: int = 1) -> 
         except ValueError as exc:
             return [_skipped(c, group, f"{exc}", started) for c in group.cells]
         set_threads(threads)  # the planner may have imported torch just now
-        model_path = Path(models_dir) / head.train_hash if models_dir else None
-        loaded = try_load(planner, model_path)
-        if loaded is None:
-            planner.fit(head.budget)
-            fit_s = planner.timings.fit_s
-            model_note = try_save(planner, model_path, fit_s)
-        else:
-            fit_s, model_note = loaded, "loaded from cache"
-        train_info = dict(planner.info)
-        steps = getattr(planner, "num_timesteps", None)  # what was trained (rollouts may overshoot the budget)
-        if isinstance(steps, int):
-            train_info["trained_steps"] = steps
-        for c in group.cells:
-            try:
-                test = planner.transfer(c.env_config(c.test_map))
-            except ValueError as exc:
-                records.append(_skipped(c, group, f"transfer: {exc}", started))
-                continue
-            records.append(_evaluate_cell(test, c, group, fit_s, train_info, model_note, started))
+        records = _train_and_transfer(planner, group, models_dir, started)
     else:
-        for c in group.cells:
-            try:
-                planner = cls(c.env_config(c.test_map), seed=c.seed, **c.settings, **extra)
-            except ValueError as exc:
-                records.append(_skipped(c, group, f"{exc}", started))
-                continue
-            set_threads(threads)
-            planner.fit(c.budget)
-            records.append(_evaluate_cell(planner, c, group, planner.timings.fit_s, {}, None, started))
-
+        records = _plan_each(cls, group, extra, threads, started)
     wall, cpu = time.perf_counter() - t_wall, time.process_time() - t_cpu
     for r in records:
         r.manifest.group_wall_s, r.manifest.group_cpu_s, r.manifest.threads = wall, cpu, threads
         r.manifest.finished = _now()
+    return records
+
+
+def _train_and_transfer(planner: Any, group: Group, models_dir: str | None, started: str) -> list[Record]:
+    """A learner: trained once on the train map (or loaded from the model cache), then transferred to and
+    evaluated on every test map of the group."""
+    head = group.head
+    model_path = Path(models_dir) / head.train_hash if models_dir else None
+    loaded = try_load(planner, model_path)
+    if loaded is None:
+        planner.fit(head.budget)
+        fit_s = planner.timings.fit_s
+        model_note = try_save(planner, model_path, fit_s)
+    else:
+        fit_s, model_note = loaded, "loaded from cache"
+    train_info = dict(planner.info)
+    steps = getattr(planner, "num_timesteps", None)  # what was trained (rollouts may overshoot the budget)
+    if isinstance(steps, int):
+        train_info["trained_steps"] = steps
+    records: list[Record] = []
+    for c in group.cells:
+        try:
+            test = planner.transfer(c.env_config(c.test_map))
+        except ValueError as exc:
+            records.append(_skipped(c, group, f"transfer: {exc}", started))
+            continue
+        records.append(_evaluate_cell(test, c, group, fit_s, train_info, model_note, started))
+    return records
+
+
+def _plan_each(cls: Any, group: Group, extra: dict[str, Any], threads: int, started: str) -> list[Record]:
+    """A planner that does not learn: built, fit and evaluated on each test map."""
+    records: list[Record] = []
+    for c in group.cells:
+        try:
+            planner = cls(c.env_config(c.test_map), seed=c.seed, **c.settings, **extra)
+        except ValueError as exc:
+            records.append(_skipped(c, group, f"{exc}", started))
+            continue
+        set_threads(threads)
+        planner.fit(c.budget)
+        records.append(_evaluate_cell(planner, c, group, planner.timings.fit_s, {}, None, started))
     return records
 
 
