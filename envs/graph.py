@@ -20,6 +20,7 @@ from __future__ import annotations
 
 from collections import deque
 from collections.abc import Callable, Hashable, Iterable, Iterator, Sequence
+from functools import cached_property
 from typing import Any, TypeVar
 
 import numpy as np
@@ -31,10 +32,17 @@ NEIGH8 = NEIGH4 + ((-1, 1), (1, 1), (1, -1), (-1, -1))
 T = TypeVar("T", bound=Hashable)
 
 
-def _kernels() -> Any:
-    from envs import _graph_kernels
+_compiled: Any = None
 
-    return _graph_kernels
+
+def _kernels() -> Any:
+    """``envs/_graph_kernels.py``, imported on first use (kept: a search may run thousands of times a plan)."""
+    global _compiled
+    if _compiled is None:
+        from envs import _graph_kernels
+
+        _compiled = _graph_kernels
+    return _compiled
 
 
 # --------------------------------------------------------------------------------------------------
@@ -108,6 +116,11 @@ class MoveGraph:
         self.heading = np.asarray(sc.action_heading[self.moves], np.int64)
         #: a search's work buffer, shared by the callers of one thread (``greedy``'s per-step searches)
         self.queue = np.empty(self.HW, np.int64)
+
+    @cached_property
+    def next_rows(self) -> list[list[int]]:
+        """:attr:`next` as Python lists (for per-step loops in Python, where a list item is cheaper)."""
+        return self.next.tolist()  # type: ignore[no-any-return]
 
     def distances(self, sources: np.ndarray) -> np.ndarray:
         """(HW,) steps from the nearest of ``sources`` with the scenario's moves (-1: unreachable)."""

@@ -78,6 +78,10 @@ class _Flight:
         U = self.U
         self.moves = model.moves
         self.hover = [a for a in range(sc.n_actions) if sc.action_hover[a]]
+        # plain lists for the per-step loops (a numpy scalar read costs more than a list item)
+        self.next_rows = model.graph.next_rows
+        self.move_heads = [int(sc.action_heading[a]) for a in self.moves]
+        self.nfz = sc.nfz.astype(np.int64).tolist()
         self.covered = np.zeros(self.HW + 1, bool)
         self.covered[sc.footprint[model.starts].ravel()] = True
         self.covered[self.HW] = False
@@ -179,14 +183,15 @@ class _Flight:
     # ---- the steps -------------------------------------------------------------------------------
     def targets(self) -> list[int]:
         """Each flying UAV's next target of its tour not covered yet (-1: its tour is done)."""
+        orders, ptr, covered, parked = self.orders, self.ptr, self.covered, self.parked
         tgt = [-1] * self.U
         for u in range(self.U):
-            if self.parked[u]:
+            if parked[u]:
                 continue
-            q, k = self.orders[u], self.ptr[u]
-            while k < len(q) and self.covered[q[k]]:
+            q, k = orders[u], ptr[u]
+            while k < len(q) and covered[q[k]]:
                 k += 1
-            self.ptr[u] = k
+            ptr[u] = k
             if k < len(q):
                 tgt[u] = q[k]
         return tgt
@@ -206,29 +211,28 @@ class _Flight:
     def preferences(self, tgt: list[int]) -> tuple[Prefs, Others]:
         """Candidate moves per UAV: shortest-path moves first (same heading, then outside no-fly zones), and
         the others by how much they lengthen the way."""
-        sc, U = self.sc, self.U
-        nc, head, nfz = sc.next_cell, sc.action_heading, sc.nfz
-        static = frozenset(self.pos[u] for u in range(U) if self.parked[u])
+        U, pos, parked, moves = self.U, self.pos, self.parked, self.moves
+        rows, heads, nfz = self.next_rows, self.move_heads, self.nfz
+        static = frozenset(pos[u] for u in range(U) if parked[u])
         prefs: Prefs = [[] for _ in range(U)]
         others: Others = [[] for _ in range(U)]
         for u in range(U):
-            if self.parked[u]:
+            if parked[u]:
                 continue
-            p, b = self.pos[u], tgt[u]
+            p, b, h = pos[u], tgt[u], self.heading[u]
             dist_b = self.field(b)
             if static:  # landed UAVs: use distances around them
                 dist_b = self.dist_avoiding(b, static, p)
             dp = int(dist_b[p])
             best, rest = [], []
-            for a in self.moves:
-                n = int(nc[p, a])
+            for a, n, hd in zip(moves, rows[p], heads, strict=True):
                 if n == p:
                     continue
                 dn = int(dist_b[n])
                 if dn == dp - 1:
-                    best.append((0 if head[a] == self.heading[u] else 1, int(nfz[n]), a, n))
+                    best.append((0 if hd == h else 1, nfz[n], a, n))
                 else:
-                    rest.append((dn - dp, int(nfz[n]), a, n))
+                    rest.append((dn - dp, nfz[n], a, n))
             best.sort()
             rest.sort()
             prefs[u] = [(a, n) for _, _, a, n in best]
@@ -239,14 +243,14 @@ class _Flight:
         """The action and next cell of every UAV: first choices committed in rounds while safe, by a fixed
         priority, except that a UAV kept waiting 3 steps or more goes first (breaks corridor deadlocks); when
         none is safe, the lowest-priority UAV left gives way."""
-        U, pos, stuck = self.U, self.pos, self.stuck
+        U, pos, stuck, parked = self.U, self.pos, self.stuck, self.parked
         choice = [IDLE] * U
         nxt = [-1] * U
         rank = {u: i for i, u in enumerate(self.prio)}
-        undecided = sorted((u for u in self.prio if not self.parked[u]),
+        undecided = sorted((u for u in self.prio if not parked[u]),
                            key=lambda u: (0, -stuck[u], rank[u]) if stuck[u] >= 3 else (1, 0, rank[u]))
         for u in range(U):
-            if self.parked[u]:
+            if parked[u]:
                 nxt[u] = pos[u]
         while undecided:
             progress = True
@@ -296,23 +300,26 @@ class _Flight:
     def apply(self, choice: list[int], nxt: list[int]) -> None:
         """Make the committed moves: actions recorded, headings and positions updated, the cells seen covered."""
         head, fp, covered, HW = self.sc.action_heading, self.sc.footprint, self.covered, self.HW
+        acts, stuck, pos, heading, parked = self.acts, self.stuck, self.pos, self.heading, self.parked
+        n_new = 0
         for u in range(self.U):
-            if self.parked[u]:
-                self.acts[u].append(IDLE)
+            if parked[u]:
+                acts[u].append(IDLE)
                 continue
             a = choice[u]
-            self.acts[u].append(a)
+            acts[u].append(a)
             n = nxt[u]
-            self.stuck[u] = 0 if n != self.pos[u] else self.stuck[u] + 1
-            if n != self.pos[u]:
-                self.heading[u] = int(head[a])
-            self.pos[u] = n
+            stuck[u] = 0 if n != pos[u] else stuck[u] + 1
+            if n != pos[u]:
+                heading[u] = int(head[a])
+            pos[u] = n
             cells = fp[n]
             new = cells[~covered[cells]]
             if len(new):
                 new = new[new < HW]
                 covered[new] = True
-                self.n_cov += len(new)
+                n_new += len(new)
+        self.n_cov += n_new
 
     def result(self) -> Schedule:
         """The flown plan: IDLE only at the end (checked)."""
