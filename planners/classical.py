@@ -43,13 +43,13 @@ def grow_partition(tm: TourModel) -> np.ndarray:
     crossable = ~sc.obstacle
     crossable[tm.targets] = False
 
-    nxt = tm.graph.next  # the cell each move leads to (the cell itself where blocked)
+    nxt = tm.graph.next_rows  # the cell each move leads to (the cell itself where blocked), as lists
 
     def expand(u: int, c: int) -> None:  # push the neighbours of c (through crossable cells) onto u's heap
         stack = [c]
         while stack:
             x = stack.pop()
-            for n in map(int, nxt[x]):
+            for n in nxt[x]:
                 if seen[u][n] or n == x:
                     continue
                 seen[u][n] = True
