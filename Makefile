@@ -30,12 +30,14 @@ bench-full: venv
 
 # the paper's studies, Figs 5-20 (bench/experiments/study_*.toml, bench/studies/): runs every study
 # (~2 h on 2 cores; resumable: rerun after a kill), then writes results/figures/fig*.{png,csv} and
-# results/STUDIES.md; the figures are drawn even when some cells failed. `uavbench studies list` shows the cost.
+# results/STUDIES.md (and rewrites results/REPORT.md, which reads it); the figures are drawn even when some
+# cells failed. `uavbench studies list` shows the cost.
 # STUDIES="study_uavs study_lstm" runs a subset; BENCH_ARGS="--backend ray --address auto" runs on a cluster.
 STUDIES ?=
 figures: venv
 	$(BIN)/uavbench studies run $(STUDIES) --out results --jobs $(JOBS) $(BENCH_ARGS); status=$$?; \
-	$(BIN)/uavbench studies figures $(STUDIES) --out results && exit $$status
+	$(BIN)/uavbench studies figures $(STUDIES) --out results && \
+	$(BIN)/uavbench report paper --out results && exit $$status
 
 # speed benchmarks (figures recorded in the README and docs/)
 bench-env: venv

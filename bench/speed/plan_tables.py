@@ -56,7 +56,7 @@ OPTIMUM = Path(__file__).resolve().parents[2] / "results" / "optimum.json"
 
 
 def best_bounds(path: Path = OPTIMUM) -> dict[tuple[str, int], dict[str, Any]]:
-    """(map, UAVs) -> the cached exact result (``python -m planners.exact``): ``lower`` (proven bound),
+    """(map, UAVs) -> the cached exact result (``python -m bench.optimum``): ``lower`` (proven bound),
     ``upper``, ``optimal``; empty when the file is missing."""
     try:
         doc = json.loads(path.read_text())
