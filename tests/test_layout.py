@@ -41,3 +41,22 @@ def test_a_live_frame_shades_the_cells_not_seen_yet():
     assert a.shape == b.shape and (a != b).any()
     far = b[-30, -6].astype(int)  # the bottom-right cell: far from the starts, not seen at r = 1
     assert np.abs(far - np.array(UNSEEN)).sum() < np.abs(a[-30, -6].astype(int) - np.array(UNSEEN)).sum()
+
+
+#: compiled kernels kept whole: splitting a numba loop costs speed (each says so in a comment)
+LONG_KERNELS = {("envs/_kernel.py", "step_kernel"), ("planners/tours/kernels.py", "evaluate_kernel")}
+
+
+def test_no_file_over_400_lines_and_no_function_over_80():
+    long_files, long_funcs = [], []
+    for pkg in ("envs", "planners", "bench"):
+        for f in sorted((ROOT / pkg).rglob("*.py")):
+            rel, src = f.relative_to(ROOT).as_posix(), f.read_text()
+            if src.count("\n") > 400:
+                long_files.append(f"{rel}: {src.count(chr(10))} lines")
+            for node in ast.walk(ast.parse(src)):
+                if isinstance(node, ast.FunctionDef | ast.AsyncFunctionDef) and (rel, node.name) not in LONG_KERNELS:
+                    n = (node.end_lineno or node.lineno) - node.lineno + 1
+                    if n > 80:
+                        long_funcs.append(f"{rel}:{node.lineno} {node.name}: {n} lines")
+    assert not long_files and not long_funcs, long_files + long_funcs
