@@ -22,6 +22,7 @@ import sys
 from pathlib import Path
 
 GOLDEN = Path(__file__).parent / "golden"
+REPO = GOLDEN.parents[1]
 EXPERIMENT = GOLDEN / "tiny.toml"
 MASK = "<masked>"
 #: metrics and info fields measured by the clock
@@ -83,7 +84,8 @@ def normalised(out: Path) -> dict[str, str]:
         files[f"records/{p.name}"] = _record(p.read_text())
     for p in sorted((out / "tables").glob("*")):
         files[f"tables/{p.name}"] = _csv(p.read_text()) if p.suffix == ".csv" else _markdown(p.read_text())
-    files["REPORT.md"] = _markdown((out / "REPORT.md").read_text())
+    # the report names the experiment file by its absolute path: the checkout's place is not a format
+    files["REPORT.md"] = _markdown((out / "REPORT.md").read_text().replace(str(REPO), "<repo>"))
     export = out / "export" / "tiny.marl-eval.json"
     if export.exists():  # per-episode values and names only: nothing to mask
         files["export/tiny.marl-eval.json"] = export.read_text()
