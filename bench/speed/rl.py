@@ -176,23 +176,30 @@ def run_latency(planner_name: str, map_name: str, uavs: int, calls: int, threads
                            "rounds": rounds, "threads": threads, "model": source,
                            "inference": p.params.get("inference")}
 
+    torch_state = None
+    if p.recurrent:  # the torch network's own (h, c): the planner's state is the exported actor's numpy one
+        n_h = p.model.policy.lstm_actor.hidden_size
+        torch_state = (torch.zeros(1, uavs, n_h), torch.zeros(1, uavs, n_h))
+
     def raw_torch() -> None:
         with torch.inference_mode():
-            p.logits(flat, state)
+            p.logits(flat, torch_state)
 
     fns: dict[str, Any] = {"raw_torch": raw_torch, "observe": sim.observe, "act": lambda: p.act(sim, state)}
-    if not p.recurrent and not p.decentralized:
+    if not p.decentralized:
         na = NumpyActor(p.model.policy, tuple(flat.shape[1:]))
-        fns["raw_numpy"] = lambda: na(flat)
+        st = na.initial_state(uavs)
+        fns["raw_numpy"] = lambda: na(flat, st)
         # the act path before the canvas (observation array, then the network): the ratio's baseline
-        fns["act_via_observe"] = lambda: na(sim.observe().reshape(uavs, *obs.shape[2:])).argmax(1)
+        fns["act_via_observe"] = lambda: na(sim.observe().reshape(uavs, *obs.shape[2:]), st).argmax(1)
         if p.config.view == "ego":
             r = p.config.ego_radius
-            fns["raw_numpy_canvas"] = lambda: na.from_canvas(*sim.ego_canvas(r, np.float32))
+            fns["raw_numpy_canvas"] = lambda: na.from_canvas(*sim.ego_canvas(r, np.float32), st)
             if na.compiled:
                 nu = NumpyActor(p.model.policy, tuple(flat.shape[1:]))
                 nu.compiled = False
-                fns["raw_numpy_canvas_uncompiled"] = lambda: nu.from_canvas(*sim.ego_canvas(r, np.float32))
+                su = nu.initial_state(uavs)
+                fns["raw_numpy_canvas_uncompiled"] = lambda: nu.from_canvas(*sim.ego_canvas(r, np.float32), su)
     for name, (med, p90) in _best_of_rounds(fns, calls, rounds).items():
         out[f"{name}_us"], out[f"{name}_p90_us"] = med, p90
     return out

@@ -2,9 +2,9 @@
 
 A 3-UAV decision is ~0.2M multiply-adds; in numpy it is ~20 calls (gathers, matmuls, adds) whose fixed
 costs, not the arithmetic, set the latency. Here the whole actor (convolutions, local patch, linear layers,
-invalid-move mask, destination head, frontier-step bias) runs in one compiled function that reads the
-simulator's canvas by the same tap offsets as ``NumpyActor.from_canvas`` and skips zero inputs (most cells
-of the 0/1 channels). Same logits to float32 rounding (``tests/test_compiled_actor.py``).
+the recurrent policy's LSTM, invalid-move mask, destination head, frontier-step bias) runs in one compiled
+function that reads the simulator's canvas by the same tap offsets as ``NumpyActor.from_canvas`` and skips
+zero inputs (most cells of the 0/1 channels). Same logits to float32 rounding (``tests/test_compiled_actor.py``).
 """
 
 from __future__ import annotations
@@ -82,10 +82,13 @@ if HAVE_NUMBA:
         return out.reshape(n, O * C)
 
     @njit(cache=True, nogil=True)
-    def actor_kernel(canvas, origin, I, F, convs, lins, patch, mask, dests, step, out):  # pragma: no cover
+    def actor_kernel(canvas, origin, I, F, convs, lins, patch, mask, dests, step, lstm, h, c,
+                     out):  # pragma: no cover - compiled
         """Logits of every window origin into ``out`` (n, A). ``convs`` rows: (taps offset, O, K, weights
         offset, C); ``lins``: (weights, K, M, bias, kind); ``patch``: (taps, P, weights) or P = 0; ``mask``:
-        (on, offsets, moves, logit); ``dests``: (taps, O, K, weights, C, bias); ``step``: (on, offsets, weights)."""
+        (on, offsets, moves, logit); ``dests``: (taps, O, K, weights, C, bias); ``step``: (on, offsets, weights);
+        ``lstm``: (on, W_ih^T, W_hh^T, bias, hidden) after the first linear layer, its state ``h``, ``c``
+        (n, hidden) advanced in place."""
         n = origin.shape[0]
         A = out.shape[1]
         rows = canvas.reshape(1, canvas.shape[0])  # the convolutions index their source by (sample, column)
@@ -109,6 +112,19 @@ if HAVE_NUMBA:
                 np.maximum(y, 0.0, y)
             elif kind == 2:
                 y = np.tanh(y)
+            if L == 0 and lstm[0]:
+                Hd = lstm[4]
+                g = np.dot(y, F[lstm[1]:lstm[1] + M * 4 * Hd].reshape(M, 4 * Hd))
+                g += np.dot(h, F[lstm[2]:lstm[2] + Hd * 4 * Hd].reshape(Hd, 4 * Hd))
+                g += F[lstm[3]:lstm[3] + 4 * Hd]
+                for s in range(n):  # torch's gate order: input, forget, cell, output
+                    for k in range(Hd):
+                        ig = 1.0 / (1.0 + np.exp(-g[s, k]))
+                        fg = 1.0 / (1.0 + np.exp(-g[s, Hd + k]))
+                        og = 1.0 / (1.0 + np.exp(-g[s, 3 * Hd + k]))
+                        c[s, k] = fg * c[s, k] + ig * np.tanh(g[s, 2 * Hd + k])
+                        h[s, k] = og * np.tanh(c[s, k])
+                y = h.copy()
             x = y
         out[:, :] = x
         if mask[0]:
@@ -139,7 +155,8 @@ class CompiledActor:
                  layers: list[tuple[np.ndarray, np.ndarray, str]], ptaps: np.ndarray | None,
                  wpatch: np.ndarray | None, nb: np.ndarray | None, moves: np.ndarray, mask_logit: float,
                  dest: tuple[np.ndarray, list[tuple[np.ndarray, np.ndarray, np.ndarray]]] | None,
-                 step_at: np.ndarray | None, step_w: np.ndarray | None, n_actions: int):
+                 step_at: np.ndarray | None, step_w: np.ndarray | None, n_actions: int,
+                 lstm: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None):
         pk = _Pack()
         convs_m = [(pk.i(taps1), *taps1.shape, pk.f(w1), w1.shape[1])]
         convs_m += [(pk.i(i), *i.shape, pk.f(w), w.shape[1]) for i, w in convs]
@@ -151,16 +168,22 @@ class CompiledActor:
         if dest is not None:  # the first layer reads the canvas by offsets
             dest_m[0] = (pk.i(dest[0]), *dest[0].shape, *dest_m[0][3:])
         step_m = (1, pk.i(step_at), pk.f(step_w)) if step_at is not None and step_w is not None else (0, 0, 0)
+        lstm_m = (1, pk.f(lstm[0]), pk.f(lstm[1]), pk.f(lstm[2]), lstm[1].shape[0]) if lstm is not None \
+            else (0, 0, 0, 0, 0)
         I, F = pk.arrays()
 
         def table(rows: list[Any], width: int) -> np.ndarray:
             return np.array(rows, np.int64).reshape(-1, width)
 
         self.args = (I, F, table(convs_m, 5), table(lins_m, 5), np.array(patch_m, np.int64),
-                     np.array(mask_m, np.int64), table(dest_m, 6), np.array(step_m, np.int64))
+                     np.array(mask_m, np.int64), table(dest_m, 6), np.array(step_m, np.int64),
+                     np.array(lstm_m, np.int64))
         self.n_actions = n_actions
+        self._no_state = (np.zeros((1, 1), np.float32), np.zeros((1, 1), np.float32))
 
-    def __call__(self, canvas: np.ndarray, origin: np.ndarray) -> np.ndarray:
+    def __call__(self, canvas: np.ndarray, origin: np.ndarray,
+                 state: tuple[np.ndarray, np.ndarray] | None = None) -> np.ndarray:
         out = np.empty((origin.size, self.n_actions), np.float32)
-        actor_kernel(canvas.reshape(-1), np.ascontiguousarray(origin.reshape(-1), np.intp), *self.args, out)
+        h, c = self._no_state if state is None else state
+        actor_kernel(canvas.reshape(-1), np.ascontiguousarray(origin.reshape(-1), np.intp), *self.args, h, c, out)
         return out

@@ -13,9 +13,11 @@ from planners.rl.networks import CoverageCNN
 
 
 class NumpyActor:
-    """The actor of a feed-forward :class:`ActorCriticPolicy` with a :class:`CoverageCNN`, as numpy
-    float32 arithmetic, for low-latency decisions on small batches (torch's per-op overhead dominates a
-    3-sample forward). The result equals the torch logits to float32 rounding (tested).
+    """The actor of an :class:`ActorCriticPolicy` with a :class:`CoverageCNN` (feed-forward, or sb3-contrib's
+    recurrent policy with its one-layer LSTM between the CNN and the policy net), as numpy float32
+    arithmetic, for low-latency decisions on small batches (torch's per-op overhead dominates a 3-sample
+    forward). The result equals the torch logits to float32 rounding (tested). A recurrent actor takes its
+    LSTM state as ``(h, c)``, two (N, hidden) float32 arrays (:meth:`initial_state`), updated in place.
 
     Each convolution is one gather (im2col) and one matmul on a flat activation buffer of the whole batch:
     out-of-image taps point at a zero kept at the end of the buffer, and a one beside it carries the bias
@@ -35,6 +37,15 @@ class NumpyActor:
         #: per convolution: (tap index per (out cell, ky, kx, c_in) + bias column, in size, weights, out size)
         self.convs, out_shape = _export_convs(fe, obs_shape, scale)
         self._export_head(policy, fe, out_shape, scale)
+        #: the recurrent policy's actor LSTM as (W_ih^T, W_hh^T, b_ih + b_hh), gates in torch's order i, f, g, o
+        self.lstm: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None
+        lstm = getattr(policy, "lstm_actor", None)
+        if lstm is not None:
+            if lstm.num_layers != 1:
+                raise ValueError(f"NumpyActor exports a one-layer LSTM, got {lstm.num_layers} layers")
+            w = {k: v.detach().numpy().astype(np.float32) for k, v in lstm.named_parameters()}
+            self.lstm = (np.ascontiguousarray(w["weight_ih_l0"].T), np.ascontiguousarray(w["weight_hh_l0"].T),
+                         w["bias_ih_l0"] + w["bias_hh_l0"])
         self.obs_shape = obs_shape
         self._plans: dict[int, list[tuple[np.ndarray, np.ndarray]]] = {}
         self._canvas_taps: dict[tuple[int, ...], np.ndarray] = {}
@@ -132,6 +143,29 @@ class NumpyActor:
                 np.maximum(x, 0, out=x)
         return x.reshape(x.shape[0], -1)  # type: ignore[union-attr]
 
+    def initial_state(self, n: int) -> tuple[np.ndarray, np.ndarray] | None:
+        """A recurrent actor's zero LSTM state for ``n`` UAVs (None for a feed-forward one)."""
+        if self.lstm is None:
+            return None
+        h = self.lstm[1].shape[0]
+        return np.zeros((n, h), np.float32), np.zeros((n, h), np.float32)
+
+    def _check_state(self, state: tuple[np.ndarray, np.ndarray] | None, n: int) -> None:
+        if self.lstm is not None and (state is None or state[0].shape != (n, self.lstm[1].shape[0])):
+            raise ValueError(f"a recurrent actor needs its LSTM state for {n} UAVs (initial_state({n}))")
+
+    def _lstm_step(self, x: np.ndarray, state: tuple[np.ndarray, np.ndarray]) -> np.ndarray:
+        assert self.lstm is not None
+        w_ih, w_hh, b = self.lstm
+        h, c = state
+        H = h.shape[1]
+        g = x @ w_ih + h @ w_hh + b
+        sig = np.float32(1.0) / (np.float32(1.0) + np.exp(-g))  # the i, f and o gates; g's block is a tanh
+        c *= sig[:, H:2 * H]
+        c += sig[:, :H] * np.tanh(g[:, 2 * H:3 * H])
+        h[:] = sig[:, 3 * H:] * np.tanh(c)
+        return h.copy()
+
     def _mask(self, logits: np.ndarray, blocked: np.ndarray) -> np.ndarray:
         # added, not set, so the float32 result is the torch policy's to the bit for equal logits
         logits += np.where(blocked, np.float32(MASK_LOGIT), np.float32(0.0))
@@ -150,9 +184,11 @@ class NumpyActor:
             plan.append((buf, full.reshape(-1, idx.shape[1])))
         return plan
 
-    def __call__(self, obs: np.ndarray) -> np.ndarray:
-        """Logits (N, n_actions) of a (N, C, H, W) observation batch (any numeric dtype)."""
+    def __call__(self, obs: np.ndarray, state: tuple[np.ndarray, np.ndarray] | None = None) -> np.ndarray:
+        """Logits (N, n_actions) of a (N, C, H, W) observation batch (any numeric dtype); a recurrent actor's
+        ``state`` is advanced in place."""
         n = obs.shape[0]
+        self._check_state(state, n)
         plan = self._plans.get(n)
         if plan is None:
             plan = self._plans[n] = self._plan(n)
@@ -161,7 +197,7 @@ class NumpyActor:
         if self.patch:
             p, cy, cx = self.patch, obs.shape[2] // 2, obs.shape[3] // 2
             patch = obs[:, :, cy - p:cy + p + 1, cx - p:cx + p + 1].reshape(n, -1).astype(np.float32)
-        out = self._forward(np.take(plan[0][0], plan[0][1]), plan, n, patch)
+        out = self._forward(np.take(plan[0][0], plan[0][1]), plan, n, patch, state)
         if self.mask_view is not None:
             out = self._mask(out, blocked_moves(obs, self.n_actions, self.mask_view))
         if self._dest is not None:
@@ -171,21 +207,23 @@ class NumpyActor:
             out += self._step[frontier_steps(obs, self.n_actions) + 1]
         return out
 
-    def from_canvas(self, canvas: np.ndarray, origin: np.ndarray) -> np.ndarray:
+    def from_canvas(self, canvas: np.ndarray, origin: np.ndarray,
+                    state: tuple[np.ndarray, np.ndarray] | None = None) -> np.ndarray:
         """Logits (B * U, n_actions) of every UAV's ego window, read straight from the simulator's canvas
         (:meth:`envs.sim.CoverageSim.ego_canvas`, float32) without building the windows: the first
         convolution's taps index the canvas at each window's origin. Equal to ``self(sim.observe("ego"))``.
         With numba, one compiled call (:mod:`planners.rl.compiled_actor`; ``compiled=False``: the numpy
-        arithmetic, the reference)."""
+        arithmetic, the reference). A recurrent actor's ``state`` is advanced in place."""
+        n = origin.size
+        self._check_state(state, n)
         if self.compiled:
             prog = self._compiled.get(canvas.shape)
             if prog is None:
                 prog = self._compiled[canvas.shape] = self._compile(canvas.shape)
-            return prog(canvas, origin)
+            return prog(canvas, origin, state)
         taps = self._canvas_taps.get(canvas.shape)
         if taps is None:
             taps = self._canvas_taps[canvas.shape] = self._taps_on_canvas(canvas.shape)
-        n = origin.size
         plan = self._plans.get(n)
         if plan is None:
             plan = self._plans[n] = self._plan(n)
@@ -196,7 +234,7 @@ class NumpyActor:
             if ptaps is None:
                 ptaps = self._canvas_taps[(-1, *canvas.shape)] = self._patch_on_canvas(canvas.shape)
             patch = np.take(canvas, origin.reshape(-1, 1) + ptaps)
-        out = self._forward(np.take(canvas, idx.reshape(-1, taps.shape[1])), plan, n, patch)
+        out = self._forward(np.take(canvas, idx.reshape(-1, taps.shape[1])), plan, n, patch, state)
         if self.mask_view == "full":
             raise ValueError("from_canvas reads ego windows; this policy masks full-map observations")
         if self.mask_view is not None:  # channel 0 of the canvas round each window's centre
@@ -231,7 +269,7 @@ class NumpyActor:
         return CompiledActor(self._taps_on_canvas(shape), self.convs[0][2], [(i, w) for i, _, w, _ in self.convs[1:]],
                              self.layers, self._patch_on_canvas(shape) if self.patch else None, self._w_patch,
                              nb if self.mask_view is not None else None, moves, MASK_LOGIT, dest,
-                             step_at if self._step is not None else None, self._step, self.n_actions)
+                             step_at if self._step is not None else None, self._step, self.n_actions, self.lstm)
 
     def _move_offsets_on_canvas(self, shape: tuple[int, ...]) -> tuple[np.ndarray, np.ndarray]:
         """Flat canvas offsets from a window's origin: of each move's destination in channel 0 (the mask),
@@ -286,7 +324,7 @@ class NumpyActor:
         return np.concatenate([taps, np.full((taps.shape[0], 1), c * Hp * Wp)], axis=1).astype(np.intp)
 
     def _forward(self, cols: np.ndarray, plan: list[tuple[np.ndarray, np.ndarray]], n: int,
-                 patch: np.ndarray | None = None) -> np.ndarray:
+                 patch: np.ndarray | None = None, state: tuple[np.ndarray, np.ndarray] | None = None) -> np.ndarray:
         for i, (_, _, wmat, _) in enumerate(self.convs):
             if i > 0:
                 cols = np.take(plan[i][0], plan[i][1])
@@ -306,6 +344,8 @@ class NumpyActor:
                 np.maximum(x, 0, out=x)
             elif kind == "tanh":
                 np.tanh(x, out=x)
+            if i == 0 and state is not None:  # the CNN's features, then the LSTM, then the policy net
+                x = self._lstm_step(x, state)
         return x
 
 

@@ -220,7 +220,7 @@ class SB3Planner(ModelFiles, Planner):
 
     def _numpy_actor(self) -> NumpyActor | None:
         """The exported actor, rebuilt whenever the model's parameters may have changed."""
-        if self.params["inference"] != "numpy" or self.decentralized or self.recurrent:
+        if self.params["inference"] != "numpy" or self.decentralized:
             return None
         key = (id(self.model), self.num_timesteps)
         if getattr(self, "_np_key", None) != key:
@@ -246,10 +246,10 @@ class SB3Planner(ModelFiles, Planner):
         na = self._numpy_actor()
         if na is not None and self.config.view == "ego":
             # the policy's ego windows are read straight from the simulator's canvas (no observation array)
-            lg = na.from_canvas(*sim.ego_canvas(self.config.ego_radius, np.float32))
+            lg = na.from_canvas(*sim.ego_canvas(self.config.ego_radius, np.float32), state)
         elif na is not None:
             obs = sim.observe()
-            lg = na(obs.reshape(B * U, *obs.shape[2:]))
+            lg = na(obs.reshape(B * U, *obs.shape[2:]), state)
         else:
             obs = sim.observe()
             flat = obs.reshape(B * U, *obs.shape[2:])
@@ -360,6 +360,9 @@ class RecurrentPPOPlanner(SB3Planner):
 
     def _reset(self, sim: CoverageSim) -> Any:
         self._require_model()
+        na = self._numpy_actor()
+        if na is not None:  # numpy (h, c), advanced in place by the exported actor
+            return na.initial_state(sim.B * sim.U)
         n = self.model.policy.lstm_actor.hidden_size
         z = torch.zeros(1, sim.B * sim.U, n)
         return (z, z.clone())

@@ -48,9 +48,9 @@ class RLSettings(PlannerSettings):
                                         optional=True)
     reward_scale: float = setting(0.1, "the learner sees rewards x this (0.1: returns of ~-100 would otherwise "
                                   "make the value loss swamp the policy gradient)", 0, 1e6, lo_open=True)
-    inference: str = setting("numpy", "numpy: feed-forward centralized actors run as numpy arithmetic (exported "
-                             "weights, same logits; torch's per-op overhead dominates a 3-UAV decision); torch: "
-                             "SB3's network", choices=("numpy", "torch"))
+    inference: str = setting("numpy", "numpy: centralized actors (feed-forward or LSTM) run as numpy "
+                             "arithmetic (exported weights, same logits; torch's per-op overhead dominates a 3-UAV "
+                             "decision); torch: SB3's network", choices=("numpy", "torch"))
     frontier: bool = setting(False, "add the observation channel of moves to the nearest uncovered cell (not in "
                              "the paper; EnvConfig.frontier)")
     patch: int = setting(0, "radius of the local patch round the UAV fed to the linear layer beside the CNN "
