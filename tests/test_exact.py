@@ -11,9 +11,10 @@ import pytest
 from envs.config import EnvConfig
 from envs.maps import parse_map
 from envs.sim import Scenario
-from planners.exact import check_witness, feasible, have_cpsat, lower_bound, min_makespan, parity_bound
+from planners.exact import check_witness, collision_free, feasible, have_cpsat, lower_bound, min_makespan, parity_bound
 
-BACKENDS = ["highs", pytest.param("cpsat", marks=pytest.mark.skipif(not have_cpsat(), reason="ortools missing"))]
+needs_ortools = pytest.mark.skipif(not have_cpsat(), reason="ortools missing")
+BACKENDS = ["highs", pytest.param("cpsat", marks=needs_ortools), pytest.param("walks", marks=needs_ortools)]
 
 # a corridor with the UAV third from the left: 2 steps to the left end, back 2, then 3 to the right end
 CORRIDOR = "..S...\n######\n######\n######\n"
@@ -23,6 +24,10 @@ OPEN1 = "S...\n....\n....\n....\n"
 OPEN2 = "S...\n....\n....\n...S\n"
 # a 4x4 map whose one UAV starts in the middle of the left column, a 2x2 block in the middle
 RING = "....\nS##.\n.##.\n....\n"
+# three dead ends: the left column (3 cells below the start), and two arms at (1, 2): (1, 3) and (2, 2); one
+# UAV goes down the column and back (6 moves), right to (1, 2) (3), into one arm and back (2), into the other
+# (1): 12 steps for 8 targets
+POCKET = "S..#\n.#..\n.#.#\n.###\n"
 
 
 def scenario(text: str, uavs: int, actions: int = 4) -> Scenario:
@@ -30,7 +35,8 @@ def scenario(text: str, uavs: int, actions: int = 4) -> Scenario:
 
 
 @pytest.mark.parametrize("backend", BACKENDS)
-@pytest.mark.parametrize("text, uavs, optimum", [(CORRIDOR, 1, 7), (OPEN1, 1, 15), (OPEN2, 2, 7), (RING, 1, 11)])
+@pytest.mark.parametrize("text, uavs, optimum", [(CORRIDOR, 1, 7), (OPEN1, 1, 15), (OPEN2, 2, 7), (RING, 1, 11),
+                                                      (POCKET, 1, 12)])
 def test_minimum_by_hand(text, uavs, optimum, backend):
     sc = scenario(text, uavs)
     res = min_makespan(sc, sc.fixed_starts, time_limit=30, backend=backend)
@@ -67,6 +73,36 @@ def test_infeasible_and_time_limit(backend):
     sc = scenario(OPEN1, 1)
     status, paths, _ = feasible(sc, sc.fixed_starts, 14, time_limit=30, backend=backend)
     assert status == "infeasible" and paths is None
+
+
+@needs_ortools
+def test_walks_and_time_expanded_models_agree():
+    # the two OR-Tools models and HiGHS decide the same horizons: two UAVs in a pocketed map, one UAV in the
+    # corridor (revisits needed), 8 actions on the ring (diagonal moves)
+    cases = [(scenario(POCKET, 1), range(8, 13)), (scenario(CORRIDOR, 1), range(5, 9)),
+             (scenario(RING, 1, actions=8), range(6, 11)), (scenario(OPEN2, 2), range(6, 9))]
+    for sc, horizons in cases:
+        for T in horizons:
+            got = {b: feasible(sc, sc.fixed_starts, T, time_limit=30, backend=b)[0]
+                   for b in ("walks", "cpsat", "highs")}
+            assert len(set(got.values())) == 1, (T, got)
+
+
+@needs_ortools
+def test_walks_model_decides_E1_and_E2_at_their_bounds():
+    # the walks model's point: the time-expanded model left E1 at 41 and E2 at 38 undecided in 600 s
+    for ref, T in (("E1", 41), ("E2", 38)):
+        sc = Scenario(EnvConfig(map=ref, n_uavs=3, actions=4))
+        status, paths, _ = feasible(sc, sc.fixed_starts, T, time_limit=120, backend="walks")
+        assert status == "feasible" and check_witness(sc, sc.fixed_starts, paths) == T
+        assert lower_bound(sc, sc.fixed_starts) == T  # so T is the minimum
+
+
+def test_collision_free():
+    assert collision_free([[0, 1, 2], [5, 4, 3]])
+    assert not collision_free([[0, 1, 2], [2, 1, 0]])  # both on cell 1 at step 1
+    assert not collision_free([[0, 1], [1, 0]])  # a swap
+    assert not collision_free([[0, 1], [2, 3, 1]])  # the first has landed on 1
 
 
 def test_witness_checker_refuses_bad_plans():
