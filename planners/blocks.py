@@ -124,7 +124,7 @@ class Blocks:
         from planners.darp import partition_walks
         from planners.tours import join_orders
 
-        part = partition_walks(self.graph(), model.starts)
+        part = self.partition = partition_walks(self.graph(), model.starts)
         n = len(self.reps)
         owner = part.owner[self.reps]
         first = np.full(n, np.iinfo(np.int64).max)
@@ -174,11 +174,20 @@ class Blocks:
     def schedule(self, model: Any, orders: list[list[int]]) -> Any:
         """The :class:`~planners.tours.Schedule` of per-UAV orders of block centres: walks flown together,
         timed by the simulator."""
+        return self.timed(model, self.walks(model, orders))
+
+    def partition_schedule(self, model: Any) -> Any:
+        """``darp``'s own plan of the partition :meth:`partition_genome` came from (one walk per part, not per
+        block), flown and timed as a :class:`~planners.tours.Schedule`; None before a partition was made."""
+        part = getattr(self, "partition", None)
+        return None if part is None else self.timed(model, part.walks)
+
+    def timed(self, model: Any, walks: list[np.ndarray]) -> Any:
+        """Cell walks flown together without UAV collisions, timed by the simulator."""
         from planners.flight import fly
         from planners.tours import Schedule
 
         sc = self.sc
-        walks = self.walks(model, orders)
         longest = max((len(w) for w in walks), default=0)
         flight = fly(self.graph(), model.starts, walks, 2 * max(sc.i_max, longest + 1))
         m = rollout(sc, flight.actions, starts=model.starts)

@@ -5,7 +5,8 @@
 1. the tour model of the starts (:class:`planners.tours.TourModel`); with fewer than 2 targets there is
    nothing to search: the one tour is timed and flown (:attr:`trivial_info` says so);
 2. on a map planned on blocks, ``darp``'s partition as tours of blocks (the *anchor*: seeded, and flown when
-   best);
+   best); at the end ``darp``'s own walks of that partition (one per part) are flown instead of the search's
+   best when they cover sooner, so on blocks a search is never slower than ``darp`` (``info["flown"]``);
 3. :meth:`search` (the subclass): the first population from :meth:`seed_population`, the generations, and
    the candidates to fly (:class:`Found`);
 4. "time the best few, fly the best" (:meth:`fly_best`): each candidate timed collision-free by
@@ -107,6 +108,11 @@ class SearchPlanner(OfflinePlanner):
         found = self.search(tm, starts, anchor)
         best, j = self.fly_best(tm, found.candidates, found.energy)
         self.info.update(found.summary(j))
+        if tm.blocks is not None:  # the anchor flown as darp flies it (a walk per part), when that is sooner
+            walked = tm.blocks.partition_schedule(tm)
+            flown = walked is not None and (walked.makespan, walked.forced) < (best.makespan, best.forced)
+            best = walked if flown else best
+            self.info["flown"] = "darp's walks of the anchor" if flown else "the search's best"
         self.info.update(scheduled_makespan=best.full_step, waits=best.waits)
         return best.actions
 

@@ -65,3 +65,6 @@ def test_search_on_blocks_never_slower_than_darps_partition(small_budget, planne
     base = tours.schedule(tm, tm.decode(anchor)).full_step
     e = evaluate(p, episodes=1).episodes[0]
     assert e.full_coverage and e.steps <= base
+    darp = evaluate(make_planner("darp", cfg), episodes=1).episodes[0]
+    assert e.steps <= darp.steps  # darp's own walks of the anchor are flown when they are sooner
+    assert p.info["flown"] in ("darp's walks of the anchor", "the search's best")
