@@ -5,6 +5,7 @@ import numpy as np
 import pytest
 import torch
 
+from bench.evaluate import evaluate
 from envs.config import EnvConfig
 from envs.sim import CoverageSim
 from planners import make_planner
@@ -74,10 +75,26 @@ def test_the_head_is_trained_and_reloads(tmp_path):
     assert torch.allclose(r.logits(obs)[0], r2.logits(obs)[0])
 
 
-@pytest.mark.parametrize("bad", [{"view": "full"}, {"mode": "decentralized"}])
-def test_the_head_needs_the_centralized_ego_view(bad):
+def test_the_head_needs_the_ego_view():
     with pytest.raises(ValueError, match="dest_head"):
-        make_planner("ppo", EnvConfig(map="E1"), dest_head=2, **bad)
+        make_planner("ppo", EnvConfig(map="E1"), dest_head=2, view="full")
+
+
+def test_decentralized_mode_takes_the_recipe_heads(tmp_path):
+    # one network per UAV, each with the mask, the destination head and the frontier-step bias (session 8;
+    # study_modes trains the recipe in both modes): trains, never takes a blocked move, reloads the same
+    kw = dict(mode="decentralized", mask=True, frontier_step=True, dest_head=2, frontier=True, patch=1,
+              ego_radius=5, channels=[4, 8, 8], features_dim=16, n_copies=2, n_steps=8)
+    p = make_planner("ppo", EnvConfig(map="E3"), seed=0, **kw)
+    p.fit(96)
+    agents = p.model.policy.agents
+    assert len(agents) == 3 and all(a.dest is not None and a.step_bias is not None for a in agents)
+    assert evaluate(p, episodes=1, seed=0).episodes[0].collisions_obstacle == 0
+    q = make_planner("ppo", EnvConfig(map="E3"), **kw).load(p.save(tmp_path / "d.zip"))
+    sim = CoverageSim(q.config, 1, seed=0)
+    sim.reset()
+    obs = sim.observe().reshape(-1, *sim.observe().shape[2:])
+    assert torch.allclose(p.logits(obs)[0], q.logits(obs)[0])
 
 
 def test_lr_decay_falls_to_zero_over_a_fit_and_survives_a_reload(tmp_path):

@@ -67,12 +67,12 @@ class SB3Planner(ModelFiles, Planner):
             raise ValueError(f"planner {self.name!r}: mode must be one of {', '.join(MODES)}, got {p['mode']!r}")
         if p["pretrained"] and not pretrained_path(p["pretrained"]).is_file():
             raise ValueError(f"planner {self.name!r}: pretrained model {p['pretrained']!r}: no such file")
-        if int(p["dest_head"]) and (p["view"] != "ego" or p["mode"] == "decentralized"):
+        if int(p["dest_head"]) and p["view"] != "ego":
             raise ValueError(f"planner {self.name!r}: dest_head (a learned score of each move's destination) "
-                             f"needs view='ego' and mode='centralized'")
-        if p["frontier_step"] and (p["view"] != "ego" or p["mode"] == "decentralized" or not p["frontier"]):
+                             f"needs view='ego'")
+        if p["frontier_step"] and (p["view"] != "ego" or not p["frontier"]):
             raise ValueError(f"planner {self.name!r}: frontier_step (a learned logit per step of the frontier "
-                             f"distance) needs frontier=true, view='ego' and mode='centralized'")
+                             f"distance) needs frontier=true and view='ego'")
         if int(p["patch"]) and p["view"] != "ego":
             raise ValueError(f"planner {self.name!r}: patch (a patch round the UAV) needs view='ego'")
         if p["mode"] == "decentralized" and self.recurrent:

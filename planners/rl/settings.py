@@ -65,7 +65,7 @@ class RLSettings(PlannerSettings):
     dest_head: int = setting(0, "layers of a learned score of each move's destination cell, added to its logit "
                              "(0: none; not in the paper): shared 3x3 convolutions over the crop round the UAV, the "
                              "same weights for every direction (planners.rl.masking.DestinationScore); ego view, "
-                             "centralized", 0, 8)
+                             "either mode (one head per UAV when decentralized)", 0, 8)
     frontier_step: bool = setting(False, "with frontier: a learned logit per sign of each move's change of the "
                                   "frontier distance (closer, level, further), added to the move's logit (not in "
                                   "the paper; off by default; planners.rl.masking.frontier_steps)")
