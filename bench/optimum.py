@@ -11,7 +11,7 @@ from __future__ import annotations
 from typing import Any
 
 from envs.sim import Scenario
-from planners.exact import have_cpsat, min_makespan, parity_bound
+from planners.exact import BACKENDS, collision_free, have_cpsat, min_makespan, parity_bound
 
 DEFAULT_MAPS = ("E1", "E2", "E3", "random:12:12:1", "maze:12:12:1", "rooms:12:12:1")
 INCUMBENT_PLANNERS = ("ga", "moead", "boustrophedon", "greedy")
@@ -47,13 +47,14 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--uavs", type=int, default=3)
     ap.add_argument("--time-limit", type=float, default=120.0, help="seconds per horizon")
     ap.add_argument("--threads", type=int, default=1)
-    ap.add_argument("--backend", choices=("auto", "cpsat", "highs"), default="auto")
+    ap.add_argument("--backend", choices=BACKENDS, default="auto",
+                    help="auto: the walks model where it is small, else the time-expanded one (planners/exact)")
     ap.add_argument("--max-horizons", type=int, default=4)
     ap.add_argument("--out", help="write the table here as JSON (default: print it)")
     a = ap.parse_args(argv)
-    backend = a.backend if a.backend != "auto" else ("cpsat" if have_cpsat() else "highs")
+    backend = a.backend if a.backend != "auto" or have_cpsat() else "highs"
     version = "scipy " + __import__("scipy").__version__
-    if backend == "cpsat":
+    if backend != "highs":
         import ortools
 
         version = "ortools " + ortools.__version__  # type: ignore[attr-defined]
@@ -72,13 +73,14 @@ def main(argv: list[str] | None = None) -> int:
                "incumbent": "solver" if res.paths is not None else
                ",".join(k for k, v in steps.items() if v == upper),
                "planner_steps": steps, "solve_s": round(res.solve_s, 1), "horizons": res.horizons,
-               "witness": res.paths}
+               "witness": res.paths,
+               "witness_collision_free": None if res.paths is None else collision_free(res.paths)}
         print(f"{ref}: lower {res.lower}, upper {res.upper}, optimal {res.optimal}, planners {steps}, "
               f"{res.solve_s:.0f} s", flush=True)
         rows.append(row)
     load = os.getloadavg() if hasattr(os, "getloadavg") else None
     doc = {"problem": "minimum full-coverage makespan, UAV-UAV collisions ignored, pauses only by a blocked move or "
-                      "after landing (planners/exact.py)", "backend": backend, "solver": version,
+                      "after landing (planners/exact/)", "backend": backend, "solver": version,
            "time_limit_s": a.time_limit, "threads": a.threads,
            "machine": {"cpus": os.cpu_count(), "python": platform.python_version(),
                        "load_avg_after": None if load is None else [round(v, 2) for v in load]},

@@ -1,4 +1,4 @@
-"""The exact minimum makespan (planners/exact.py, issue 15 item 5) on maps small enough to check by hand."""
+"""The exact minimum makespan (planners/exact/, issue 15 item 5) on maps small enough to check by hand."""
 
 from __future__ import annotations
 
@@ -88,6 +88,7 @@ def test_walks_and_time_expanded_models_agree():
             assert len(set(got.values())) == 1, (T, got)
 
 
+@pytest.mark.slow  # ~30 s; the cached table's witnesses for E1 and E2 are checked without a solver below
 @needs_ortools
 def test_walks_model_decides_E1_and_E2_at_their_bounds():
     # the walks model's point: the time-expanded model left E1 at 41 and E2 at 38 undecided in 600 s
