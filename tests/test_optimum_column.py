@@ -14,7 +14,8 @@ def _row(test_map, uavs=3, actions=4):
 def test_optimum_or_bound_per_task():
     bounds = best_bounds()
     assert optimum_cell(bounds, _row("E3")) == ("33 (optimum)", 33, True)
-    text, steps, is_opt = optimum_cell(bounds, _row("E1"))
+    assert optimum_cell(bounds, _row("E1")) == ("41 (optimum)", 41, True)  # the walks model (session 8)
+    text, steps, is_opt = optimum_cell(bounds, _row("random:12:12:1"))
     assert text == f"≥ {steps} (bound)" and not is_opt and steps >= 41
     assert optimum_cell(bounds, _row("E1", uavs=5))[0] == "—"  # not solved: another UAV count
     assert optimum_cell(bounds, _row("E3", actions=8))[0] == "—"
