@@ -87,6 +87,8 @@ def feasible(sc: Scenario, starts: np.ndarray, T: int, time_limit: float = 60.0,
     ``backend``: ``walks`` or ``cpsat`` (OR-Tools), ``highs`` (scipy's MIP solver, no extra dependency; fine
     for small maps), ``auto``: :func:`pick_backend`."""
     backend = pick_backend(sc, starts, T, backend)
+    if len(targets_of(sc, np.asarray(starts, np.int64))) == 0:  # nothing to cover: every UAV stays
+        return "feasible", [[int(s)] * (T + 1) for s in starts], 0.0
     if backend == "walks":
         return walks.feasible_walks(sc, starts, T, time_limit, threads)
     if backend == "cpsat":

@@ -32,7 +32,6 @@ def _seers(sc: Scenario, targets: np.ndarray) -> list[np.ndarray]:
     return [np.asarray(sorted(set(v)), np.int64) for v in out]
 
 
-
 def _layers(sc: Scenario, starts: np.ndarray, T: int) -> tuple[np.ndarray, int, list[np.ndarray], np.ndarray,
                                                                  list[np.ndarray]]:
     """The variables' layout: ``var[u, t, c]`` (index, -1: no variable, the cell out of reach by then), their
@@ -67,8 +66,6 @@ def feasible_cpsat(sc: Scenario, starts: np.ndarray, T: int, time_limit: float,
     starts = np.asarray(starts, np.int64)
     U = len(starts)
     var, n, pred, targets, seers = _layers(sc, starts, T)
-    if len(targets) == 0:
-        return "feasible", [[int(s)] * (T + 1) for s in starts], 0.0
     m = cp_model.CpModel()
     x = [m.new_bool_var("") for _ in range(n)]
     idle = [[m.new_bool_var("") for _ in range(T + 1)] for _ in range(U)]  # landed: stays for good
@@ -117,8 +114,6 @@ def feasible_highs(sc: Scenario, starts: np.ndarray, T: int, time_limit: float,
     starts = np.asarray(starts, np.int64)
     U = len(starts)
     var, n, pred, targets, seers = _layers(sc, starts, T)
-    if len(targets) == 0:
-        return "feasible", [[int(s)] * (T + 1) for s in starts], 0.0
     rows, cols, vals, lo, hi = [], [], [], [], []
     r = 0
 

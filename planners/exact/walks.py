@@ -52,8 +52,6 @@ def feasible_walks(sc: Scenario, starts: np.ndarray, T: int, time_limit: float,
     near = np.where(dist >= 0, dist, np.iinfo(np.int64).max).min(0)  # steps from the nearest start
     if W < 0 or any(near[c] > T for c in targets):
         return "infeasible", None, 0.0
-    if not targets:
-        return "feasible", [[int(s)] * (T + 1) for s in starts], 0.0
     t0 = time.perf_counter()
     m = cp_model.CpModel()
     cells = [int(c) for c in np.flatnonzero(~sc.obstacle) if near[c] <= T]
