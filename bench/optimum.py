@@ -38,8 +38,9 @@ def main(argv: list[str] | None = None) -> int:
     import json
     import os
     import platform
-    from pathlib import Path
+    import sys
 
+    from bench.atomic import write_text
     from envs.config import EnvConfig
 
     ap = argparse.ArgumentParser(prog="python -m bench.optimum", description=__doc__.split("\n")[0])
@@ -58,12 +59,20 @@ def main(argv: list[str] | None = None) -> int:
         import ortools
 
         version = "ortools " + ortools.__version__  # type: ignore[attr-defined]
+    tasks = []
+    for ref in a.maps:  # every task checked before any work: a bad one is one line and exit code 2
+        try:
+            cfg = EnvConfig(map=ref, n_uavs=a.uavs, actions=4)
+            sc = Scenario(cfg)
+        except ValueError as e:  # MapError is a ValueError
+            print(f"python -m bench.optimum: error: {e}", file=sys.stderr)
+            return 2
+        if sc.fixed_starts is None:
+            print(f"python -m bench.optimum: error: {ref}: the map has no start cells", file=sys.stderr)
+            return 2
+        tasks.append((ref, cfg, sc, sc.fixed_starts))
     rows = []
-    for ref in a.maps:
-        cfg = EnvConfig(map=ref, n_uavs=a.uavs, actions=4)
-        sc = Scenario(cfg)
-        starts = sc.fixed_starts
-        assert starts is not None, f"{ref}: needs start cells"
+    for ref, cfg, sc, starts in tasks:
         steps = planner_steps(cfg)
         upper = min(steps.values()) if steps else None
         res = min_makespan(sc, starts, a.time_limit, a.threads, backend, upper=upper, max_horizons=a.max_horizons)
@@ -87,7 +96,7 @@ def main(argv: list[str] | None = None) -> int:
            "results": rows}
     text = json.dumps(doc, indent=1, sort_keys=True) + "\n"
     if a.out:
-        Path(a.out).write_text(text)
+        write_text(a.out, text)
     else:
         print(text)
     return 0

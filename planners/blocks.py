@@ -21,7 +21,7 @@ a block, so they rank tours rather than time them; the flown step count is what 
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
@@ -84,6 +84,8 @@ class Blocks:
     cells: np.ndarray  #: (N_cells,) the target cells
     block_of: np.ndarray  #: (HW,) the block of each cell (-1: no target)
     reps: np.ndarray  #: (n_blocks,) the node cell of each block (the nearest to its centroid)
+    #: ``darp``'s partition that :meth:`partition_genome` made (None before it), flown by :meth:`partition_schedule`
+    partition: Any = field(default=None, repr=False)
 
     @classmethod
     def build(cls, sc: Scenario, targets: np.ndarray, starts: np.ndarray) -> Blocks:
@@ -179,8 +181,7 @@ class Blocks:
     def partition_schedule(self, model: Any) -> Any:
         """``darp``'s own plan of the partition :meth:`partition_genome` came from (one walk per part, not per
         block), flown and timed as a :class:`~planners.tours.Schedule`; None before a partition was made."""
-        part = getattr(self, "partition", None)
-        return None if part is None else self.timed(model, part.walks)
+        return None if self.partition is None else self.timed(model, self.partition.walks)
 
     def timed(self, model: Any, walks: list[np.ndarray]) -> Any:
         """Cell walks flown together without UAV collisions, timed by the simulator."""

@@ -142,3 +142,12 @@ def test_planbench_reports_the_gap_to_the_best_bound():
     (row,) = planbench.summarize_main([rec, dict(rec)])
     assert row["steps_over_bound_mean"] == 2.0 and row["bound_is_optimum"] == bounds[("E3", 3)]["optimal"]
     assert "2.000 (" in planbench.render_main([row])
+
+
+def test_optimum_command_refuses_a_bad_task_in_one_line(tmp_path, capsys):
+    from bench.optimum import main
+
+    out = tmp_path / "o.json"
+    assert main(["--maps", "E1", "nosuch:1", "--out", str(out)]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "nosuch:1" in err[0] and not out.exists()  # checked before any work
