@@ -30,6 +30,7 @@ Everything is vectorised over copies and UAVs: moves are one gather in a precomp
 ``scenario``   :class:`Scenario`: a task resolved against its map, the tables everyone shares, the bound
 ``simulator``  :class:`CoverageSim`: the state of ``B`` copies, ``reset``, ``step`` (numpy or compiled)
 ``observe``    the observations (whole map or ego window, the frontier channel)
+``shield``     :func:`joint_move_rule`: a joint action rewritten so that no two UAVs collide (opt-in)
 =============  ============================================================================================
 """
 
@@ -44,7 +45,8 @@ from envs.sim.scenario import (
     Scenario,
     default_i_max,
 )
+from envs.sim.shield import joint_move_rule
 from envs.sim.simulator import CoverageSim, StepResult, resolve_backend
 
 __all__ = ["ACTION_HEADINGS", "ACTION_NAMES", "HEADINGS", "HEADING_NAMES", "IDLE", "WAIT", "CoverageSim", "Scenario",
-           "StepResult", "default_i_max", "resolve_backend"]
+           "StepResult", "default_i_max", "joint_move_rule", "resolve_backend"]

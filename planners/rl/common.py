@@ -183,7 +183,7 @@ def training_env(name: str, cfg: EnvConfig, params: dict[str, Any], seed: int, t
     )
 
     kw: dict[str, Any] = {"tag_agents": tag_agents, "bootstrap_truncation": name != "pg",
-          "reward_scale": float(params["reward_scale"])}
+          "reward_scale": float(params["reward_scale"]), "shield": bool(params["shield"])}
     n = int(params["n_copies"])
     em = params["episode_maps"]
     specs = parse_episode_maps([em] if isinstance(em, str) else list(em))

@@ -21,7 +21,7 @@ import torch
 from stable_baselines3.common.callbacks import CallbackList
 
 from envs.config import EnvConfig
-from envs.sim import CoverageSim, Scenario
+from envs.sim import CoverageSim, Scenario, joint_move_rule
 from planners.base import Planner
 from planners.rl.common import (
     MAX_ROLLOUT,
@@ -54,7 +54,7 @@ class SB3Planner(ModelFiles, Planner):
     algo_keys: ClassVar[tuple[str, ...]] = ()
     max_budget: ClassVar[int | None] = 10**10
     #: settings that change only how a loaded model acts: when given, they win over the model's stored ones
-    acting_keys: ClassVar[tuple[str, ...]] = ("deterministic", "temperature", "inference", "threads")
+    acting_keys: ClassVar[tuple[str, ...]] = ("deterministic", "temperature", "inference", "threads", "shield")
 
     def __init__(self, config: EnvConfig, seed: int = 0, **params: Any):
         super().__init__(config, seed, **params)
@@ -261,7 +261,10 @@ class SB3Planner(ModelFiles, Planner):
             if temp != 1.0:  # softmax(logits / T): below 1 sharper, still never stuck in argmax's loops
                 lg = lg / temp
             lg = lg + self.rng.gumbel(size=lg.shape)
-        return lg.argmax(1).reshape(B, U), state
+        actions = lg.argmax(1).reshape(B, U)
+        if self.params["shield"]:
+            actions = joint_move_rule(sim.sc, sim.pos, actions)
+        return actions, state
 
 
 def make_rl_planner(name: str, config: EnvConfig, seed: int = 0, **params: Any) -> SB3Planner:

@@ -1,7 +1,7 @@
 """The RL planners' settings (``--set key=value``): one dataclass per learner (:mod:`planners.settings`).
 
 The common settings (:class:`RLSettings`) come first, then each algorithm's hyper-parameters. The ranges are
-checked before any work (issue 16): an absurd size (``n_copies=1e8``) or a zero step would otherwise reach SB3
+checked before any work: an absurd size (``n_copies=1e8``) or a zero step would otherwise reach SB3
 or numpy as a traceback or a huge allocation. ``search_space`` is what ``uavbench tune`` samples.
 """
 
@@ -62,6 +62,9 @@ class RLSettings(PlannerSettings):
                          "read from the observation's obstacle channel, so a masked policy never collides with an "
                          "obstacle; no-fly zones and hover are never masked. Every learner, both views, both modes "
                          "(planners.rl.masking.MaskedPolicyMixin)")
+    shield: bool = setting(False, "act through the joint-move rule (not in the paper; off by default): a move into a "
+                           "cell another UAV holds or enters, or a swap, becomes a hold of the UAV of lower priority "
+                           "(envs.sim.shield.joint_move_rule), in training and acting alike, so no two UAVs collide")
     dest_head: int = setting(0, "layers of a learned score of each move's destination cell, added to its logit "
                              "(0: none; not in the paper): shared 3x3 convolutions over the crop round the UAV, the "
                              "same weights for every direction (planners.rl.masking.DestinationScore); ego view, "

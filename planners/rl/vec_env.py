@@ -25,7 +25,7 @@ from stable_baselines3.common.vec_env import VecEnv
 from stable_baselines3.common.vec_env.base_vec_env import VecEnvIndices, VecEnvObs, VecEnvStepReturn
 
 from envs.config import EnvConfig
-from envs.sim import CoverageSim, Scenario
+from envs.sim import CoverageSim, Scenario, joint_move_rule
 
 
 def vec_spaces(scenario: Scenario, tag_agents: bool = False) -> tuple[gymnasium.spaces.Box, gymnasium.spaces.Discrete]:
@@ -48,16 +48,20 @@ class CoverageVecEnv(VecEnv):
         simulator's returns and metrics are unscaled); keeps value losses from swamping the policy gradient
     :param bootstrap_truncation: report ``TimeLimit.truncated`` at ``i_max`` so SB3 bootstraps the value
         there; off for Monte-Carlo methods (REINFORCE), which treat ``i_max`` as the end of the episode
+    :param shield: the joint actions pass through :func:`envs.sim.shield.joint_move_rule` (no UAV-UAV
+        collision); the learner's sample keeps the action it chose
     """
 
     def __init__(self, task: Scenario | EnvConfig, n_copies: int = 16, seed: int | None = 0,
-                 tag_agents: bool = False, bootstrap_truncation: bool = True, reward_scale: float = 1.0):
+                 tag_agents: bool = False, bootstrap_truncation: bool = True, reward_scale: float = 1.0,
+                 shield: bool = False):
         self.sim = CoverageSim(task, n_copies, seed=seed)
         self.scenario = self.sim.sc
         self.n_copies, self.n_uavs = n_copies, self.sim.U
         self.tag_agents = tag_agents
         self.bootstrap_truncation = bootstrap_truncation
         self.reward_scale = float(reward_scale)
+        self.shield = shield
         obs_space, act_space = vec_spaces(self.scenario, tag_agents)
         super().__init__(n_copies * self.n_uavs, obs_space, act_space)
         self._actions: np.ndarray | None = None
@@ -77,7 +81,8 @@ class CoverageVecEnv(VecEnv):
 
     def step_wait(self) -> VecEnvStepReturn:
         assert self._actions is not None, "step_async first"
-        res = self.sim.step(self._actions)
+        actions = joint_move_rule(self.scenario, self.sim.pos, self._actions) if self.shield else self._actions
+        res = self.sim.step(actions)
         obs = self._flat_obs()
         done = res.done
         rewards = res.reward.reshape(-1)
