@@ -1,4 +1,4 @@
-"""The unknown-map report (issue 12): each planner against the sensor radius, from an experiment's runs.
+"""The unknown-map report: each planner against the sensor radius, from an experiment's runs.
 
 ``python -m bench.unknown_report [--experiment unknown] [--out results/unknown]`` reads
 ``OUT/tables/runs.csv`` (written by ``uavbench report EXPERIMENT --out OUT``), takes every row's sensing from

@@ -12,7 +12,7 @@ import numpy as np
 from numba import njit
 
 
-# One function of 123 lines on purpose (the exception to issue 13's 80-line limit): the whole step is one fused
+# One function of 123 lines on purpose (the exception to the 80-line limit): the whole step is one fused
 # loop over copies and UAVs, and the step's phases split into compiled calls would pass their (B, U) state
 # through arguments on every step of every copy; the numpy step in envs/sim/simulator.py is the readable form.
 @njit(cache=True, nogil=True)

@@ -1,5 +1,5 @@
 """Tours on blocks of cells: how ``ga``, ``moead`` and ``boustrophedon`` plan maps too large for one node per
-cell (issue 15: up to 256x256).
+cell (up to 256x256).
 
 A :class:`planners.tours.TourModel` keeps ``(nodes, H*W)`` distance and next-hop tables, 3 bytes a pair: one
 node per target cell is 0.6 GB at 128x128 and 10 GB at 256x256. Past

@@ -1,4 +1,4 @@
-"""Tours on blocks (issue 15): past the table budget the tour planners group targets into blocks; every target
+"""Tours on blocks: past the table budget the tour planners group targets into blocks; every target
 is in one connected block, the plans cover everything without UAV collisions, 256x256 maps are not refused."""
 
 import numpy as np

@@ -1,4 +1,4 @@
-"""``darp`` (issue 15): a balanced partition grown from seeds + one coverage walk per part, flown without UAV
+"""``darp``: a balanced partition grown from seeds + one coverage walk per part, flown without UAV
 collisions; full coverage on the built-in and generated maps; large maps with many UAVs in seconds."""
 
 import numpy as np

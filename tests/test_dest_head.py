@@ -81,8 +81,8 @@ def test_the_head_needs_the_ego_view():
 
 
 def test_decentralized_mode_takes_the_recipe_heads(tmp_path):
-    # one network per UAV, each with the mask, the destination head and the frontier-step bias (session 8;
-    # study_modes trains the recipe in both modes): trains, never takes a blocked move, reloads the same
+    # one network per UAV, each with the mask, the destination head and the frontier-step bias
+    # (study_modes trains the recipe in both modes): trains, never takes a blocked move, reloads the same
     kw = dict(mode="decentralized", mask=True, frontier_step=True, dest_head=2, frontier=True, patch=1,
               ego_radius=5, channels=[4, 8, 8], features_dim=16, n_copies=2, n_steps=8)
     p = make_planner("ppo", EnvConfig(map="E3"), seed=0, **kw)

@@ -1,4 +1,4 @@
-"""The exact minimum makespan (planners/exact/, issue 15 item 5) on maps small enough to check by hand."""
+"""The exact minimum makespan (planners/exact/) on maps small enough to check by hand."""
 
 from __future__ import annotations
 

@@ -1,4 +1,4 @@
-"""The compiled search hot paths (issue 15, item 4) give the numbers of the vectorised code they replace:
+"""The compiled search hot paths give the numbers of the vectorised code they replace:
 tour evaluation, mutation (same draws, same genomes), the Pareto filter, and MOEA/D's loop on arrays
 against pymoo's own (same front, same plan)."""
 
@@ -86,7 +86,7 @@ def test_flown_plan_never_worse_than_the_greedy_tours(name):
     assert p.info["scheduled_makespan"] <= greedy.full_step
 
 
-# ---- the vectorised mutation the compiled one replaced (planners/tours.py before issue 15, item 4) ----
+# ---- the vectorised mutation the compiled one replaced (planners/tours.py before it was compiled) ----
 def mutate_batch_reference(G: np.ndarray, rng: np.random.Generator, n_moves: int = 3, max_inv: int | None = None,
                  max_seg: int = 3, nbr: np.ndarray | None = None, guided: float = 0.0) -> np.ndarray:
     """Vectorised mutation of a whole population (P, L): each row gets 1..``n_moves`` moves, each an

@@ -3,7 +3,8 @@
 ``tests/golden/tiny.toml`` (non-learners, 2 seeds, E1 and E2: seconds) is run and reported in a temporary
 folder; every record, table and REPORT.md is compared with ``tests/golden/out/`` after masking what depends
 on the clock or the machine (timings, the manifest's provenance, hardware lines). The golden files were
-written by the code before the issue-13 restructure, so this test proves the formats did not change.
+written by the code before its restructure into envs, planners and bench, so this test proves the formats
+did not change.
 
 Regenerate (only when a format changes on purpose)::
 

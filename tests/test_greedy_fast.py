@@ -1,4 +1,4 @@
-"""greedy's compiled search (issue 15): the numba BFS and the nearest-pair matching give the decisions of the
+"""greedy's compiled search: the numba BFS and the nearest-pair matching give the decisions of the
 Python code they replaced (kept here as the specification), on known and unknown maps."""
 
 from collections import deque
@@ -13,7 +13,7 @@ from planners.reference import assign_nearest, bfs
 
 
 def _bfs_python(sc, source, allowed):
-    """The Python BFS greedy used before issue 15."""
+    """The Python BFS greedy used before it was compiled."""
     dist = np.full(sc.HW, -1, np.int64)
     first = np.full(sc.HW, -1, np.int64)
     dist[source] = 0
@@ -31,7 +31,7 @@ def _bfs_python(sc, source, allowed):
 
 
 def _assign_python(dist, todo):
-    """The nearest-pair matching greedy used before issue 15."""
+    """The nearest-pair matching greedy used before it was compiled."""
     U = len(dist)
     D = np.array([d[todo] for d in dist], np.float64) if len(todo) else np.zeros((U, 0))
     D[D < 0] = np.inf

@@ -1,4 +1,4 @@
-"""Hardening (issue 16, parts 2-5): every probe of the attack/careless-user pass, through the CLI.
+"""Hardening: every probe of the attack/careless-user pass, through the CLI.
 
 Each probe must end in exactly one ``uavbench: error: ...`` line on stderr and exit code 2 (never a
 traceback, a hang or a silent wrong answer); the behaviours that have a right answer instead (a bad record

@@ -1,5 +1,5 @@
 """Model files cannot run code: a crafted zip whose pickled parts write a marker file is refused or loaded
-without the marker ever appearing, through every entry point that loads a model (issue 16)."""
+without the marker ever appearing, through every entry point that loads a model."""
 
 import base64
 import io

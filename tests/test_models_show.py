@@ -1,4 +1,4 @@
-"""``uavbench models show MODEL [--curve] [--json]`` (issue 15, item 7): a model's record and curve."""
+"""``uavbench models show MODEL [--curve] [--json]``: a model's record and curve."""
 
 from __future__ import annotations
 

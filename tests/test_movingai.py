@@ -1,4 +1,4 @@
-"""Moving AI maps (issue 15): the importer, the pocket rule, the connectivity rule for 8 actions, and the
+"""Moving AI maps: the importer, the pocket rule, the connectivity rule for 8 actions, and the
 small CLI fixes (every bad file of `maps validate` reported, `evaluate --json` without a training curve)."""
 
 import json

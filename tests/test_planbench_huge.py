@@ -1,4 +1,4 @@
-"""``uavbench bench plan --huge`` (issue 15): every planner in its own process, peak memory recorded."""
+"""``uavbench bench plan --huge``: every planner in its own process, peak memory recorded."""
 
 import json
 

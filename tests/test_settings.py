@@ -1,4 +1,4 @@
-"""Typed planner settings (issue 13): one dataclass per planner; the dict form still works."""
+"""Typed planner settings: one dataclass per planner; the dict form still works."""
 
 from dataclasses import dataclass
 

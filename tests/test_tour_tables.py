@@ -1,4 +1,4 @@
-"""Tour tables without (H*W)^2 all-pairs arrays (issue 15): distances and next hops towards the nodes only,
+"""Tour tables without (H*W)^2 all-pairs arrays: distances and next hops towards the nodes only,
 equal to the old all-pairs definition; the lazy jitter rows equal the dense draw; a one-line size limit;
 maps up to 256 a side."""
 

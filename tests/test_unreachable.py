@@ -1,4 +1,4 @@
-"""The pockets option of a task (issue 15, item 2): ``unreachable = "error" | "ignore"`` in experiment files,
+"""The pockets option of a task: ``unreachable = "error" | "ignore"`` in experiment files,
 ``--unreachable ignore`` on the commands that take ``--map``; ignored cells are not coverable, counted, and
 coverage is scored over the reachable part."""
 

@@ -1,4 +1,4 @@
-"""Declared waits (issue 15): ``WAIT`` holds a UAV where a stay is possible and is counted in ``waits``, not as
+"""Declared waits: ``WAIT`` holds a UAV where a stay is possible and is counted in ``waits``, not as
 an obstacle collision; where no stay is possible it is a blocked move; the planners' holds are waits, so
 their obstacle collisions are crashes only."""
 

@@ -5,8 +5,8 @@ files rewritten without pickled objects.
 (:func:`planners.rl.persistence.read_meta`; nothing is unpickled and no weights are read): the planner, the
 task it was trained on, its settings, the agent-step counter, the training's wall time (the last point of its
 learning curve), the package versions, and with ``--curve`` the learning curve itself (one row per point:
-agent-steps, wall seconds, episodes, mean coverage and return). ``evaluate --json`` leaves the curve out
-(issue 15); this is where to read it.
+agent-steps, wall seconds, episodes, mean coverage and return). ``evaluate --json`` leaves the curve out;
+this is where to read it.
 """
 
 from __future__ import annotations

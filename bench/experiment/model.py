@@ -15,7 +15,7 @@ DEFAULT_EXPERIMENT = "paper"
 MAX_FILE_BYTES = 1 << 20
 """The largest experiment file read (the built-in ones are a few kB)."""
 MAX_CELLS = 100_000
-"""Larger experiments are refused outright: their cells, groups and records would not fit (issue 16)."""
+"""Larger experiments are refused outright: their cells, groups and records would not fit."""
 CONFIRM_CELLS = 5_000
 CONFIRM_AGENT_STEPS = 10**9
 """``uavbench run`` asks for ``--yes`` above this many cells or learner agent-steps of training (the

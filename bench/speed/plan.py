@@ -10,10 +10,10 @@ Two tables, each a product of axes with one record per cell (rendering is a sepa
    over seeds, plan time as the median over seeds.
 2. **scaling**: plan time of each planner on random connected maps of 12x12, 18x18 and 24x24
    (:func:`envs.maps.random_map`, seeded) with 3, 5 and 8 UAVs, median over seeds.
-3. **large** (``--large``, issue 15): 64x64 generated maps (``random``, ``rooms``, ``maze``, seed 1) with 8
+3. **large** (``--large``): 64x64 generated maps (``random``, ``rooms``, ``maze``, seed 1) with 8
    UAVs, one seed: plan time and steps of each planner beside ``greedy``'s (an online planner: its
    episode takes about a minute there).
-4. **huge** (``--huge``, issue 15): 256x256 generated maps (seed 1, ``--huge-uavs`` start cells, 16 by
+4. **huge** (``--huge``): 256x256 generated maps (seed 1, ``--huge-uavs`` start cells, 16 by
    default) and ``--huge-maps``; every planner in a fresh process, so each record has the peak resident
    memory of its own process (``resource.getrusage``) beside plan time, process wall time and steps.
 
@@ -65,7 +65,7 @@ from envs.config import EnvConfig
 from envs.maps import random_map
 from planners import PLANNERS
 
-#: the targets of issue 4 (plan time in seconds, makespan ratio)
+#: the speed and quality targets (plan time in seconds, makespan ratio)
 TARGETS = {"ga": {"plan_s": 0.5}, "moead": {"plan_s": 5.0}, "makespan_ratio": 1.15}
 
 

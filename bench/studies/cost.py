@@ -12,7 +12,7 @@ from bench.studies.variants import StudyRun, combined
 #: the study records of 2026-12-13 (ppo 2,750, recurrent_ppo 2,060; a2c and pg scaled from paper.toml's
 #: ratios), rounded down; only for `studies list` estimates
 RATES = {"ppo": 2500.0, "a2c": 4000.0, "pg": 3000.0, "recurrent_ppo": 1800.0}
-#: the recipe's network (15x15 window, 8-16-16 CNN; docs/rl.md) trains ~2x faster per agent-step: session 5's
+#: the recipe's network (15x15 window, 8-16-16 CNN; docs/rl.md) trains ~2x faster per agent-step: a
 #: rerun of study_learning, study_lstm and study_uavs with it took 22.5 min with 2 jobs, evaluation included,
 #: where :data:`RATES` estimated 43 min of training alone
 RECIPE_SPEEDUP = 2.0

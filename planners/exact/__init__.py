@@ -1,4 +1,4 @@
-"""The exact minimum makespan of small coverage tasks (issue 15, item 5): how far from optimal the planners are.
+"""The exact minimum makespan of small coverage tasks: how far from optimal the planners are.
 
 The problem solved is the task's coverage problem **without UAV-UAV collision constraints**: ``U`` UAVs
 leave their start cells together and take one action per step (a move of the task's action set; a UAV

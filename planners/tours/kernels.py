@@ -8,7 +8,7 @@ import numpy as np
 from numba import njit
 
 
-# One function of 95 lines on purpose (the hot loop of every search, issue 13 allows it): leg lengths, turns and
+# One function of 95 lines on purpose (the hot loop of every search, allowed past 80 lines): leg lengths, turns and
 # the time expansion of the conflicts share the per-genome sequence; split, each part would walk it again.
 @njit(cache=True, nogil=True)
 def evaluate_kernel(G, N, node_cell, F, sentinel, big, i_max, starts, node_of, step_flat, H_flat, M1, HW,
