@@ -166,33 +166,37 @@ def test_performance_profiles_bands():
     assert (lo <= point + 1e-12).all() and (point <= hi + 1e-12).all()
 
 
-# ---- against rliable where it imports (it does not beside this project's pandas: arch < 8) ------------
+# ---- against rliable: its numbers, computed once and pinned here ---------------------------------------------
+# rliable does not import beside this project's pandas 3 (its arch must be < 8), so CI needs no rliable: the
+# numbers below are rliable 1.2.0's (arch 7.2.0, pandas 2.3.3, numpy 2.4.6, a separate Python 3.11 venv) on
+# the same inputs, from `metrics.aggregate_iqm/_mean/_median/_optimality_gap(runs_x)`,
+# `metrics.probability_of_improvement(runs_x, runs_y)`, `library.create_performance_profile({"x": runs_x},
+# taus, reps=10)` and, after `np.random.seed(0)`, `library.get_interval_estimates({"x": runs_x},
+# lambda m: np.array([metrics.aggregate_iqm(m)]), reps=20_000)`.
+RLIABLE = {"iqm": 0.48094055030764, "mean": 0.486630725064438, "median": 0.46533749075369857,
+           "optimality_gap": 0.5133692749355621, "probability_of_improvement": 0.6791666666666666,
+           "profile": [30 / 30, 28 / 30, 23 / 30, 20 / 30, 18 / 30, 16 / 30, 11 / 30, 7 / 30, 6 / 30, 3 / 30, 0.0],
+           "iqm_interval": (0.3439355309764314, 0.6177041239070696)}
+
+
 def test_against_rliable():
-    try:
-        from rliable import library as rly
-        from rliable import metrics
-    except Exception:  # noqa: BLE001 - ImportError, or arch's TypeError under pandas 3
-        pytest.skip("rliable does not import here")
     rng = np.random.default_rng(11)
     runs_x, runs_y = rng.random((10, 3)), rng.random((8, 3)) * 0.8  # (runs, tasks)
     tx = {j: runs_x[:, j] for j in range(3)}
     ty = {j: runs_y[:, j] for j in range(3)}
     s = [runs_x[:, j][None, :] for j in range(3)]
-    assert stats.iqm(s)[0] == pytest.approx(metrics.aggregate_iqm(runs_x))
-    assert stats.mean(s)[0] == pytest.approx(metrics.aggregate_mean(runs_x))
-    assert stats.median(s)[0] == pytest.approx(metrics.aggregate_median(runs_x))
-    assert stats.optimality_gap(s)[0] == pytest.approx(metrics.aggregate_optimality_gap(runs_x))
+    assert stats.iqm(s)[0] == pytest.approx(RLIABLE["iqm"], rel=1e-12)
+    assert stats.mean(s)[0] == pytest.approx(RLIABLE["mean"], rel=1e-12)
+    assert stats.median(s)[0] == pytest.approx(RLIABLE["median"], rel=1e-12)
+    assert stats.optimality_gap(s)[0] == pytest.approx(RLIABLE["optimality_gap"], rel=1e-12)
     assert stats.probability_of_improvement(tx, ty, reps=10).point == pytest.approx(
-        metrics.probability_of_improvement(runs_x, runs_y))
+        RLIABLE["probability_of_improvement"], rel=1e-12)
     taus = np.linspace(0, 1, 11)
-    want, _ = rly.create_performance_profile({"x": runs_x}, taus, reps=10)
-    assert stats.profile(taus)(s)[0] == pytest.approx(want["x"])
+    assert stats.profile(taus)(s)[0] == pytest.approx(RLIABLE["profile"], rel=1e-12)
     # intervals: same definition, other random numbers
-    point, ci = rly.get_interval_estimates({"x": runs_x}, lambda m: np.array([metrics.aggregate_iqm(m)]),
-                                           reps=20_000)
     ours = stats.stratified_interval(tx, stats.iqm, reps=20_000)
-    assert ours.point == pytest.approx(point["x"][0])
-    assert (ours.lo, ours.hi) == pytest.approx((ci["x"][0][0], ci["x"][1][0]), abs=0.01)
+    assert ours.point == pytest.approx(RLIABLE["iqm"], rel=1e-12)
+    assert (ours.lo, ours.hi) == pytest.approx(RLIABLE["iqm_interval"], abs=0.01)
 
 
 def test_trim_mean_convention():
