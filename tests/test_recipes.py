@@ -113,3 +113,50 @@ def test_a_recipe_may_fix_the_sensing_and_the_command_must_agree(tmp_path, capsy
     out = tmp_path / "c"
     assert main(["train", "--recipe", str(recipe), "--sensing", "1", "--out", str(out), "--no-progress"]) == 0
     assert read_meta(out / "model.zip")["config"]["sensing"] == 1
+
+
+def _experiment(tmp_path, table):
+    path = tmp_path / "exp.toml"
+    path.write_text(f'name = "exp"\ntest_maps = ["E1"]\nseeds = [0]\nepisodes = 1\n\n[planners.ppo]\n{table}')
+    return path
+
+
+def test_an_experiment_names_a_recipe_and_overrides_its_settings(tmp_path):
+    from bench.experiment import load_experiment
+
+    recipe = load_recipe("ppo_uavbench").settings
+    (spec,) = load_experiment(_experiment(tmp_path, 'recipe = "ppo_uavbench"\n')).planners
+    assert spec.settings == recipe
+    table = 'recipe = "ppo_uavbench"\nsettings = { n_copies = 4, patch = 1, lr_decay = false }\n'
+    (spec,) = load_experiment(_experiment(tmp_path, table)).planners
+    # an explicit key wins; one set back to the planner's default is the run of a table that never set it
+    assert spec.settings == {**{k: v for k, v in recipe.items() if k != "lr_decay"}, "n_copies": 4, "patch": 1}
+    paper = {s.variant: s for s in load_experiment("paper").planners}
+    assert paper["pg_uavbench"].settings == load_recipe("pg_uavbench").settings
+
+
+def test_a_recipe_change_reaches_every_cell_that_names_it(tmp_path):
+    from bench.experiment import load_experiment
+
+    recipe = tmp_path / "mine.toml"
+    recipe.write_text('planner = "ppo"\ntimesteps = 96\n[settings]\nn_copies = 2\n')
+    path = _experiment(tmp_path, f'recipe = "{recipe}"\n')
+    before = load_experiment(path).cells()[0]
+    recipe.write_text('planner = "ppo"\ntimesteps = 96\n[settings]\nn_copies = 4\n')
+    after = load_experiment(path).cells()[0]
+    assert (before.settings, after.settings) == ({"n_copies": 2}, {"n_copies": 4})
+    assert before.config_hash != after.config_hash and before.train_hash != after.train_hash
+
+
+@pytest.mark.parametrize(("table", "reason"), [
+    ('recipe = "nope"\n', r"exp\.toml:7: \[planners\.ppo\] recipe: nope: no such recipe"),
+    ('label = "x"\nrecipe = "a2c_uavbench"\n', r"exp\.toml:8: \[planners\.ppo\] recipe 'a2c_uavbench' trains 'a2c'"),
+    ('recipe = "ppo_uavbench"\nsettings = { frobnicate = 1 }\n', r"exp\.toml: \[planners\.ppo\] settings: unknown"),
+])
+def test_an_unknown_recipe_is_one_line_and_exit_2(tmp_path, capsys, table, reason):
+    import re
+
+    path = _experiment(tmp_path, table)
+    assert main(["run", str(path), "--out", str(tmp_path / "out")]) == 2
+    err = capsys.readouterr().err.strip()
+    assert re.search(reason, err) and "\n" not in err and not (tmp_path / "out").exists()

@@ -27,6 +27,11 @@ An experiment is a product of axes (BenchMARL's ``Benchmark(algorithms, tasks, s
     planner  = "ppo"                          # one more row with its own settings and label
     label    = "PPO (paper's observation)"
 
+    [planners.ppo_uavbench]
+    planner  = "ppo"
+    recipe   = "ppo_uavbench"                 # a training recipe's settings (bench/recipes/, episode maps
+    settings = { n_copies = 16 }              # included) under the table's own (bench.experiment.recipe_ref)
+
 Cells: for every planner, ``train_maps x test_maps x uavs x actions x rewards x seeds x budgets``.
 Learners are trained once per (train map, uavs, actions, reward, seed, budget) and then transferred to
 every test map; non-learners have no train map and run per test map. Everything is checked before any

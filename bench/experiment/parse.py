@@ -22,13 +22,14 @@ from bench.experiment.model import (
     ExperimentError,
     PlannerSpec,
 )
+from bench.experiment.recipe_ref import resolve_recipe
 
 _TOP: dict[str, type] = {
     "name": str, "description": str, "episodes": int, "train_maps": list, "test_maps": list, "uavs": list,
     "actions": list, "rewards": list, "seeds": list, "skip_unregistered": bool, "env": dict, "planners": dict,
     "unreachable": str}
 _PLANNER: dict[str, type] = {"budgets": list, "settings": dict, "env": dict, "budget_unit": str, "planner": str,
-                             "label": str}
+                             "label": str, "recipe": str}
 _ENV_FIELDS = {"footprint", "i_max", "view", "ego_radius", "starts", "reward", "energy", "sensing"}
 
 
@@ -179,7 +180,7 @@ def _planner_specs(data: dict[str, Any], source: str, fail: Any) -> tuple[list[P
     specs, skipped = [], []
     skip = data.get("skip_unregistered", False)
     for pname, table in data["planners"].items():
-        spec = _planner_spec(pname, table, skip, fail)
+        spec = _planner_spec(pname, table, skip, fail, source)
         if isinstance(spec, str):
             skipped.append(spec)
         else:
@@ -193,7 +194,7 @@ def _planner_specs(data: dict[str, Any], source: str, fail: Any) -> tuple[list[P
     return specs, skipped
 
 
-def _planner_spec(pname: str, table: Any, skip: bool, fail: Any) -> PlannerSpec | str:
+def _planner_spec(pname: str, table: Any, skip: bool, fail: Any, source: str) -> PlannerSpec | str:
     """One ``[planners.NAME]`` table as a :class:`PlannerSpec`, or the text of a skipped planner."""
     from planners import PLANNERS
 
@@ -228,7 +229,7 @@ def _planner_spec(pname: str, table: Any, skip: bool, fail: Any) -> PlannerSpec 
                 cls.check_budget(b)
             except ValueError as exc:
                 raise fail(f"{where} budgets: {exc}") from None
-    settings = table.get("settings", {})
+    settings, penv = resolve_recipe(table, pname, cls.defaults, where, source)
     unknown = sorted(set(settings) - set(cls.defaults))
     if unknown:
         known = ", ".join(sorted(cls.defaults)) or "none"
@@ -237,7 +238,6 @@ def _planner_spec(pname: str, table: Any, skip: bool, fail: Any) -> PlannerSpec 
         cls.check_settings(settings)
     except ValueError as exc:
         raise fail(f"{where} settings: {exc}") from None
-    penv = table.get("env", {})
     _check_env(penv, f"{where} env", fail)
     return PlannerSpec(pname, budgets, dict(settings), dict(penv), table.get("budget_unit", ""), variant,
                        table.get("label", ""))

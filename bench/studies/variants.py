@@ -41,15 +41,18 @@ def experiments(study: Study, path: Path | None = None) -> list[tuple[str, Exper
     out = [("base", parse_experiment(data, source=str(path)))]
     from planners import PLANNERS
 
+    resolved = {spec.variant or spec.name: spec for spec in out[0][1].planners}
     for v in study.variants:
         table = data.get("planners", {}).get(v.planner)
-        if table is None:
+        if table is None or v.planner not in resolved:
             raise StudyError(f"{path}: variant {v.label!r} changes planner {v.planner!r}, which the file lacks")
-        base = {**PLANNERS[v.planner].defaults, **table.get("settings", {})}
+        spec = resolved[v.planner]  # its recipe (if it names one) resolved: the variant changes those settings
+        base = {**PLANNERS[spec.name].defaults, **spec.settings}
         if all(base.get(k) == val for k, val in v.settings.items()):
             continue
         d = copy.deepcopy(data)
-        d["planners"] = {v.planner: {**table, "settings": {**table.get("settings", {}), **v.settings}}}
+        table = {k: val for k, val in table.items() if k != "recipe"}
+        d["planners"] = {v.planner: {**table, "settings": {**spec.settings, **v.settings}, "env": dict(spec.env)}}
         out.append((v.group, parse_experiment(d, source=f"{path} (variant {v.label})")))
     return out
 
