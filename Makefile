@@ -5,7 +5,7 @@ BIN     := $(VENV)/bin
 STAMP   := $(VENV)/.installed-stamp
 EXTRAS  ?= dev,ray
 
-.PHONY: venv bench bench-full bench-env bench-plan test test-slow lint typecheck figures clean
+.PHONY: venv venv-exact bench bench-full bench-env bench-plan test test-exact test-slow lint typecheck figures clean
 
 venv: $(STAMP)
 
@@ -52,9 +52,30 @@ test: venv
 test-slow: venv
 	$(BIN)/python -m pytest -q -m slow
 
+# The CP-SAT tests (tests/test_exact.py: they skip where ortools is missing, as in .venv): ortools 9.15 needs
+# protobuf 6 and ray needs 7, so they run in a second venv with the project and ortools, without ray. The
+# solver must import there, and a run that collects no test (pytest's exit 5) fails.
+EXACT_VENV  := .venv-exact
+EXACT_BIN   := $(EXACT_VENV)/bin
+EXACT_STAMP := $(EXACT_VENV)/.installed-stamp
+
+venv-exact: $(EXACT_STAMP)
+
+$(EXACT_STAMP): pyproject.toml
+	test -x $(EXACT_BIN)/python || $(PY) -m venv $(EXACT_VENV)
+	$(EXACT_BIN)/pip install -q --upgrade pip
+	$(EXACT_BIN)/pip install -q torch==2.13.0
+	$(EXACT_BIN)/pip install -q -e '.[dev,exact]'
+	touch $(EXACT_STAMP)
+
+test-exact: venv-exact
+	$(EXACT_BIN)/python -c "from planners.exact import have_cpsat; assert have_cpsat(), 'CP-SAT (ortools) does not import in $(EXACT_VENV)'"
+	$(EXACT_BIN)/python -m pytest -q -p no:cacheprovider -rs tests/test_exact.py; rc=$$?; \
+	if [ $$rc -eq 5 ]; then echo "test-exact: no test ran" >&2; exit 1; fi; exit $$rc
+
 lint: venv
 	$(BIN)/ruff check envs planners bench tests
 	$(BIN)/mypy
 
 clean:
-	rm -rf $(VENV) .pytest_cache .mypy_cache
+	rm -rf $(VENV) $(EXACT_VENV) .pytest_cache .mypy_cache

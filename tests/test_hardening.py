@@ -452,7 +452,7 @@ def test_pettingzoo_flat_infos_from_reset_and_opt_in_layout():
 
 
 def test_torchrl_receives_per_step_coverage():
-    pytest.importorskip("torchrl", reason="TorchRL is not installed beside the project's pins here")
+    # torchrl and supersuit are in the dev extra (`make venv`), so these two run wherever the tests do
     from torchrl.envs.libs.pettingzoo import PettingZooWrapper
     from torchrl.envs.utils import check_env_specs
 
@@ -468,7 +468,7 @@ def test_torchrl_receives_per_step_coverage():
 
 
 def test_supersuit_sb3_trains_with_the_seeding_workaround():
-    ss = pytest.importorskip("supersuit", reason="SuperSuit is not installed beside the project's pins here")
+    import supersuit as ss
     from stable_baselines3 import PPO
 
     from envs import parallel_env
