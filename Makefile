@@ -39,7 +39,7 @@ figures: venv
 	$(BIN)/uavbench studies figures $(STUDIES) --out results && \
 	$(BIN)/uavbench report paper --out results && exit $$status
 
-# speed benchmarks (figures recorded in the README and docs/)
+# speed benchmarks (figures recorded in docs/speed.md, docs/rl.md and docs/evolutionary.md)
 bench-env: venv
 	$(BIN)/uavbench bench env --markdown
 

@@ -458,7 +458,7 @@ def test_torchrl_receives_per_step_coverage():
 
     from envs import parallel_env
 
-    # the README's lines
+    # docs/env.md's lines
     env = PettingZooWrapper(parallel_env(map="E1", n_uavs=3, i_max=20, obs_dtype="float32", metrics_info=False),
                             categorical_actions=True, return_state=True)
     check_env_specs(env)
@@ -473,7 +473,7 @@ def test_supersuit_sb3_trains_with_the_seeding_workaround():
 
     from envs import parallel_env
 
-    # the README's lines: seed the PettingZoo env before wrapping (SuperSuit's vec env has no seed())
+    # docs/env.md's lines: seed the PettingZoo env before wrapping (SuperSuit's vec env has no seed())
     env = parallel_env(map="E1", n_uavs=3, i_max=30, obs_dtype="float32")
     env.reset(seed=0)
     venv = ss.concat_vec_envs_v1(ss.pettingzoo_env_to_vec_env_v1(env), 1, num_cpus=0, base_class="stable_baselines3")

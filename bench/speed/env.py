@@ -152,7 +152,7 @@ def _fmt(row: dict[str, Any]) -> str:
 
 
 def to_markdown(res: dict[str, Any]) -> str:
-    """The result as a markdown table (what the README shows)."""
+    """The result as a markdown table (what docs/speed.md shows)."""
     sensed = any("sim_sensing" in r for r in res["rows"])
     extra = f" known, best round | sensing={res.get('sensing')}, best round | sensing cost |" if sensed else ""
     lines = ["| copies | UAVs | simulator | VecEnv bridge | reference sketch | simulator / sketch | VecEnv / sketch |"
