@@ -132,11 +132,11 @@ class Planner(ABC):
             return
         if config.sensing == "known":
             raise ValueError(f"planner {cls.name!r} plays unknown maps only, not sensing='known'")
-        from planners import _REGISTRY
+        from planners.registry import REGISTRY
 
         what = ("plans offline on the true map" if cls.offline else
                 "does not declare unknown maps among its sensing modes" if cls.learns else "reads the true map")
-        online = cls.online_form or (f"{cls.name}_online" if f"{cls.name}_online" in _REGISTRY else "")
+        online = cls.online_form or (f"{cls.name}_online" if f"{cls.name}_online" in REGISTRY else "")
         instead = f": use {online}" if online else " (`uavbench planners` marks those that can: unknown-maps)"
         raise ValueError(f"planner {cls.name!r} {what} and cannot play an unknown map (sensing={config.sensing})"
                          f"{instead}")

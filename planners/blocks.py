@@ -3,7 +3,7 @@ cell (up to 256x256).
 
 A :class:`planners.tours.TourModel` keeps ``(nodes, H*W)`` distance and next-hop tables, 3 bytes a pair: one
 node per target cell is 0.6 GB at 128x128 and 10 GB at 256x256. Past
-:data:`planners.tours.BLOCK_TABLE_BYTES` the targets are grouped into **blocks**: the map is cut into
+:data:`planners.tours.limits.BLOCK_TABLE_BYTES` the targets are grouped into **blocks**: the map is cut into
 ``k x k`` tiles (``k`` the smallest side from 2 that brings the tables under the budget) and the targets of
 a tile into its connected pieces (through target cells of the tile, with the task's moves). Each block is
 one node of the tours, placed on its cell nearest the block's centroid, so the search (encoding, operators,
@@ -60,9 +60,9 @@ def components(sc: Scenario, targets: np.ndarray, k: int) -> tuple[np.ndarray, i
 
 
 def block_side(sc: Scenario, targets: np.ndarray) -> int:
-    """The smallest block side from 2 whose tables fit :data:`planners.tours.BLOCK_TABLE_BYTES`
+    """The smallest block side from 2 whose tables fit :data:`planners.tours.limits.BLOCK_TABLE_BYTES`
     (:data:`MAX_BLOCK` at most)."""
-    from planners.tours import BLOCK_TABLE_BYTES, node_bytes
+    from planners.tours.limits import BLOCK_TABLE_BYTES, node_bytes
 
     for k in range(2, MAX_BLOCK):
         if node_bytes(sc, components(sc, targets, k)[1]) <= BLOCK_TABLE_BYTES:
@@ -124,7 +124,7 @@ class Blocks:
         """A genome from ``darp``'s partition (:func:`planners.darp.partition_walks`): each block goes to the
         UAV whose part holds its centre, in the order that UAV's walk first enters the block."""
         from planners.darp import partition_walks
-        from planners.tours import join_orders
+        from planners.tours.construct import join_orders
 
         part = self.partition = partition_walks(self.graph(), model.starts)
         n = len(self.reps)
@@ -186,7 +186,7 @@ class Blocks:
     def timed(self, model: Any, walks: list[np.ndarray]) -> Any:
         """Cell walks flown together without UAV collisions, timed by the simulator."""
         from planners.flight import fly
-        from planners.tours import Schedule
+        from planners.tours.flown import Schedule
 
         sc = self.sc
         longest = max((len(w) for w in walks), default=0)

@@ -13,7 +13,7 @@ from planners.tours import TourModel, first_idle_ok
 
 @pytest.fixture
 def small_budget(monkeypatch):
-    monkeypatch.setattr(tours, "BLOCK_TABLE_BYTES", 40_000)  # forces blocks on a 24x24 map
+    monkeypatch.setattr(tours.limits, "BLOCK_TABLE_BYTES", 40_000)  # forces blocks on a 24x24 map
 
 
 def test_blocks_partition_the_targets(small_budget):
@@ -21,8 +21,8 @@ def test_blocks_partition_the_targets(small_budget):
     tm = TourModel(sc, sc.fixed_starts)
     b = tm.blocks
     assert isinstance(b, Blocks) and b.k >= 2
-    assert tours.node_bytes(sc, tm.N) <= tours.BLOCK_TABLE_BYTES
-    assert tours.node_bytes(sc, components(sc, b.cells, b.k - 1)[1]) > tours.BLOCK_TABLE_BYTES or b.k == 2
+    assert tours.node_bytes(sc, tm.N) <= tours.limits.BLOCK_TABLE_BYTES
+    assert tours.node_bytes(sc, components(sc, b.cells, b.k - 1)[1]) > tours.limits.BLOCK_TABLE_BYTES or b.k == 2
     assert (b.block_of[b.cells] >= 0).all() and (b.block_of[b.block_of >= 0] < tm.N).all()
     assert np.array_equal(b.block_of[b.reps], np.arange(tm.N))  # each centre lies in its own block
     r, c = np.divmod(b.cells, sc.W)
@@ -49,8 +49,8 @@ def test_block_plans_cover_everything(small_budget, planner, map_name, uavs, act
 
 def test_256_maps_fit_the_tour_planners():
     sc = Scenario(EnvConfig(map="random:256:256:1", n_uavs=8))
-    assert tours.node_bytes(sc, sc.n_coverable) > tours.MAX_TABLE_BYTES  # one node per cell would not fit
-    assert tours.table_bytes(sc) <= tours.BLOCK_TABLE_BYTES  # blocks do
+    assert tours.node_bytes(sc, sc.n_coverable) > tours.limits.MAX_TABLE_BYTES  # one node per cell would not fit
+    assert tours.table_bytes(sc) <= tours.limits.BLOCK_TABLE_BYTES  # blocks do
     tours.check_size(sc, "ga")
 
 

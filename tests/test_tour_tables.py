@@ -81,7 +81,7 @@ def test_noise_rows_equal_the_dense_draw():
 
 
 def test_tour_planners_refuse_too_large_maps_with_one_line(capsys, monkeypatch):
-    monkeypatch.setattr(tours, "MAX_TABLE_BYTES", 10_000)
+    monkeypatch.setattr(tours.limits, "MAX_TABLE_BYTES", 10_000)
     for planner in ("ga", "moead", "boustrophedon"):
         assert main(["evaluate", "--planner", planner, "--map", "E1", "--episodes", "1"]) == 2
         err = capsys.readouterr().err.strip().splitlines()

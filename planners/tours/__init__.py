@@ -17,7 +17,8 @@ covers every cell, so coverage can only be lost to the step limit ``i_max``.
 ``kernels``    the compiled loops (numba)
 =============  ===============================================================================================
 
-The size limits below are this package's attributes, read when used (so a test or a caller may lower them).
+The size limits are :mod:`planners.tours.limits`' attributes, read when used (so a test or a caller may lower
+them).
 
 Objectives per genome (all minimised; legs are shortest-path lengths, so they ignore waits for other UAVs):
 
@@ -43,19 +44,12 @@ the episode, never before), and others route around it.
 
 from __future__ import annotations
 
-BIG = 10**6  #: distance of an unreachable pair
-#: the most bytes the distance and next-hop tables of one :class:`TourModel` may take (3 bytes per
-#: node x cell, after grouping targets into blocks): beyond it the tour planners refuse the task with one
-#: line (no map of up to 256 x 256 needs that)
-MAX_TABLE_BYTES = 2 * 2**30
-#: past this many bytes of per-cell node tables the targets are grouped into blocks (planners/blocks.py):
-#: maps up to about 128 x 128 keep one target per cell, larger ones plan on blocks of k x k cells
-BLOCK_TABLE_BYTES = 768 * 2**20
-
-# the submodules read the constants above from the package, so they come first
-from planners.tours.construct import join_orders  # noqa: E402
-from planners.tours.model import TourModel, check_size, node_bytes, table_bytes, table_dtype  # noqa: E402
-from planners.tours.operators import (  # noqa: E402
+from planners.tours import limits
+from planners.tours.construct import join_orders
+from planners.tours.flown import Schedule
+from planners.tours.limits import BIG, node_bytes, table_dtype
+from planners.tours.model import TourModel, check_size, table_bytes
+from planners.tours.operators import (
     cx_ordered,
     mut_inversion,
     mut_relocate,
@@ -64,8 +58,8 @@ from planners.tours.operators import (  # noqa: E402
     mutate,
     mutate_batch,
 )
-from planners.tours.schedule import Schedule, first_idle_ok, schedule  # noqa: E402
+from planners.tours.schedule import first_idle_ok, schedule
 
-__all__ = ["BIG", "BLOCK_TABLE_BYTES", "MAX_TABLE_BYTES", "Schedule", "TourModel", "check_size", "cx_ordered",
-           "first_idle_ok", "join_orders", "mut_inversion", "mut_relocate", "mut_swap", "mut_tail_exchange",
+__all__ = ["BIG", "Schedule", "TourModel", "check_size", "cx_ordered",
+           "first_idle_ok", "join_orders", "limits", "mut_inversion", "mut_relocate", "mut_swap", "mut_tail_exchange",
            "mutate", "mutate_batch", "node_bytes", "schedule", "table_bytes", "table_dtype"]

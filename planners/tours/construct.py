@@ -7,8 +7,8 @@ from typing import Any
 
 import numpy as np
 
-from planners.tours import BIG
 from planners.tours.kernels import nn_step
+from planners.tours.limits import BIG
 
 
 def join_orders(orders: list[list[int]], n_targets: int) -> np.ndarray:

@@ -7,11 +7,11 @@ from typing import Any
 
 import numpy as np
 
-import planners.tours as limits  # the size limits are the package's, read when used (a test may lower them)
 from envs.sim import Scenario
-from planners.tours import BIG
+from planners.tours import limits  # the size limits, read when used (a test may lower them)
 from planners.tours.construct import Constructions
 from planners.tours.kernels import evaluate_kernel, normalise_kernel
+from planners.tours.limits import BIG, node_bytes, table_dtype
 
 
 def bfs_big(model: Any, allowed: np.ndarray, src: int, queue: np.ndarray) -> np.ndarray:
@@ -23,19 +23,9 @@ def bfs_big(model: Any, allowed: np.ndarray, src: int, queue: np.ndarray) -> np.
     return dist
 
 
-def table_dtype(sc: Scenario) -> Any:
-    """The distance type of the node tables: uint16 while no shortest path can reach its sentinel (65535)."""
-    return np.uint16 if int(np.count_nonzero(~sc.obstacle)) < np.iinfo(np.uint16).max else np.uint32
-
-
-def node_bytes(sc: Scenario, n_targets: int) -> int:
-    """Bytes of the distance and next-hop tables of ``n_targets`` targets and the starts."""
-    return (n_targets + sc.U) * sc.HW * (np.dtype(table_dtype(sc)).itemsize + 1)
-
-
 def table_bytes(sc: Scenario) -> int:
     """Bytes of the distance and next-hop tables of a :class:`TourModel` on this scenario (at most: every
-    coverable cell a target; in blocks where those would pass :data:`planners.tours.BLOCK_TABLE_BYTES`)."""
+    coverable cell a target; in blocks where those would pass :data:`planners.tours.limits.BLOCK_TABLE_BYTES`)."""
     n = sc.n_coverable
     if node_bytes(sc, n) > limits.BLOCK_TABLE_BYTES:
         from planners.blocks import block_count
@@ -46,7 +36,7 @@ def table_bytes(sc: Scenario) -> int:
 
 def check_size(sc: Scenario, planner: str) -> None:
     """Refuse (``ValueError``, one line) a scenario whose tour tables would pass
-    :data:`planners.tours.MAX_TABLE_BYTES`."""
+    :data:`planners.tours.limits.MAX_TABLE_BYTES`."""
     need, most = table_bytes(sc), limits.MAX_TABLE_BYTES
     if need > most:
         raise ValueError(f"planner {planner!r}: {sc.H}x{sc.W} map with {sc.n_coverable:,} coverable cells needs "

@@ -10,30 +10,13 @@ yields, :meth:`~_Flight.give_way`) and :meth:`~_Flight.apply` (the moves made, t
 
 from __future__ import annotations
 
-from dataclasses import dataclass
-
 import numpy as np
 
 from envs.graph import bfs_order, safe_move
 from envs.sim import IDLE, WAIT
-from planners.tours import BIG
+from planners.tours.flown import Schedule
+from planners.tours.limits import BIG
 from planners.tours.model import TourModel, bfs_big
-
-
-@dataclass
-class Schedule:
-    """A flown plan: actions and what the scheduler saw while timing it."""
-
-    actions: np.ndarray  #: (U, T) int, IDLE only after a UAV has finished
-    full_step: int | None  #: the step at which every coverable cell was covered (None: not reached)
-    covered: int  #: coverable cells covered
-    waits: int  #: steps some UAV could not advance (a hold or a detour)
-    bumps: int  #: holds against a wall or the border (``WAIT`` without a hover in the action set)
-    forced: int  #: steps some UAV was boxed in and had to collide
-
-    @property
-    def makespan(self) -> float:
-        return float(self.full_step) if self.full_step is not None else float("inf")
 
 
 def schedule(model: TourModel, orders: list[list[int]]) -> Schedule:
