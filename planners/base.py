@@ -228,6 +228,12 @@ class OfflinePlanner(Planner):
         if key not in self._plans:
             t0 = time.perf_counter()
             plan = np.asarray(self._plan(np.asarray(starts, np.int64)), np.int64)
+            # what is scheduled is what is flown: repaired where it would collide, refused if it cannot be
+            from planners.flight_check import valid_flight
+
+            flown = valid_flight(self.scenario, np.asarray(starts, np.int64), plan, f"planner {self.name!r}")
+            plan = flown.actions
+            self.info.update(scheduled_makespan=flown.full_step, waits=flown.waits, repaired=flown.repaired)
             self.timings.plan_s_total += time.perf_counter() - t0
             self.timings.n_plans += 1
             self._plans[key] = plan

@@ -24,6 +24,7 @@ from typing import Any, ClassVar
 import numpy as np
 
 from planners.base import OfflinePlanner
+from planners.flight_check import check_schedule
 from planners.tours import BIG, TourModel, check_size, schedule
 
 
@@ -181,7 +182,7 @@ class BoustrophedonPlanner(OfflinePlanner):
         tm = TourModel(self.scenario, starts)
         cands = self.candidates(tm)
         ev = tm.evaluate(np.stack([tm.encode(o) for _, o in cands]), conflicts=False)
-        scheds = [schedule(tm, o) for _, o in cands]
+        scheds = [check_schedule(self.scenario, starts, schedule(tm, o)) for _, o in cands]
         best = min(range(len(cands)), key=lambda i: (scheds[i].makespan, scheds[i].forced, ev["energy"][i], i))
         name, orders = cands[best]
         sch = scheds[best]

@@ -157,8 +157,8 @@ class _Walks:
                 todo[u].appendleft(p)
             elif h is not None:
                 choice[u], nxt[u] = h, p
-            else:
-                choice[u], nxt[u] = g.moves[0], p
+            else:  # boxed in: a hold the simulator counts as a collision; the flight check repairs the plan
+                choice[u], nxt[u] = WAIT, p
                 self.forced += 1
         self.waits += 1
 

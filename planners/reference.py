@@ -170,15 +170,99 @@ class GreedyPlanner(Planner):
             p = int(pos[u])
             if hover or any(sc.next_cell[p, a] == p for a in moves):
                 decided[u], nxt[u] = WAIT, p
-            else:  # boxed in by UAVs on every side: take the least bad move
-                for a in prefs[u]:
-                    n = int(sc.next_cell[p, a])
-                    if safe_move(u, n, pos, nxt, set()):
-                        decided[u], nxt[u] = a, n
-                        break
-                else:
-                    decided[u], nxt[u] = (prefs[u][0] if prefs[u] else 0), p
+                undecided.discard(u)
+        if undecided:
+            self._boxed(pos, prefs, undecided, decided, nxt)
         return decided
+
+    def _boxed(self, pos: np.ndarray, prefs: list[list[int]], undecided: set[int], decided: np.ndarray,
+               nxt: np.ndarray) -> None:
+        """The UAVs left can neither move safely nor hold (an open cell without a hover): any safe move; else
+        a chain of holders moved along (:meth:`_push`); else a neighbour cell taken from the UAV entering it,
+        which holds instead (:meth:`_take_over`); else a move that keeps everyone in place (a collision)."""
+        sc = self.scenario
+        moves = [a for a in range(sc.n_actions) if sc.action_moves[a]]
+        progress = True
+        while undecided and progress:
+            progress = False
+            for u in sorted(undecided):
+                for a in prefs[u]:
+                    n = int(sc.next_cell[pos[u], a])
+                    if safe_move(u, n, pos, nxt, undecided):
+                        decided[u], nxt[u] = a, n
+                        undecided.discard(u)
+                        progress = True
+                        break
+        for u in sorted(undecided):
+            if self._push(u, pos, decided, nxt) or self._take_over(u, pos, prefs[u], undecided, decided, nxt):
+                undecided.discard(u)
+        for u in sorted(undecided):
+            p = int(pos[u])
+            stays = [a for a in moves if int(sc.next_cell[p, a]) == p or
+                     any(nxt[v] == pos[v] == sc.next_cell[p, a] for v in range(len(pos)))]
+            decided[u], nxt[u] = (stays or prefs[u] or moves)[0], p
+
+    def _take_over(self, u: int, pos: np.ndarray, prefs: list[int], undecided: set[int], decided: np.ndarray,
+                   nxt: np.ndarray) -> bool:
+        """Boxed-in UAV ``u`` takes a neighbour cell another UAV was to enter: that one holds instead (where it
+        may), and so does every UAV that was to follow it into its cell."""
+        sc = self.scenario
+        hover = bool(sc.action_hover.any())
+        for a in prefs:
+            n = int(sc.next_cell[pos[u], a])
+            w = next((v for v in range(len(pos)) if v != u and nxt[v] == n and pos[v] != n), None)
+            if w is None:
+                continue
+            d2, n2 = decided.copy(), nxt.copy()
+            stop, ok, seen = [w], True, set()
+            while stop and ok:
+                v = stop.pop()
+                if v in seen:
+                    continue
+                seen.add(v)
+                c = int(pos[v])
+                if not (hover or (sc.next_cell[c, : sc.n_actions] == c).any()):
+                    ok = False
+                    break
+                d2[v], n2[v] = WAIT, c
+                stop += [x for x in range(len(pos)) if x != v and n2[x] == c and pos[x] != c]
+            if ok and safe_move(u, n, pos, n2, undecided):
+                decided[:], nxt[:] = d2, n2
+                decided[u], nxt[u] = a, n
+                return True
+        return False
+
+    def _push(self, u: int, pos: np.ndarray, decided: np.ndarray, nxt: np.ndarray) -> bool:
+        """UAV ``u`` is boxed in by UAVs holding their cells: the shortest chain of holders from it to a free
+        cell moves one cell along (each into the cell its successor leaves: no two on one cell, no swap).
+        False: no such chain."""
+        sc = self.scenario
+        moves = [a for a in range(sc.n_actions) if sc.action_moves[a]]
+        holder = {int(pos[v]): v for v in range(len(pos)) if v != u and nxt[v] == pos[v]}
+        # a free cell: nobody's next cell, no undecided UAV on it (a cell a moving UAV leaves is free)
+        taken = {int(c) for c in nxt if c >= 0} | {int(pos[v]) for v in range(len(pos)) if nxt[v] < 0} | {int(pos[u])}
+        start = int(pos[u])
+        parent: dict[int, tuple[int, int]] = {start: (-1, -1)}
+        frontier = [start]
+        while frontier:
+            nxt_frontier = []
+            for c in frontier:
+                for a in moves:
+                    n = int(sc.next_cell[c, a])
+                    if n == c or n in parent:
+                        continue
+                    parent[n] = (c, a)
+                    if n not in taken:  # a free cell: move the chain along
+                        while n != start:
+                            c, a = parent[n]
+                            mover = u if c == start else holder[c]
+                            decided[mover], nxt[mover] = a, n
+                            n = c
+                        return True
+                    if n in holder:
+                        nxt_frontier.append(n)
+            frontier = nxt_frontier
+        return False
 
     def _others_can_move(self, u: int, pos: np.ndarray, nxt: np.ndarray, undecided: set[int],
                          prefs: list[list[int]]) -> bool:

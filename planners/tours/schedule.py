@@ -272,9 +272,8 @@ class _Flight:
                 choice[u], nxt[u] = a, n
                 break
         else:
-            stayers = [(a, n) for _, a, n in others[u] if any(nxt[v] == n == pos[v] for v in range(self.U))]
-            a, n = (stayers or prefs[u] or [(moves[0], p)])[0]
-            choice[u], nxt[u] = a, p
+            # boxed in: a hold that the simulator counts as a collision; the flight check repairs the plan
+            choice[u], nxt[u] = WAIT, p
             self.forced += 1
         self.waits += 1
         if choice[u] == WAIT and not hover:
