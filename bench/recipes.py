@@ -128,7 +128,7 @@ def load_recipe(ref: str | Path) -> Recipe:
     if "validation" in data:
         v = data.pop("validation")
         _typed(src, v, VALIDATION_KEYS, "validation.")
-        from planners.rl.common import expand_train_maps
+        from planners.rl.train_env import expand_train_maps
 
         try:
             maps = tuple(expand_train_maps([str(m) for m in v.get("maps", [])]))

@@ -14,7 +14,7 @@ from __future__ import annotations
 import numbers
 import time
 from abc import ABC, abstractmethod
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, is_dataclass
 from pathlib import Path
 from typing import Any, ClassVar
 
@@ -22,7 +22,7 @@ import numpy as np
 
 from envs.config import EnvConfig
 from envs.sim import IDLE, CoverageSim, Scenario
-from planners.settings import PlannerSettings, Setting, check_setting, defaults_of, ranges_of
+from planners.settings import PlannerSettings, Setting, check_setting, defaults_of
 
 __all__ = ["OfflinePlanner", "Planner", "Setting", "Timings", "check_setting"]
 
@@ -54,7 +54,8 @@ class Planner(ABC):
 
     :param config: the task the planner is built for (map, UAVs, actions, reward, view)
     :param seed: seeds every random choice the planner makes
-    :param params: planner settings; unknown names raise ``ValueError``
+    :param params: planner settings by name (``--set``, an experiment file, a stored model); they build
+        :attr:`settings`, the value the planner reads; unknown names and refused values raise ``ValueError``
     """
 
     #: registry name and the label used in tables
@@ -70,54 +71,54 @@ class Planner(ABC):
     sensing_modes: ClassVar[frozenset[str]] = frozenset({"known"})
     #: the planner to name instead when one is refused an unknown map ("use ga_online")
     online_form: ClassVar[str] = ""
-    #: the typed settings (:mod:`planners.settings`): one dataclass, a type, default, range and doc per field;
-    #: ``defaults`` and ``ranges`` are derived from it when a subclass sets it
-    settings: ClassVar[type[PlannerSettings] | None] = None
-    #: default settings; ``params`` passed to the constructor override them
-    defaults: ClassVar[dict[str, Any]] = {}
-    #: ranges of the settings (the type of each is its default's); checked before any work
-    ranges: ClassVar[dict[str, Setting]] = {}
+    #: the settings' type (:mod:`planners.settings`): one frozen dataclass, a type, default, range and doc per
+    #: field; a subclass with settings sets its own (and annotates ``settings`` with it)
+    Settings: ClassVar[type[PlannerSettings]] = PlannerSettings
     #: the largest ``fit`` budget (None: no limit); a larger one is refused before any work
     max_budget: ClassVar[int | None] = None
 
+    settings: PlannerSettings  #: the settings the planner reads, an instance of :attr:`Settings`
+
     def __init_subclass__(cls, **kwargs: Any):
         super().__init_subclass__(**kwargs)
-        typed = cls.__dict__.get("settings")
-        if typed is not None:  # the one declaration; a planner with ``defaults``/``ranges`` dicts keeps them
-            if "defaults" in cls.__dict__ or "ranges" in cls.__dict__:
-                raise TypeError(f"planner {cls.__name__}: declare settings or defaults/ranges, not both")
-            cls.defaults = defaults_of(typed)
-            cls.ranges = ranges_of(typed)
+        legacy = [k for k in ("defaults", "ranges", "settings") if k in cls.__dict__]
+        if legacy:
+            raise TypeError(f"planner {cls.__name__}: declare Settings (a PlannerSettings dataclass), not "
+                            f"{', '.join(legacy)}")
+        if not (isinstance(cls.Settings, type) and issubclass(cls.Settings, PlannerSettings)
+                and is_dataclass(cls.Settings)):
+            raise TypeError(f"planner {cls.__name__}: Settings must be a PlannerSettings dataclass")
 
     def __init__(self, config: EnvConfig, seed: int = 0, **params: Any):
-        self.check_settings(params)
+        self.settings = self.check_settings(params)
         self.check_sensing(config)
         self.config = config
         self.seed = seed
         self.given: dict[str, Any] = dict(params)  #: the settings given explicitly (not defaults)
-        self.params: dict[str, Any] = {**self.defaults, **params}
         self.scenario = Scenario(config)
         self.rng = np.random.default_rng(seed)
         self.timings = Timings()
         self.info: dict[str, Any] = {}
 
     @classmethod
-    def check_settings(cls, params: dict[str, Any]) -> None:
-        """Refuse unknown settings and values of the wrong type or outside their range (``ValueError``, one
-        line): the same check for ``--set``, experiment files and stored models."""
-        unknown = sorted(set(params) - set(cls.defaults))
+    def check_settings(cls, params: dict[str, Any]) -> PlannerSettings:
+        """The settings ``params`` give (:attr:`Settings` with them, the rest defaults); unknown settings,
+        values of the wrong type or outside their range and broken cross-field rules raise ``ValueError``
+        (one line): the same check for ``--set``, experiment files and stored models."""
+        defaults = defaults_of(cls.Settings)
+        unknown = sorted(set(params) - set(defaults))
         if unknown:
-            known = ", ".join(sorted(cls.defaults)) or "none"
+            known = ", ".join(sorted(defaults)) or "none"
             raise ValueError(f"planner {cls.name!r}: unknown setting(s) {', '.join(unknown)} (known: {known})")
         # a switch given as a word ("maybe", "yes") would otherwise be read as True by bool()
-        wrong = sorted(k for k, v in params.items() if isinstance(cls.defaults[k], bool) and not isinstance(v, bool))
+        wrong = sorted(k for k, v in params.items() if isinstance(defaults[k], bool) and not isinstance(v, bool))
         if wrong:
             raise ValueError(f"planner {cls.name!r}: setting(s) {', '.join(wrong)} must be true or false, got "
                              + ", ".join(repr(params[k]) for k in wrong))
-        for key, value in params.items():
-            why = check_setting(key, value, cls.defaults[key], cls.ranges.get(key))
-            if why:
-                raise ValueError(f"planner {cls.name!r}: {why}")
+        try:
+            return cls.Settings(**params)
+        except ValueError as exc:
+            raise ValueError(f"planner {cls.name!r}: {exc}") from None
 
     @classmethod
     def supports_sensing(cls, sensing: str | int) -> bool:
@@ -194,7 +195,7 @@ class Planner(ABC):
         """A planner for another task (map, UAV count) that keeps what this one learned. The default
         builds a fresh planner with the same settings and seed (non-learners plan per task); learners
         override it to share their trained policy, and raise ``ValueError`` when it cannot run there."""
-        return type(self)(config, seed=self.seed, **self.params)
+        return type(self)(config, seed=self.seed, **self.settings.to_dict())
 
     # ---- persistence (learners override) --------------------------------------------------------
     def save(self, path: str | Path) -> Path:

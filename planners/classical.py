@@ -19,7 +19,7 @@ of colliding, and a UAV whose piece is done lands where it blocks nobody.
 from __future__ import annotations
 
 import heapq
-from typing import Any, ClassVar
+from typing import Any
 
 import numpy as np
 
@@ -161,7 +161,7 @@ class BoustrophedonPlanner(OfflinePlanner):
 
     name = "boustrophedon"
     label = "Boustrophedon split/partition (classical)"
-    defaults: ClassVar[dict[str, Any]] = {}  # no settings: a fixed set of constructions, the shortest is flown
+    # no settings (Planner.Settings, empty): a fixed set of constructions, the shortest is flown
 
     def __init__(self, config: Any, seed: int = 0, **params: Any):
         super().__init__(config, seed, **params)

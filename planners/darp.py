@@ -331,7 +331,7 @@ def partition_walks(g: MoveGraph, starts: np.ndarray, rounds: int = 8, step: flo
     return best
 
 
-@dataclass
+@dataclass(frozen=True)
 class DARPSettings(PlannerSettings):
     """``darp``'s settings."""
 
@@ -347,13 +347,14 @@ class DARPPlanner(OfflinePlanner):
 
     name = "darp"
     label = "DARP-style partition + walks (classical)"
-    settings = DARPSettings
+    Settings = DARPSettings
+    settings: DARPSettings
 
     def _plan(self, starts: np.ndarray) -> np.ndarray:
         sc = self.scenario
         g = sc.graph
-        p = self.params
-        part = partition_walks(g, starts, int(p["rounds"]), float(p["step"]), bool(p["seeds"]))
+        s = self.settings
+        part = partition_walks(g, starts, s.rounds, float(s.step), s.seeds)
         flight = fly(g, starts, part.walks, max(sc.i_max, part.span + 1) * 2)
         self.info.update(n_evals=len(part.history), round=part.round, makespans=part.history,
                          part_sizes=[int(s) for s in part.sizes], planned_makespan=part.span, waits=flight.waits,

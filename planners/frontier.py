@@ -98,7 +98,7 @@ class BeliefGreedyPlanner(_BeliefMoves):
         return self._commit(pos, target, dist, first)
 
 
-@dataclass
+@dataclass(frozen=True)
 class FrontierSettings(PlannerSettings):
     """``frontier``'s settings (module docstring, steps 2-4)."""
 
@@ -115,7 +115,8 @@ class FrontierPlanner(_BeliefMoves):
     name = "frontier"
     label = "Frontier (coordinated)"
     sensing_modes = frozenset({"known", "radius"})
-    settings = FrontierSettings
+    Settings = FrontierSettings
+    settings: FrontierSettings
 
     def __init__(self, config: Any, seed: int = 0, **params: Any):
         super().__init__(config, seed, **params)
@@ -153,15 +154,15 @@ class FrontierPlanner(_BeliefMoves):
         dist, first = self._bfs_all(pos, free, todo, free | nfz)
         target = np.full(U, -1, np.int64)
         if len(todo):
-            util = need[todo] + self.params["gain"] * self._window_unknown(unknown)[todo]
+            util = need[todo] + self.settings.gain * self._window_unknown(unknown)[todo]
             D = np.array([d[todo] for d in dist], np.float64)
             D[D < 0] = np.inf
             ty, tx = self._yy[todo], self._xx[todo]
-            spread = int(self.params["spread"])
+            spread = self.settings.spread
             free_u = np.ones(U, bool)
             taken = np.zeros(len(todo), bool)
             for _ in range(min(U, len(todo))):  # Burgard: best (utility - cost) pair, then discount
-                score = util[None, :] - self.params["cost_weight"] * D
+                score = util[None, :] - self.settings.cost_weight * D
                 score[~free_u] = -np.inf
                 score[:, taken] = -np.inf
                 u, c = (int(v) for v in np.unravel_index(int(np.argmax(score)), score.shape))

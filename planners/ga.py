@@ -51,7 +51,7 @@ from planners.tours import TourModel, cx_ordered, mut_tail_exchange, mutate_batc
 MAX_GENERATIONS = 100_000
 
 
-@dataclass
+@dataclass(frozen=True)
 class GASettings(PlannerSettings):
     """``ga``'s settings. The population is held as (population + offspring) x tour-length integers: the sizes
     are bounded so that it fits memory."""
@@ -81,6 +81,11 @@ class GASettings(PlannerSettings):
     w_energy: float = setting(0.02, "fitness weight per unit of energy (moves + turns, all UAVs)", 0.0, 1e9)
     w_collision: float = setting(1.0, "fitness weight per UAV-UAV conflict before timing", 0.0, 1e9)
 
+    def validate(self) -> None:
+        for key, lo in (("tournament", 1), ("final_check", 1), ("n_insertion", 0), ("n_seeds", 1)):
+            if not lo <= getattr(self, key) <= self.population:
+                raise ValueError(f"{key} must lie in {lo}..population, got {getattr(self, key)}")
+
 
 class GAPlanner(SearchPlanner):
     """Genetic algorithm (DEAP) over per-UAV cell tours; weighted single objective."""
@@ -88,32 +93,14 @@ class GAPlanner(SearchPlanner):
     name = "ga"
     label = "GA (DEAP, tours)"
     max_budget = MAX_GENERATIONS
-    settings = GASettings
-    int_settings = ("population", "offspring", "generations", "normalise_every", "n_insertion", "mut_moves",
-                    "tournament", "final_check", "n_seeds")
-    prob_settings = ("cx_prob", "tail_prob", "guided")
+    Settings = GASettings
+    settings: GASettings
     trivial_info = {"n_evals": 0, "generations": 0}
 
     def __init__(self, config: Any, seed: int = 0, **params: Any):
         super().__init__(config, seed, **params)
         self._models: dict[tuple[int, ...], TourModel] = {}
         self.logbook: tools.Logbook | None = None
-
-    def check_own(self, p: dict[str, Any], early: bool) -> None:
-        if early:
-            if p["population"] < 4:
-                self.bad(f"population must be >= 4, got {p['population']}")
-            if p["normalise_every"] < 1:
-                self.bad(f"normalise_every must be >= 1, got {p['normalise_every']}")
-            if p["offspring"] < 1:
-                self.bad(f"offspring must be >= 1, got {p['offspring']}")
-            return
-        for key, lo in (("tournament", 1), ("final_check", 1), ("n_insertion", 0), ("n_seeds", 1)):
-            if not lo <= p[key] <= p["population"]:
-                self.bad(f"{key} must lie in {lo}..population, got {p[key]}")
-        for key in ("w_coverage", "w_time", "w_balance", "w_energy", "w_collision"):
-            if float(p[key]) < 0:
-                self.bad(f"{key} must be >= 0, got {p[key]}")
 
     def model(self, starts: np.ndarray) -> TourModel:
         key = tuple(int(s) for s in starts)
@@ -122,43 +109,43 @@ class GAPlanner(SearchPlanner):
         return self._models[key]
 
     def fitness(self, tm: TourModel, G: np.ndarray) -> tuple[np.ndarray, dict[str, np.ndarray]]:
-        p = self.params
-        ev = tm.evaluate(G, conflicts=p["w_collision"] > 0)
+        s = self.settings
+        ev = tm.evaluate(G, conflicts=s.w_collision > 0)
         rms = np.sqrt((ev["lengths"].astype(np.float64) ** 2).mean(1))
-        f = (p["w_coverage"] * ev["uncovered"] + p["w_time"] * ev["makespan"] + p["w_balance"] * rms
-             + p["w_energy"] * ev["energy"] + p["w_collision"] * ev["conflicts"])
+        f = (s.w_coverage * ev["uncovered"] + s.w_time * ev["makespan"] + s.w_balance * rms
+             + s.w_energy * ev["energy"] + s.w_collision * ev["conflicts"])
         return f.astype(np.float64), ev
 
     def toolbox(self, tm: TourModel, rng: np.random.Generator) -> base.Toolbox:
         """DEAP's operator registry, every operator drawing from ``rng`` (the plan's generator)."""
-        p = self.params
+        s = self.settings
         tb = base.Toolbox()
         tb.register("evaluate", self.fitness, tm)
         tb.register("mate", cx_ordered, rng=rng)
         tb.register("exchange", mut_tail_exchange, rng=rng, n_targets=tm.N)
-        tb.register("mutate", mutate_batch, rng=rng, n_moves=int(p["mut_moves"]), nbr=tm.nbr,
-                    guided=float(p["guided"]))
+        tb.register("mutate", mutate_batch, rng=rng, n_moves=s.mut_moves, nbr=tm.nbr,
+                    guided=float(s.guided))
 
         def select(fit: np.ndarray, k: int) -> np.ndarray:
-            draw = rng.integers(0, len(fit), (k, int(p["tournament"])))
+            draw = rng.integers(0, len(fit), (k, s.tournament))
             return draw[np.arange(k), np.argmin(fit[draw], 1)]
 
         tb.register("select", select)
         return tb
 
     def search(self, tm: TourModel, starts: np.ndarray, anchor: np.ndarray | None) -> Found:
-        p = self.params
+        s = self.settings
         # one generator per plan, derived from the seed and the starts: same seed + starts, same plan
         rng = np.random.default_rng([self.seed, *(int(s) for s in starts)])
-        P = int(p["population"])
+        P = s.population
         tb = self.toolbox(tm, rng)
         stats = tools.Statistics()
         stats.register("min", np.min)
         stats.register("median", np.median)
         log = tools.Logbook()
         log.header = ["gen", "evals", "min", "median"]
-        G, n_seeds = self.seed_population(tm, rng, P, anchor, tb.mutate, int(p["n_insertion"]))
-        greedy_g = G[0].copy() if p["greedy_seed"] else None  # flown at the end too: never worse than it
+        G, n_seeds = self.seed_population(tm, rng, P, anchor, tb.mutate, s.n_insertion)
+        greedy_g = G[0].copy() if s.greedy_seed else None  # flown at the end too: never worse than it
         fit, _ = tb.evaluate(G)
         log.record(gen=0, evals=len(G), **stats.compile(fit))
         seed_best = float(fit[:n_seeds].min())
@@ -166,13 +153,13 @@ class GAPlanner(SearchPlanner):
         G, fit, n_more = self.generations(tm, tb, rng, G, fit, log, stats)
         self.logbook = log
         # the flown plan: the best few, then the greedy flight's tours and the anchor
-        cand = G[np.argsort(fit, kind="stable")[: int(p["final_check"])]]
+        cand = G[np.argsort(fit, kind="stable")[: s.final_check]]
         cand, _ = append_missing(cand, greedy_g)
         cand, _ = append_missing(cand, anchor)
         _, ev = tb.evaluate(cand)
 
         def summary(j: int) -> dict[str, Any]:
-            return dict(n_evals=int(n_evals + n_more), generations=int(p["generations"]), population=P,
+            return dict(n_evals=int(n_evals + n_more), generations=s.generations, population=P,
                         fitness_seed=round(seed_best, 3), fitness_best=round(float(fit.min()), 3),
                         tour_makespan=int(ev["makespan"][j]), tour_conflicts=int(ev["conflicts"][j]))
 
@@ -184,19 +171,19 @@ class GAPlanner(SearchPlanner):
         """The generations: tournament, crossover, tail exchange, mutation, (mu + lambda) survival, and every
         ``normalise_every`` generations the 4 best re-ordered as flown. Returns the last population, its
         fitness and the evaluations made."""
-        p = self.params
-        P, n_off, n_evals = int(p["population"]), int(p["offspring"]), 0
-        for gen in range(1, int(p["generations"]) + 1):
+        s = self.settings
+        P, n_off, n_evals = s.population, s.offspring, 0
+        for gen in range(1, s.generations + 1):
             par = tb.select(fit, 2 * n_off)
             kids = G[par[:n_off]].copy()
-            for i in np.flatnonzero(rng.random(n_off) < float(p["cx_prob"])):
+            for i in np.flatnonzero(rng.random(n_off) < float(s.cx_prob)):
                 kids[i] = tb.mate(kids[i], G[par[n_off + i]])
-            for i in np.flatnonzero(rng.random(n_off) < float(p["tail_prob"])):
+            for i in np.flatnonzero(rng.random(n_off) < float(s.tail_prob)):
                 kids[i] = tb.exchange(kids[i])
             kids = tb.mutate(kids)
             kfit, _ = tb.evaluate(kids)
             n_evals += n_off
-            if gen % int(p["normalise_every"]) == 0:  # Lamarckian step: best genomes in flown order
+            if gen % s.normalise_every == 0:  # Lamarckian step: best genomes in flown order
                 top = np.argsort(fit, kind="stable")[:4]
                 norm = np.stack([tm.normalise(G[i]) for i in top])
                 nfit, _ = tb.evaluate(norm)

@@ -159,7 +159,7 @@ def _replace(X, F, Y, FY, neighbors, indices, ref_dirs, ideal):  # pragma: no co
                 F[nb[a]] = FY[k]
 
 
-@dataclass
+@dataclass(frozen=True)
 class MOEADSettings(PlannerSettings):
     """``moead``'s settings. ``n_partitions`` p gives (p + 1)(p + 2) / 2 subproblems (the population); 30: 496,
     every one evaluated per generation, and the archive's non-dominated sort is quadratic in its size, so
@@ -189,6 +189,19 @@ class MOEADSettings(PlannerSettings):
                           "pymoo's own loop (slower; the reference the numpy one is tested against)",
                           choices=("numpy", "pymoo"))
 
+    @property
+    def n_subproblems(self) -> int:
+        """The number of subproblems (the population): (p + 1)(p + 2) / 2 for ``n_partitions`` p."""
+        return (self.n_partitions + 1) * (self.n_partitions + 2) // 2
+
+    def validate(self) -> None:
+        n_dirs = self.n_subproblems
+        if not 2 <= self.n_neighbors <= n_dirs:
+            raise ValueError(f"n_neighbors must lie in 2..{n_dirs} (the number of subproblems), got "
+                             f"{self.n_neighbors}")
+        if not 1 <= self.n_seeds <= n_dirs:
+            raise ValueError(f"n_seeds must lie in 1..{n_dirs}, got {self.n_seeds}")
+
 
 class MOEADPlanner(SearchPlanner):
     """MOEA/D (pymoo) over per-UAV cell tours: mission time, energy and collisions."""
@@ -196,31 +209,13 @@ class MOEADPlanner(SearchPlanner):
     name = "moead"
     label = "MOEA/D (pymoo, tours)"
     max_budget = 100_000
-    settings = MOEADSettings
-
-    int_settings = ("n_partitions", "generations", "n_neighbors", "mut_moves", "n_seeds", "final_check")
-    prob_settings = ("prob_neighbor_mating", "cx_prob", "guided", "tail_prob")
+    Settings = MOEADSettings
+    settings: MOEADSettings
     trivial_info = {"n_evals": 0, "hypervolume": 0.0, "front_size": 0}
 
     def __init__(self, config: Any, seed: int = 0, **params: Any):
         super().__init__(config, seed, **params)
         self.front: dict[str, np.ndarray] = {}
-
-    def check_own(self, p: dict[str, Any], early: bool) -> None:
-        if early:
-            if p["n_partitions"] < 1:
-                self.bad(f"n_partitions must be >= 1, got {p['n_partitions']}")
-            return
-        n_dirs = (p["n_partitions"] + 1) * (p["n_partitions"] + 2) // 2
-        if not 2 <= p["n_neighbors"] <= n_dirs:
-            self.bad(f"n_neighbors must lie in 2..{n_dirs} (the number of subproblems), got {p['n_neighbors']}")
-        if not 1 <= p["n_seeds"] <= n_dirs:
-            self.bad(f"n_seeds must lie in 1..{n_dirs}, got {p['n_seeds']}")
-        if p["final_check"] < 1:
-            self.bad(f"final_check must be >= 1, got {p['final_check']}")
-        ref = tuple(float(v) for v in p["hv_ref"])
-        if len(ref) != 3 or min(ref) <= 0:
-            self.bad(f"hv_ref must be 3 positive numbers, got {p['hv_ref']!r}")
 
     def objectives(self, tm: TourModel, G: np.ndarray) -> tuple[np.ndarray, dict[str, np.ndarray]]:
         """(P, 3) normalised objectives of genomes ``G`` and the raw evaluation."""
@@ -230,17 +225,17 @@ class MOEADPlanner(SearchPlanner):
         return F, ev
 
     def search(self, tm: TourModel, starts: np.ndarray, anchor: np.ndarray | None) -> Found:
-        p = self.params
+        s = self.settings
         seed = int(np.random.SeedSequence([self.seed, *(int(s) for s in starts)]).generate_state(1)[0])
-        ref_dirs = get_reference_directions("das-dennis", 3, n_partitions=int(p["n_partitions"]))
+        ref_dirs = get_reference_directions("das-dennis", 3, n_partitions=s.n_partitions)
         problem = Tours(self, tm)
-        sampling, crossover, mutation = SeedSampling(self, tm, anchor), OX(float(p["cx_prob"])), TourMutation(tm, p)
-        if p["engine"] == "pymoo":
-            algo = ParallelMOEAD(ref_dirs, n_neighbors=int(p["n_neighbors"]), decomposition=Tchebicheff(),
-                                 prob_neighbor_mating=float(p["prob_neighbor_mating"]), sampling=sampling,
+        sampling, crossover, mutation = SeedSampling(self, tm, anchor), OX(float(s.cx_prob)), TourMutation(tm, s)
+        if s.engine == "pymoo":
+            algo = ParallelMOEAD(ref_dirs, n_neighbors=s.n_neighbors, decomposition=Tchebicheff(),
+                                 prob_neighbor_mating=float(s.prob_neighbor_mating), sampling=sampling,
                                  crossover=crossover, mutation=mutation)
             # generation 0 only evaluates the first population; pymoo counts it as generation 1
-            minimize(problem, algo, ("n_gen", int(p["generations"]) + 1), seed=seed, verbose=False)
+            minimize(problem, algo, ("n_gen", s.generations + 1), seed=seed, verbose=False)
         else:  # the same algorithm and random draws on plain arrays (see parallel_moead)
 
             def evaluate(X: np.ndarray) -> np.ndarray:
@@ -248,7 +243,7 @@ class MOEADPlanner(SearchPlanner):
                 problem._evaluate(X, out)
                 return np.asarray(out["F"])
 
-            parallel_moead(ref_dirs, int(p["n_neighbors"]), float(p["prob_neighbor_mating"]), int(p["generations"]),
+            parallel_moead(ref_dirs, s.n_neighbors, float(s.prob_neighbor_mating), s.generations,
                            np.random.default_rng(seed), lambda r: sampling._do(problem, len(ref_dirs), random_state=r),
                            lambda X, r: crossover._do(problem, X, random_state=r)[0],
                            lambda X, r: mutation._do(problem, X, random_state=r), evaluate)
@@ -258,21 +253,21 @@ class MOEADPlanner(SearchPlanner):
         """The archive's front members with the smallest f1 (ties: f3, then f2), then the greedy flight's
         tours (the first population's first) and the anchor, each with its objectives (the energy f2 breaks
         ties)."""
-        p = self.params
+        s = self.settings
         X, F = problem.archive_X, problem.archive_F
-        order = np.lexsort((F[:, 1], F[:, 2], F[:, 0]))[: int(p["final_check"])]
+        order = np.lexsort((F[:, 1], F[:, 2], F[:, 0]))[: s.final_check]
         cand, cand_f = X[order], F[order]
-        extra = [tm.normalise(tm.greedy_genome())] if p["greedy_seed"] else []
+        extra = [tm.normalise(tm.greedy_genome())] if s.greedy_seed else []
         for g in [*extra, anchor]:
             cand, added = append_missing(cand, g)
             if added:
                 cand_f = np.concatenate([cand_f, self.objectives(tm, np.asarray(g)[None])[0]])
         self.front = {"X": X.copy(), "F": F.copy()}
-        hv = HV(ref_point=np.asarray(p["hv_ref"], np.float64))
+        hv = HV(ref_point=np.asarray(s.hv_ref, np.float64))
 
         def summary(j: int) -> dict[str, Any]:
-            return dict(n_evals=int(problem.n_evals), generations=int(p["generations"]), population=population,
-                        hypervolume=round(float(hv(F)), 4), hv_ref=[float(v) for v in p["hv_ref"]],
+            return dict(n_evals=int(problem.n_evals), generations=s.generations, population=population,
+                        hypervolume=round(float(hv(F)), 4), hv_ref=[float(v) for v in s.hv_ref],
                         front_size=len(F), front_f1_min=round(float(F[:, 0].min()), 4),
                         front_f2_min=round(float(F[:, 1].min()), 4), front_f3_min=round(float(F[:, 2].min()), 4),
                         flown_objectives=[round(float(v), 4) for v in cand_f[j]])
@@ -344,10 +339,10 @@ class OX(_Shared, Crossover):
 class TourMutation(_Shared, Mutation):
     """A tail exchange with probability ``tail_prob``, then 1..``mut_moves`` moves aimed at grid neighbours."""
 
-    def __init__(self, tm: TourModel, p: dict[str, Any]) -> None:
+    def __init__(self, tm: TourModel, s: MOEADSettings) -> None:
         super().__init__(prob=1.0)
-        self.tm, self.tail_prob = tm, float(p["tail_prob"])
-        self.mut_moves, self.guided = int(p["mut_moves"]), float(p["guided"])
+        self.tm, self.tail_prob = tm, float(s.tail_prob)
+        self.mut_moves, self.guided = s.mut_moves, float(s.guided)
 
     def _do(self, problem: Problem, X: np.ndarray, *args: Any, random_state: Any = None, **kwargs: Any) -> np.ndarray:
         X = X.astype(np.int64)

@@ -30,6 +30,7 @@ from envs.graph import reachable
 from envs.maps import GridMap
 from envs.sim import IDLE, CoverageSim, Scenario
 from planners.base import OfflinePlanner, Planner
+from planners.settings import PlannerSettings, defaults_of
 
 OBSTACLE, NFZ = 2, 1
 
@@ -53,8 +54,8 @@ class OnlineTourPlanner(Planner):
 
     def __init__(self, config: Any, seed: int = 0, **params: Any):
         super().__init__(config, seed, **params)
-        settings = dict(self.params)
-        if "generations" in self.inner.defaults and "generations" not in params:
+        settings = dict(params)
+        if self._has_generations() and "generations" not in params:
             settings["generations"] = self.online_generations
         # the inner planner is built on the known form of the task only to hold its settings; every plan it
         # makes is on a planning scenario built from the belief (its ``scenario`` is replaced each time)
@@ -62,12 +63,17 @@ class OnlineTourPlanner(Planner):
         self.info["replans"] = 0
 
     @classmethod
-    def check_settings(cls, params: dict[str, Any]) -> None:
-        cls.inner.check_settings(params)
+    def check_settings(cls, params: dict[str, Any]) -> PlannerSettings:
+        return cls.inner.check_settings(params)  # refused in the inner planner's name, as it plans
+
+    @classmethod
+    def _has_generations(cls) -> bool:
+        return "generations" in defaults_of(cls.inner.Settings)
 
     def _fit(self, budget: int | None) -> None:
-        if budget is not None and "generations" in self.inner.defaults:
-            self.inner_planner.params["generations"] = int(budget)
+        if budget is not None and self._has_generations():
+            inner = self.inner_planner
+            inner.settings = inner.settings.updated(generations=int(budget))
 
     # ---- the planning map -------------------------------------------------------------------------
     def planning_scenario(self, codes: np.ndarray, covered: np.ndarray, pos: np.ndarray,
@@ -144,12 +150,10 @@ class OnlineTourPlanner(Planner):
 
 
 def _online(inner_cls: type[OfflinePlanner], name: str, label: str, generations: int) -> type[OnlineTourPlanner]:
-    # the inner planner's settings: its dataclass when it has one (docs and all), else its dicts
-    settings: dict[str, Any] = ({"settings": inner_cls.settings} if inner_cls.settings is not None else
-                                {"defaults": dict(inner_cls.defaults), "ranges": dict(inner_cls.ranges)})
+    # the inner planner's settings dataclass (docs and all)
     cls = type(f"{inner_cls.__name__}Online", (OnlineTourPlanner,), {
         "__doc__": f"{inner_cls.__name__} replanned on the belief map (receding horizon; planners/online.py).",
-        "__module__": __name__, "name": name, "label": label, "inner": inner_cls, **settings,
+        "__module__": __name__, "name": name, "label": label, "inner": inner_cls, "Settings": inner_cls.Settings,
         "max_budget": inner_cls.max_budget, "online_generations": generations})
     return cls
 

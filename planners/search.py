@@ -13,8 +13,9 @@
    :func:`planners.tours.schedule`; the one that reaches full coverage first is flown (ties: fewer forced
    collisions, then less energy, then the candidates' order).
 
-Settings are checked once, before any work: the ones every search has (:meth:`check_params`) and the
-subclass's own (:meth:`check_own`); the tour tables' size too (:func:`planners.tours.check_size`).
+Settings are checked once, before any work, by the subclass's settings dataclass (ranges and cross-field
+rules, :meth:`planners.settings.PlannerSettings.validate`); the tour tables' size by the planner
+(:func:`planners.tours.check_size`).
 """
 
 from __future__ import annotations
@@ -50,48 +51,20 @@ def append_missing(cand: np.ndarray, g: np.ndarray | None) -> tuple[np.ndarray, 
 class SearchPlanner(OfflinePlanner):
     """Base of the tour search planners (module docstring); subclasses implement :meth:`search`."""
 
-    #: integer settings (checked as integers), probabilities (checked in [0, 1]), in the order checked
-    int_settings: ClassVar[tuple[str, ...]] = ()
-    prob_settings: ClassVar[tuple[str, ...]] = ()
     #: ``info`` of a plan with nothing to search (fewer than 2 targets)
     trivial_info: ClassVar[dict[str, Any]] = {}
 
+    #: the subclass's settings (``GASettings``, ``MOEADSettings``): every search has ``generations``,
+    #: ``n_seeds`` and ``greedy_seed``
+    settings: Any
+
     def __init__(self, config: Any, seed: int = 0, **params: Any):
         super().__init__(config, seed, **params)
-        self.check_params()
         check_size(self.scenario, self.name)  # refuse a map too large for the tour tables before any work
-
-    # ---- settings ---------------------------------------------------------------------------------
-    def bad(self, msg: str) -> None:
-        """Refuse the settings with one line."""
-        raise ValueError(f"planner {self.name!r}: {msg}")
-
-    def check_params(self) -> None:
-        """The checks every search shares (integers, the greedy seed switch, generations, probabilities,
-        mutation moves), then :meth:`check_own`."""
-        p = self.params
-        for key in self.int_settings:
-            if not isinstance(p[key], (int, np.integer)) or isinstance(p[key], bool):
-                self.bad(f"{key} must be an integer, got {p[key]!r}")
-        if not isinstance(p["greedy_seed"], bool):
-            self.bad(f"greedy_seed must be true or false, got {p['greedy_seed']!r}")
-        self.check_own(p, early=True)
-        if p["generations"] < 0:
-            self.bad(f"generations must be >= 0, got {p['generations']}")
-        for key in self.prob_settings:
-            if not 0.0 <= float(p[key]) <= 1.0:
-                self.bad(f"{key} must lie in [0, 1], got {p[key]}")
-        if p["mut_moves"] < 1:
-            self.bad(f"mut_moves must be >= 1, got {p['mut_moves']}")
-        self.check_own(p, early=False)
-
-    def check_own(self, p: dict[str, Any], early: bool) -> None:
-        """The subclass's own checks: those before the shared generation, probability and mutation checks
-        (``early``), then the rest."""
 
     def _fit(self, budget: int | None) -> None:
         if budget is not None:
-            self.params["generations"] = int(budget)
+            self.settings = self.settings.updated(generations=int(budget))
 
     # ---- the template -----------------------------------------------------------------------------
     def model(self, starts: np.ndarray) -> TourModel:
@@ -133,9 +106,8 @@ class SearchPlanner(OfflinePlanner):
         """The first population of ``size`` genomes and how many are constructions: the greedy flight's tours
         (``greedy_seed``), ``n_seeds`` nearest-neighbour tours (jittered), ``n_insertion`` farthest-first
         insertions, the anchor, then ``mutate``\\ d copies of them; each re-ordered as flown."""
-        p = self.params
-        seeds = tm.seed_genomes(rng, min(int(p["n_seeds"]), size))
-        if p["greedy_seed"]:
+        seeds = tm.seed_genomes(rng, min(self.settings.n_seeds, size))
+        if self.settings.greedy_seed:
             seeds = np.concatenate([tm.greedy_genome()[None], seeds])[:size]
         if n_insertion:
             seeds = np.concatenate([seeds, tm.insertion_genomes(rng, n_insertion, jitter=2.0)])[:size]

@@ -1,33 +1,35 @@
 """Typed planner settings: one dataclass per planner, a type, default, range and doc per field.
 
-As BenchMARL's algorithm configs, a planner's settings are a dataclass (:class:`PlannerSettings`) whose fields
-are declared with :func:`setting`; the doc and the range of each field are readable at runtime
-(:func:`describe`), so experiment validation, ``--set``, ``uavbench tune`` and ``uavbench planners NAME``
-read the one declaration::
+As BenchMARL's algorithm configs, a planner's settings are a frozen dataclass (:class:`PlannerSettings`) whose
+fields are declared with :func:`setting`; the doc and the range of each field are readable at runtime
+(:func:`describe`), so experiment validation, ``--set``, stored models, ``uavbench tune`` and ``uavbench
+planners NAME`` read the one declaration. An instance is checked when it is built (every field's type and
+range, then the dataclass's own cross-field rules, :meth:`PlannerSettings.validate`), and it is what a planner
+reads (``self.settings.population``)::
 
-    @dataclass
+    @dataclass(frozen=True)
     class FrontierSettings(PlannerSettings):
         cost_weight: float = setting(0.25, "weight of the path cost against the gain", lo=0.0, hi=100.0)
         spread: int = setting(6, "cells between two UAVs' targets", lo=0, hi=64)
 
     class FrontierPlanner(Planner):
-        settings = FrontierSettings          # Planner.defaults and Planner.ranges are derived from it
-
-A planner that still declares ``defaults``/``ranges`` dicts keeps working (its settings have no doc).
+        Settings = FrontierSettings          # the type; Planner.__init__ builds self.settings from it
+        settings: FrontierSettings
 """
 
 from __future__ import annotations
 
 import copy
+import dataclasses
 import math
 import numbers
 from dataclasses import MISSING, Field, dataclass, field, fields
-from typing import Any, ClassVar
+from typing import Any, ClassVar, Self
 
 
 @dataclass(frozen=True)
 class Setting:
-    """The range of one planner setting (:attr:`Planner.ranges`); its type is its default's, or ``kind``.
+    """The range of one planner setting (:func:`ranges_of`); its type is its default's, or ``kind``.
 
     Numbers must lie in ``lo..hi`` (``lo`` excluded with ``lo_open``: a step size must be > 0); a string one
     of ``choices``; a list ``length[0]..length[1]`` long, each item checked against ``items``."""
@@ -124,13 +126,41 @@ def setting(default: Any, doc: str, lo: float | None = None, hi: float | None = 
     return field(default=default, metadata=meta)
 
 
-@dataclass
+@dataclass(frozen=True)
 class PlannerSettings:
-    """Base of the planners' settings dataclasses (fields declared with :func:`setting`)."""
+    """Base of the planners' settings dataclasses (fields declared with :func:`setting`).
+
+    Building one checks it: every field's type and range (:func:`check_setting`), then :meth:`validate`; a
+    refused value raises ``ValueError`` with one line (the planner adds its name)."""
 
     #: search space of ``uavbench tune``: setting -> ``("float", lo, hi[, log])``, ``("int", lo, hi)`` or
     #: ``("cat", choices)``; empty: the planner is not tuned
     search_space: ClassVar[dict[str, tuple[Any, ...]]] = {}
+
+    def __post_init__(self) -> None:
+        for f in fields(self):
+            value = getattr(self, f.name)
+            why = check_setting(f.name, value, _default(f), f.metadata.get("range"))
+            if why:
+                raise ValueError(why)
+            # numpy scalars (a tuner's, a caller's) as Python numbers: what records and model files store as JSON
+            if isinstance(value, numbers.Integral) and type(value) not in (int, bool):
+                object.__setattr__(self, f.name, int(value))
+            elif isinstance(value, numbers.Real) and not isinstance(value, int | float):
+                object.__setattr__(self, f.name, float(value))
+        self.validate()
+
+    def validate(self) -> None:
+        """The rules between fields (a tournament at most the population, a head that needs the ego view):
+        raise ``ValueError`` with one line. Every field is in its range already."""
+
+    def updated(self, **changes: Any) -> Self:
+        """A copy with ``changes``, checked as a new one is."""
+        return dataclasses.replace(self, **changes)
+
+    def to_dict(self) -> dict[str, Any]:
+        """Every setting by name (a deep copy: what a model file or a record stores)."""
+        return dataclasses.asdict(self)
 
 
 @dataclass(frozen=True)
@@ -153,12 +183,12 @@ def _default(f: Field[Any]) -> Any:
 
 
 def defaults_of(settings: type[PlannerSettings]) -> dict[str, Any]:
-    """The default of every field, in declaration order (:attr:`Planner.defaults`)."""
+    """The default of every field, in declaration order."""
     return {f.name: _default(f) for f in fields(settings)}
 
 
 def ranges_of(settings: type[PlannerSettings]) -> dict[str, Setting]:
-    """The range of every field that has one (:attr:`Planner.ranges`)."""
+    """The range of every field that has one."""
     return {f.name: f.metadata["range"] for f in fields(settings) if f.metadata.get("range") is not None}
 
 
@@ -168,21 +198,11 @@ def _type_name(t: Any) -> str:
 
 
 def describe(planner: Any) -> list[SettingInfo]:
-    """Every setting of a planner class: its type, default, range and doc; a planner with ``defaults``/
-    ``ranges`` dicts only (no settings dataclass) gets its types from its defaults and no doc."""
-    typed = getattr(planner, "settings", None)
-    if typed is not None:
-        return [SettingInfo(f.name, _type_name(f.type), _default(f), f.metadata.get("range"),
-                            f.metadata.get("doc", "")) for f in fields(typed)]
-    out = []
-    for name, default in planner.defaults.items():
-        rng = planner.ranges.get(name)
-        kind = rng.kind if rng is not None and rng.kind is not None else _kind_of(default)
-        out.append(SettingInfo(name, getattr(kind, "__name__", "any"), default, rng, ""))
-    return out
+    """Every setting of a planner class (its ``Settings`` dataclass): its type, default, range and doc."""
+    return [SettingInfo(f.name, _type_name(f.type), _default(f), f.metadata.get("range"), f.metadata.get("doc", ""))
+            for f in fields(planner.Settings)]
 
 
 def search_space(planner: Any) -> dict[str, tuple[Any, ...]]:
     """The planner's ``uavbench tune`` search space (empty: not tunable)."""
-    typed = getattr(planner, "settings", None)
-    return dict(typed.search_space) if typed is not None else {}
+    return dict(planner.Settings.search_space)

@@ -65,7 +65,7 @@ def test_the_head_is_trained_and_reloads(tmp_path):
     after = p.model.policy.state_dict()
     assert before and any(not torch.equal(before[k], after[k]) for k in before)
     q = make_planner("ppo", EnvConfig(map="E1")).load(p.save(tmp_path / "m.zip"))
-    assert q.params["dest_head"] == 2 and all(torch.equal(after[k], q.model.policy.state_dict()[k]) for k in after)
+    assert q.settings.dest_head == 2 and all(torch.equal(after[k], q.model.policy.state_dict()[k]) for k in after)
     r = make_planner("recurrent_ppo", EnvConfig(map="E1"), seed=0, n_copies=2, n_steps=8, dest_head=1, mask=True)
     r.fit(96)
     r2 = make_planner("recurrent_ppo", EnvConfig(map="E1")).load(r.save(tmp_path / "r.zip"))
@@ -105,7 +105,7 @@ def test_lr_decay_falls_to_zero_over_a_fit_and_survives_a_reload(tmp_path):
     assert sched(1.0) == pytest.approx(1e-3) and sched(0.25) == pytest.approx(2.5e-4) and sched(0.0) == 0.0
     assert p.model.policy.optimizer.param_groups[0]["lr"] < 1e-3  # the last update used a decayed rate
     q = make_planner("ppo", EnvConfig(map="E1")).load(p.save(tmp_path / "m.zip"))
-    assert q.params["lr_decay"] and q.model.lr_schedule(0.5) == pytest.approx(5e-4)
+    assert q.settings.lr_decay and q.model.lr_schedule(0.5) == pytest.approx(5e-4)
 
 
 def test_frontier_steps_read_the_sign_of_each_moves_distance_change():
@@ -133,7 +133,7 @@ def test_frontier_step_bias_is_learnt_equal_in_numpy_and_reloads(tmp_path, dest_
         sim.step(np.random.default_rng(0).integers(0, 4, (4, 3)))
     _assert_numpy_and_canvas_equal_torch(p, sim)
     q = make_planner("ppo", EnvConfig(map="E3")).load(p.save(tmp_path / "m.zip"))
-    assert q.params["frontier_step"] and torch.equal(q.model.policy.step_bias, step)
+    assert q.settings.frontier_step and torch.equal(q.model.policy.step_bias, step)
 
 
 def test_frontier_step_needs_the_frontier_channel():
@@ -146,7 +146,7 @@ def test_temperature_sharpens_sampling_and_is_an_acting_setting(tmp_path):
     p.fit(96)
     path = p.save(tmp_path / "m.zip")
     cold = make_planner("ppo", EnvConfig(map="E1"), temperature=0.01).load(path)
-    assert cold.params["temperature"] == 0.01
+    assert cold.settings.temperature == 0.01
     sim = CoverageSim(cold.config, 1, seed=0)
     sim.reset()
     greedy = cold.logits(sim.observe().reshape(3, *sim.observe().shape[2:]))[0].argmax(1).numpy()

@@ -114,12 +114,12 @@ def test_the_share_splits_the_copies(share, fixed):
 @pytest.mark.parametrize("name", ["ppo", "a2c", "pg", "recurrent_ppo"])
 def test_every_learner_trains_on_a_new_map_every_episode(name, tmp_path):
     params = {**TINY, "episode_maps": SPECS, "mask": True}
-    if "batch_size" in make_planner(name, EnvConfig()).defaults:
+    if hasattr(make_planner(name, EnvConfig()).settings, "batch_size"):
         params["batch_size"] = 64
     p = make_planner(name, EnvConfig(map="E1", i_max=10), seed=0, **params).fit(480)
     assert p.num_timesteps >= 480 and len(set(gen_part(p.model.env).maps())) >= 2
     q = make_planner(name, EnvConfig(map="E1"), seed=0).load(p.save(tmp_path / "m.zip"))
-    assert q.params["episode_maps"] == SPECS and q.params["episode_share"] == 0.75
+    assert q.settings.episode_maps == SPECS and q.settings.episode_share == 0.75
 
 
 def test_train_and_evaluate_with_episode_maps_from_the_cli(tmp_path, capsys):

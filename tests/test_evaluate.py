@@ -14,7 +14,6 @@ class _SlowStart(Planner):
     """Random moves; the first decision costs 50 ms (as a compilation or a lazily built actor would)."""
 
     name = "slow_start"
-    defaults = {}
 
     def _act(self, sim, state):
         if not getattr(self, "_warm", False):

@@ -391,9 +391,9 @@ def test_set_deterministic_overrides_the_stored_model_setting(capsys: pytest.Cap
         ["evaluate", "--planner", "ppo", "--model", str(model), "--set", f"deterministic={json.dumps(want)}",
          "--set", "inference=torch"])
     p = _build_planner(args)
-    assert p.params["deterministic"] is want and p.params["inference"] == "torch"
+    assert p.settings.deterministic is want and p.settings.inference == "torch"
     args = build_parser().parse_args(["evaluate", "--planner", "ppo", "--model", str(model)])
-    assert _build_planner(args).params["deterministic"] is stored  # not given: the model's
+    assert _build_planner(args).settings.deterministic is stored  # not given: the model's
 
 
 def test_train_json_keeps_every_resume_leg(tmp_path: Path, capsys: pytest.CaptureFixture[str]):
@@ -412,9 +412,10 @@ def test_train_json_keeps_every_resume_leg(tmp_path: Path, capsys: pytest.Captur
 def test_settings_ranges_hold_for_every_planner_default():
     from envs.config import EnvConfig
     from planners import PLANNERS
+    from planners.settings import defaults_of
 
     for name in PLANNERS:
-        PLANNERS[name].check_settings(dict(PLANNERS[name].defaults))  # the defaults are in range
+        PLANNERS[name].check_settings(defaults_of(PLANNERS[name].Settings))  # the defaults are in range
         PLANNERS[name](EnvConfig(map="E1", n_uavs=3))
 
 

@@ -21,7 +21,7 @@ TINY = {"n_copies": 2, "n_steps": 16, "threads": 1}
 
 def tiny(name, cfg=None, seed=0, budget=96, **kw):
     params = {**TINY, **kw}
-    if "batch_size" in PLANNERS[name].defaults:
+    if hasattr(PLANNERS[name].Settings, "batch_size"):
         params.setdefault("batch_size", 48)
     return make_planner(name, cfg or EnvConfig(map="E1"), seed=seed, **params).fit(budget)
 
@@ -73,7 +73,8 @@ def test_a_masked_policy_never_picks_a_blocked_move(masked_ppo, map_name, action
     base = masked_ppo[actions]
     cfg = EnvConfig(map="E1", n_uavs=5, actions=actions, starts="random")
     sc = scenario(map_name, cfg)
-    p = make_planner("ppo", cfg, seed=3, **{**base.params, "deterministic": deterministic, "inference": inference})
+    acting = base.settings.updated(deterministic=deterministic, inference=inference)
+    p = make_planner("ppo", cfg, seed=3, **acting.to_dict())
     p.model, p.scenario = base.model, Scenario(p.config, grid=sc.map)
     sim = CoverageSim(p.scenario, 4, seed=2)
     state = p.reset(sim)
@@ -154,7 +155,7 @@ def test_torch_and_numpy_actor_logits_agree_with_the_mask(view, patch):
 def test_a_saved_masked_model_reloads_with_the_mask_on(name, mode, tmp_path):
     p = tiny(name, mode=mode, mask=True)
     q = make_planner(name, EnvConfig(map="E1"), seed=0).load(p.save(tmp_path / "m.zip"))
-    assert q.params["mask"] is True
+    assert q.settings.mask is True
     pols = q.model.policy.policies if mode == "decentralized" else [q.model.policy]
     cls = MaskedRecurrentActorCriticPolicy if PLANNERS[name].recurrent else MaskedActorCriticPolicy
     assert all(isinstance(x, cls) for x in pols)
@@ -166,7 +167,7 @@ def test_masking_is_off_by_default_and_the_paper_policy_is_unchanged():
     from stable_baselines3.common.policies import ActorCriticPolicy
 
     p = tiny("ppo")
-    assert p.params["mask"] is False and type(p.model.policy) is ActorCriticPolicy
+    assert p.settings.mask is False and type(p.model.policy) is ActorCriticPolicy
     with pytest.raises(ValueError, match="true or false"):
         make_planner("ppo", EnvConfig(map="E1"), mask="yes")
 

@@ -15,10 +15,10 @@ import torch
 from bench.cli import main
 from envs.config import EnvConfig
 from planners import make_planner
-from planners.rl import persistence
-from planners.rl import sb3_planners as sb3
+from planners.rl import paths, persistence
+from planners.rl.paths import MODEL_DIR
 
-SHIPPED = sb3.MODEL_DIR / "ppo_E1_3uav.zip"
+SHIPPED = MODEL_DIR / "ppo_E1_3uav.zip"
 TINY = ["--set", "n_copies=2", "--set", "n_steps=8"]
 
 
@@ -80,7 +80,7 @@ def test_loading_a_crafted_model_never_runs_its_code(tmp_path, where):
     p = make_planner("ppo", EnvConfig(map="E1"))
     if where == "data":
         p.load(evil)  # the pickled values are ignored: the weights and JSON record are all that is read
-        assert p.num_timesteps == sb3.read_meta(SHIPPED)["num_timesteps"]
+        assert p.num_timesteps == persistence.read_meta(SHIPPED)["num_timesteps"]
     else:
         with pytest.raises(ValueError, match="holds no plain weights"):
             p.load(evil)
@@ -109,7 +109,7 @@ def test_every_cli_entry_point_is_safe(tmp_path, capsys, where, monkeypatch):
     models = tmp_path / "models"
     models.mkdir()
     shutil.copy(evil, models / "ppo_E1_3uav.zip")
-    monkeypatch.setattr(sb3, "MODEL_DIR", models)
+    monkeypatch.setattr(paths, "MODEL_DIR", models)
     assert main(["evaluate", "--planner", "ppo", "--episodes", "1"]) in (0, 2)
     assert not marker.exists()
 
@@ -212,7 +212,7 @@ def test_saved_and_converted_models_hold_no_pickles(tmp_path, small_model, capsy
 
 
 def test_shipped_models_are_pickle_free():
-    for path in sorted(sb3.MODEL_DIR.rglob("*.zip")):
+    for path in sorted(MODEL_DIR.rglob("*.zip")):
         assert not persistence.holds_pickles(path), path
 
 

@@ -396,7 +396,6 @@ class TinyLearner(Planner):
     name = "tiny_learner"
     label = "Tiny learner"
     learns = True
-    defaults: dict[str, Any] = {}
 
     def _fit(self, budget: int | None) -> None:
         self.info["fitted"] = True
@@ -405,7 +404,7 @@ class TinyLearner(Planner):
         return self.rng.integers(0, self.scenario.n_actions, (sim.B, sim.U)), None
 
     def transfer(self, config: Any) -> Planner:
-        return type(self)(config, seed=self.seed, **self.params)
+        return type(self)(config, seed=self.seed, **self.settings.to_dict())
 
 
 def test_absolute_metric_in_the_runner_and_the_export(tmp_path, monkeypatch):

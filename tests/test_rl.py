@@ -16,7 +16,7 @@ BUDGET = 96
 
 def tiny(name, cfg=None, seed=0, **kw):
     params = {**TINY, **kw}
-    if "batch_size" in PLANNERS[name].defaults:
+    if hasattr(PLANNERS[name].Settings, "batch_size"):
         params.setdefault("batch_size", 48)
     return make_planner(name, cfg or EnvConfig(map="E1"), seed=seed, **params).fit(BUDGET)
 
@@ -40,10 +40,11 @@ def test_tiny_fit_evaluate_save_load(name, mode, tmp_path):
     assert 0 < res.episodes[0].coverage <= 1 and res.decision_ms > 0
     path = p.save(tmp_path / "m.zip")
     q = make_planner(name, EnvConfig(map="E1"), seed=0).load(path)
-    assert q.params["mode"] == mode and q.num_timesteps == p.num_timesteps
+    assert q.settings.mode == mode and q.num_timesteps == p.num_timesteps
     for a, b in zip(p.model.policy.state_dict().values(), q.model.policy.state_dict().values(), strict=True):
         assert torch.equal(a, b)
-    p.params["deterministic"] = q.params["deterministic"] = True  # p's sampling generator has moved on
+    p.settings = p.settings.updated(deterministic=True)  # p's sampling generator has moved on
+    q.settings = q.settings.updated(deterministic=True)
     ra, rb = evaluate(p, episodes=1, seed=5).summary(), evaluate(q, episodes=1, seed=5).summary()
     assert ra["coverage"] == rb["coverage"] and ra["episode_return"] == rb["episode_return"]
 
@@ -78,7 +79,7 @@ def test_same_seed_identical_parameters_and_metrics(name):
 
 def test_transfer_ego_policy_to_other_maps_and_uav_counts():
     from envs.maps import random_map
-    from planners.rl.common import task_for_map
+    from planners.rl.train_env import task_for_map
 
     p = tiny("ppo")
     for cfg in (EnvConfig(map="E3", n_uavs=6), EnvConfig(map="E2", n_uavs=8)):
@@ -170,7 +171,7 @@ def test_model_records_its_config(tmp_path):
     cfg = meta["config"]
     assert (cfg["map"], cfg["n_uavs"], cfg["actions"], cfg["reward"]["kind"], cfg["view"]) == ("E1", 3, 4, "shaped",
                                                                                                  "ego")
-    assert {"torch", "stable_baselines3", "sb3_contrib", "numpy"} <= set(meta["versions"])
+    assert {"torch", "stable-baselines3", "sb3-contrib", "numpy"} <= set(meta["versions"])
 
 
 @pytest.mark.parametrize("view,frontier,patch", [("ego", False, 0), ("full", False, 0), ("ego", True, 2),
@@ -188,7 +189,7 @@ def test_numpy_actor_gives_the_torch_logits(view, frontier, patch):
         ref = policy_logits(p.model.policy, torch.from_numpy(flat).float()).numpy()
     got = NumpyActor(p.model.policy, flat.shape[1:])(flat)
     assert np.allclose(got, ref, atol=1e-5)
-    p.params["deterministic"] = True
+    p.settings = p.settings.updated(deterministic=True)
     assert np.array_equal(p.act(sim)[0], ref.argmax(1).reshape(2, 3))
 
 
@@ -249,7 +250,7 @@ def test_patch_needs_the_ego_view_and_a_window_that_holds_it():
 
 
 def test_train_map_seed_ranges_expand():
-    from planners.rl.common import expand_train_maps
+    from planners.rl.train_env import expand_train_maps
 
     assert expand_train_maps(["E1", "maze:12:12:3-5", "random:8:8:2-2"]) == [
         "E1", "maze:12:12:3", "maze:12:12:4", "maze:12:12:5", "random:8:8:2"]

@@ -32,7 +32,7 @@ def test_a_policy_trained_on_beliefs_sees_unknown_cells_and_acts(tmp_path):
 
 
 def test_the_shipped_default_on_an_unknown_map_is_the_belief_model():
-    from planners.rl.common import MODEL_DIR
+    from planners.rl.paths import MODEL_DIR
 
     known = make_planner("ppo", EnvConfig(map="E1")).default_model_path()
     unknown = make_planner("ppo", EnvConfig(map="E1", sensing=2)).default_model_path()

@@ -9,6 +9,7 @@ import signal
 import subprocess
 import sys
 import time
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
@@ -22,6 +23,7 @@ from bench.run import run_experiment
 from envs.sim import CoverageSim
 from planners import PLANNERS
 from planners.base import Planner
+from planners.settings import PlannerSettings, setting
 
 REPO = Path(__file__).resolve().parents[1]
 
@@ -207,13 +209,19 @@ def test_kill_and_resume_loses_nothing_finished(tmp_path, jobs):
 FITS: list[tuple[str, int | None]] = []
 
 
+@dataclass(frozen=True)
+class ToySettings(PlannerSettings):
+    bias: float = setting(0.5, "the share of decisions that take the learned action", 0.0, 1.0)
+
+
 class ToyLearner(Planner):
     """Learns a preferred action on its train map (counting calls), transfers it, saves/loads it."""
 
     name = "toy_learner"
     label = "Toy learner"
     learns = True
-    defaults = {"bias": 0.5}
+    Settings = ToySettings
+    settings: ToySettings
 
     def _fit(self, budget: int | None) -> None:
         FITS.append((self.config.map, budget))
@@ -222,11 +230,11 @@ class ToyLearner(Planner):
 
     def _act(self, sim: CoverageSim, state: Any) -> tuple[np.ndarray, Any]:
         a = self.rng.integers(0, self.scenario.n_actions, (sim.B, sim.U))
-        keep = self.rng.random((sim.B, sim.U)) < self.params["bias"]
+        keep = self.rng.random((sim.B, sim.U)) < self.settings.bias
         return np.where(keep, self.preferred, a), None
 
     def transfer(self, config: Any) -> Planner:
-        p = type(self)(config, seed=self.seed, **self.params)
+        p = type(self)(config, seed=self.seed, **self.settings.to_dict())
         p.preferred = self.preferred
         return p
 

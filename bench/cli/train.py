@@ -144,9 +144,9 @@ def cmd_train(args: argparse.Namespace) -> int:
     planner.save(ckpt)
     sps = (planner.num_timesteps - start) / wall if wall > 0 else 0.0
     record = {"command": "uavbench " + " ".join(shlex.quote(a) for a in sys.argv[1:]),
-              "planner": args.planner, "config": planner.train_config().to_dict(), "params": planner.params,
+              "planner": args.planner, "config": planner.train_config().to_dict(), "params": planner.settings.to_dict(),
               "seed": planner.seed, "num_timesteps": planner.num_timesteps, "start_timesteps": start,
-              "wall_s": round(wall, 2), "agent_steps_per_s": round(sps, 1), "torch_threads": planner.params["threads"],
+              "wall_s": round(wall, 2), "agent_steps_per_s": round(sps, 1), "torch_threads": planner.settings.threads,
               "interrupted": interrupted, "stopped_by_max_minutes": stopped,
               "recipe": str(recipe.path) if recipe else None}
     if validation is not None and (out / "validation.json").exists():
@@ -218,10 +218,10 @@ def _resume(args: argparse.Namespace, planner: Any, explicit: dict[str, Any], ck
     planner.seed = int(meta["seed"])
     planner.load(ckpt)  # the checkpoint's settings replace the command's ...
     for key in RESUME_OVERRIDES:  # ... except what may change between legs of a training (fine-tuning)
-        if key in explicit and explicit[key] != planner.params.get(key):
-            print(f"resuming with {key}={explicit[key]!r} (checkpoint: {planner.params.get(key)!r})",
-                  file=sys.stderr)
-            planner.params[key] = explicit[key]
+        stored = getattr(planner.settings, key, None)
+        if key in explicit and explicit[key] != stored:
+            print(f"resuming with {key}={explicit[key]!r} (checkpoint: {stored!r})", file=sys.stderr)
+            planner.settings = planner.settings.updated(**{key: explicit[key]})
     planner.model.set_env(planner.make_env(seed=planner.seed + planner.num_timesteps))
     print(f"resuming {ckpt} at {planner.num_timesteps} agent-steps", file=sys.stderr)
     return legs
@@ -316,7 +316,7 @@ def _validation_from_args(args: argparse.Namespace) -> Any:
     if not args.val_maps:
         return None
     from bench.validation import ValidationSet
-    from planners.rl.common import expand_train_maps
+    from planners.rl.train_env import expand_train_maps
 
     return ValidationSet(maps=tuple(expand_train_maps(args.val_maps)), uavs=(args.uavs,),
                          episodes=args.val_episodes, every=args.val_every, seed=args.seed)

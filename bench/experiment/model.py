@@ -175,7 +175,7 @@ class Cell:
         k["train_map_sha"] = _map_sha(self.train_map) if self.train_map else None
         model = self.settings.get("pretrained")
         if isinstance(model, str) and model:  # a replaced model file is another run
-            from planners.rl.common import pretrained_path
+            from planners.rl.paths import pretrained_path
 
             path = pretrained_path(model)
             k["pretrained_sha"] = hashlib.sha256(path.read_bytes()).hexdigest()[:16] if path.is_file() else None

@@ -23,6 +23,7 @@ from bench.experiment.model import (
     PlannerSpec,
 )
 from bench.experiment.recipe_ref import resolve_recipe
+from planners.settings import defaults_of
 
 _TOP: dict[str, type] = {
     "name": str, "description": str, "episodes": int, "train_maps": list, "test_maps": list, "uavs": list,
@@ -229,10 +230,11 @@ def _planner_spec(pname: str, table: Any, skip: bool, fail: Any, source: str) ->
                 cls.check_budget(b)
             except ValueError as exc:
                 raise fail(f"{where} budgets: {exc}") from None
-    settings, penv = resolve_recipe(table, pname, cls.defaults, where, source)
-    unknown = sorted(set(settings) - set(cls.defaults))
+    defaults = defaults_of(cls.Settings)
+    settings, penv = resolve_recipe(table, pname, defaults, where, source)
+    unknown = sorted(set(settings) - set(defaults))
     if unknown:
-        known = ", ".join(sorted(cls.defaults)) or "none"
+        known = ", ".join(sorted(defaults)) or "none"
         raise fail(f"{where} settings: unknown setting(s) {', '.join(unknown)} for {pname!r} (known: {known})")
     try:
         cls.check_settings(settings)

@@ -21,6 +21,7 @@ from bench.results.metrics import EPISODE_KEYS
 from bench.results.provenance import git_commit, machine, package_versions
 from bench.results.record import SCHEMA, Manifest, Record, RunCell, budget_unit
 from bench.run.models import jsonable, try_load, try_save
+from planners.settings import defaults_of
 
 
 @dataclass
@@ -101,7 +102,7 @@ def run_group(group: Group, models_dir: str | None = None, threads: int = 1) -> 
     head = group.head
     # planners with a ``threads`` setting (the torch ones) get the worker's share unless the file sets it;
     # it is recorded in the manifest, not in the config hash, so changing --jobs does not rerun finished cells
-    extra = {"threads": threads} if "threads" in cls.defaults and "threads" not in head.settings else {}
+    extra = {"threads": threads} if "threads" in defaults_of(cls.Settings) and "threads" not in head.settings else {}
     if group.learns:
         assert head.train_map is not None
         try:

@@ -75,7 +75,7 @@ def _worker(planner: str, timesteps: int, threads: int, settings: dict[str, Any]
     wall = time.perf_counter() - t0
     n = p.num_timesteps
     return {"agent_steps_per_s": n / wall, "timesteps": n, "wall_s": wall, "rollout_s": cb.rollout_s,
-            "update_s": wall - cb.rollout_s, "settings": {k: p.params[k] for k in sorted(p.params)}}
+            "update_s": wall - cb.rollout_s, "settings": dict(sorted(p.settings.to_dict().items()))}
 
 
 def _run_ours(timesteps: int, threads: int, settings: dict[str, Any]) -> dict[str, Any]:
@@ -166,7 +166,7 @@ def run_latency(planner_name: str, map_name: str, uavs: int, calls: int, threads
         source = str(p.default_model_path())
     else:
         p.build()
-    p.params["threads"] = threads
+    p.settings = p.settings.updated(threads=threads)
     torch.set_num_threads(threads)
     sim = CoverageSim(p.scenario, 1, seed=0)
     obs = sim.observe()
@@ -174,7 +174,7 @@ def run_latency(planner_name: str, map_name: str, uavs: int, calls: int, threads
     state = p.reset(sim)
     out: dict[str, Any] = {"planner": planner_name, "map": map_name, "uavs": uavs, "calls": calls,
                            "rounds": rounds, "threads": threads, "model": source,
-                           "inference": p.params.get("inference")}
+                           "inference": p.settings.inference}
 
     torch_state = None
     if p.recurrent:  # the torch network's own (h, c): the planner's state is the exported actor's numpy one
@@ -227,7 +227,7 @@ def run_eval(planners: list[str], episodes: int, seed: int, sizes: list[int], ua
     for name in planners:
         p = make_rl_planner(name, EnvConfig(map="E1", n_uavs=3), seed=seed).load_default()
         rows: dict[str, Any] = {"model": str(p.default_model_path()), "timesteps": p.num_timesteps,
-                                "deterministic": p.params["deterministic"]}
+                                "deterministic": p.settings.deterministic}
         for m in ("E1", "E2", "E3"):
             rows[m] = _eval(p.transfer(EnvConfig(map=m, n_uavs=3)), episodes, seed)
             print(f"{name:14s} {m}  coverage {rows[m]['coverage']:.3f}", file=sys.stderr)

@@ -53,9 +53,10 @@ def points(study: Study, out: str | Path, path: Path | None = None) -> tuple[lis
 def _point(r: Record, g: set[str], labels: dict[str, str]) -> dict[str, Any]:
     """A finished record as a flat point: its cell, its metrics (floats) and what the figures draw."""
     from planners import PLANNERS
+    from planners.settings import defaults_of
 
     c = r.cell
-    settings = {**PLANNERS[c.planner].defaults, **(c.settings or {})}
+    settings = {**defaults_of(PLANNERS[c.planner].Settings), **(c.settings or {})}
     label = c.label if "base" in g else f"{c.label} ({labels.get(r.config_hash, '?')})"
     h, w = _map_shape(c.test_map)
     p: dict[str, Any] = {

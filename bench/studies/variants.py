@@ -40,6 +40,7 @@ def experiments(study: Study, path: Path | None = None) -> list[tuple[str, Exper
         raise StudyError(f"{path}: not valid TOML: {exc}") from None
     out = [("base", parse_experiment(data, source=str(path)))]
     from planners import PLANNERS
+    from planners.settings import defaults_of
 
     resolved = {spec.variant or spec.name: spec for spec in out[0][1].planners}
     for v in study.variants:
@@ -47,7 +48,7 @@ def experiments(study: Study, path: Path | None = None) -> list[tuple[str, Exper
         if table is None or v.planner not in resolved:
             raise StudyError(f"{path}: variant {v.label!r} changes planner {v.planner!r}, which the file lacks")
         spec = resolved[v.planner]  # its recipe (if it names one) resolved: the variant changes those settings
-        base = {**PLANNERS[spec.name].defaults, **spec.settings}
+        base = {**defaults_of(PLANNERS[spec.name].Settings), **spec.settings}
         if all(base.get(k) == val for k, val in v.settings.items()):
             continue
         d = copy.deepcopy(data)

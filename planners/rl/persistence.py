@@ -28,6 +28,8 @@ from typing import Any
 
 import torch
 
+from planners.settings import PlannerSettings, defaults_of
+
 META_NAME = "uavbench.json"
 WEIGHT_MEMBERS = ("policy.pth", "policy.optimizer.pth")
 #: the plain counters of SB3's ``data`` entry a resumed training continues from
@@ -118,8 +120,10 @@ def _same_kind(default: Any, value: Any) -> bool:
     return isinstance(value, type(default))
 
 
-def check_params(path: str | Path, planner: str, defaults: dict[str, Any], params: dict[str, Any]) -> None:
-    """Refuse stored settings the planner does not know or of another type than its defaults."""
+def check_params(path: str | Path, planner: str, settings: type[PlannerSettings], params: dict[str, Any]) -> None:
+    """Refuse stored settings the planner's settings dataclass does not know or of another type than its
+    defaults (their ranges and rules are checked when the planner builds its settings from them)."""
+    defaults = defaults_of(settings)
     unknown = sorted(set(params) - set(defaults))
     if unknown:
         raise ModelFileError(f"{path}: setting(s) {', '.join(unknown)} are not settings of planner {planner!r}")

@@ -8,13 +8,14 @@ network (no SB3 ``predict``).
 The settings (``--set key=value`` on the CLI; ``uavbench planners NAME`` lists them with their types, defaults,
 ranges and docs) are declared once, in :mod:`planners.rl.settings`. Randomness: SB3 is given no
 seed (it would seed the global generators); the planner keeps private torch/numpy generator states and
-swaps them in around every SB3 call (:func:`planners.rl.common.private_rng`), so the process' global state is
+swaps them in around every SB3 call (:func:`planners.rl.rng.private_rng`), so the process' global state is
 untouched and the same seed gives the same parameters.
 """
 
 from __future__ import annotations
 
-from typing import Any, ClassVar
+from pathlib import Path
+from typing import Any, ClassVar, Self
 
 import numpy as np
 import torch
@@ -23,33 +24,28 @@ from stable_baselines3.common.callbacks import CallbackList
 from envs.config import EnvConfig
 from envs.sim import CoverageSim, Scenario, joint_move_rule
 from planners.base import Planner
-from planners.rl.common import (
-    MAX_ROLLOUT,
-    MODEL_DIR,  # noqa: F401 - the shipped models' folder, as before
-    LinearDecay,
-    TrainingCurve,
-    pretrained_path,
-    private_rng,
-    seed_states,
-    training_env,
-)
+from planners.rl.curve import LinearDecay, TrainingCurve
 from planners.rl.decentralized import DecentralizedPolicy
 from planners.rl.masking import MaskedActorCriticPolicy, MaskedRecurrentActorCriticPolicy
 from planners.rl.model_files import ModelFiles
 from planners.rl.networks import CoverageCNN, policy_logits
 from planners.rl.numpy_actor import NumpyActor
+from planners.rl.paths import pretrained_path, shipped_model
 from planners.rl.persistence import read_meta  # noqa: F401 - re-exported
-from planners.rl.settings import MODES, A2CSettings, PGSettings, PPOSettings, RecurrentPPOSettings, RLSettings
+from planners.rl.rng import private_rng, seed_states
+from planners.rl.settings import A2CSettings, PGSettings, PPOSettings, RecurrentPPOSettings, RLSettings
+from planners.rl.train_env import MAX_ROLLOUT, shrunk_rollout, training_env
 
 
-class SB3Planner(ModelFiles, Planner):
+class SB3Planner(Planner):
     """Base of the SB3-backed planners (see the module doc for the settings)."""
 
     learns = True
     #: a policy acts on what it observes: on an unknown map that is the team's belief (unknown cells read 3 in
     #: channel 0), so it plays either; one trained on belief observations (``--sensing R``) knows what 3 means
     sensing_modes: ClassVar[frozenset[str]] = frozenset({"known", "radius"})
-    settings = RLSettings
+    Settings = RLSettings
+    settings: RLSettings
     #: algorithm hyper-parameter names passed through to the SB3 constructor
     algo_keys: ClassVar[tuple[str, ...]] = ()
     max_budget: ClassVar[int | None] = 10**10
@@ -58,25 +54,11 @@ class SB3Planner(ModelFiles, Planner):
 
     def __init__(self, config: EnvConfig, seed: int = 0, **params: Any):
         super().__init__(config, seed, **params)
-        p = self.params
-        rollout = int(p["n_copies"]) * config.n_uavs * int(p["n_steps"])
-        if rollout > MAX_ROLLOUT:
+        s = self.settings
+        rollout = s.n_copies * config.n_uavs * s.n_steps
+        if rollout > MAX_ROLLOUT:  # a rule of the settings and the task together
             raise ValueError(f"planner {self.name!r}: n_copies x UAVs x n_steps = {rollout:,} agent-steps per rollout, "
                              f"more than {MAX_ROLLOUT:,} (its observations would not fit in memory)")
-        if p["mode"] not in MODES:
-            raise ValueError(f"planner {self.name!r}: mode must be one of {', '.join(MODES)}, got {p['mode']!r}")
-        if p["pretrained"] and not pretrained_path(p["pretrained"]).is_file():
-            raise ValueError(f"planner {self.name!r}: pretrained model {p['pretrained']!r}: no such file")
-        if int(p["dest_head"]) and p["view"] != "ego":
-            raise ValueError(f"planner {self.name!r}: dest_head (a learned score of each move's destination) "
-                             f"needs view='ego'")
-        if p["frontier_step"] and (p["view"] != "ego" or not p["frontier"]):
-            raise ValueError(f"planner {self.name!r}: frontier_step (a learned logit per step of the frontier "
-                             f"distance) needs frontier=true and view='ego'")
-        if int(p["patch"]) and p["view"] != "ego":
-            raise ValueError(f"planner {self.name!r}: patch (a patch round the UAV) needs view='ego'")
-        if p["mode"] == "decentralized" and self.recurrent:
-            raise ValueError(f"planner {self.name!r}: decentralized mode is not supported for the LSTM policy")
         # the observation is part of the policy: act with the view it was trained on
         self.config = self._observation_config(config)
         self.scenario = Scenario(self.config)
@@ -84,81 +66,80 @@ class SB3Planner(ModelFiles, Planner):
         self.trained_on: dict[str, Any] | None = None
         self._rng_torch, self._rng_np, self._rng_py = seed_states(seed)
         self._env: Any = None
+        self.files = ModelFiles(self)  #: saving, loading and moving the trained model
+        self._np_key: tuple[int, int] | None = None  #: the model the exported actor was built from
 
     # ---- settings -----------------------------------------------------------------------------------------
     def _observation_config(self, config: EnvConfig) -> EnvConfig:
-        p = self.params
-        return config.replace(view=p["view"], ego_radius=int(p["ego_radius"]), frontier=bool(p["frontier"]),
-                              frontier_nfz=bool(p["frontier_nfz"]))
+        s = self.settings
+        return config.replace(view=s.view, ego_radius=s.ego_radius, frontier=s.frontier, frontier_nfz=s.frontier_nfz)
 
     @property
     def decentralized(self) -> bool:
-        return self.params["mode"] == "decentralized"
+        return self.settings.mode == "decentralized"
 
     def train_config(self) -> EnvConfig:
-        return self.config.replace(starts=self.params["train_starts"])
+        return self.config.replace(starts=self.settings.train_starts)
 
     def policy_kwargs(self) -> dict[str, Any]:
-        p = self.params
+        s = self.settings
         kw: dict[str, Any] = {"features_extractor_class": CoverageCNN, "normalize_images": False,
-                              "features_extractor_kwargs": {"features_dim": int(p["features_dim"]),
-                                                            "channels": tuple(p["channels"]),
+                              "features_extractor_kwargs": {"features_dim": s.features_dim,
+                                                            "channels": tuple(s.channels),
                                                             "strides": self.strides(),
                                                             "input_scale": self.input_scale(),
-                                                            "patch": int(p["patch"])},
-                              "net_arch": dict(pi=list(p["net_arch"]), vf=list(p["net_arch"]))}
+                                                            "patch": s.patch},
+                              "net_arch": dict(pi=list(s.net_arch), vf=list(s.net_arch))}
         if self.decentralized:
             kw["n_agents"] = self.config.n_uavs
-        if self.params["mask"]:  # the masked policy classes (and the decentralized one) take the view
-            kw["mask_view"] = self.params["view"]
-        if int(self.params["dest_head"]) or self.params["frontier_step"]:
-            kw.update(mask_view=self.params["view"], mask=bool(self.params["mask"]),
-                      dest_layers=int(self.params["dest_head"]), dest_scale=self.input_scale())
-        if self.params["frontier_step"]:
+        if s.mask:  # the masked policy classes (and the decentralized one) take the view
+            kw["mask_view"] = s.view
+        if s.dest_head or s.frontier_step:
+            kw.update(mask_view=s.view, mask=s.mask, dest_layers=s.dest_head, dest_scale=self.input_scale())
+        if s.frontier_step:
             kw["frontier_step"] = True
         return kw
 
     def input_scale(self) -> tuple[float, ...] | None:
         # distances 0-63 in the frontier channel; 1/16 puts a few moves in the range of the 0/1/2 channels
-        return (1.0, 1.0, 1.0, 1.0, 1 / 16) if self.params["frontier"] else None
+        return (1.0, 1.0, 1.0, 1.0, 1 / 16) if self.settings.frontier else None
 
     def strides(self) -> tuple[int, int, int]:
-        if self.params["strides"]:
-            return tuple(int(s) for s in self.params["strides"])  # type: ignore[return-value]
-        return (2, 2, 2) if self.params["view"] == "ego" else (1, 2, 2)
+        if self.settings.strides:
+            return tuple(int(s) for s in self.settings.strides)  # type: ignore[return-value]
+        return (2, 2, 2) if self.settings.view == "ego" else (1, 2, 2)
 
     def policy_class(self) -> Any:
         from stable_baselines3.common.policies import ActorCriticPolicy
 
         if self.decentralized:
             return DecentralizedPolicy  # masks in its per-UAV policies (policy_kwargs' mask_view)
-        masked = self.params["mask"] or int(self.params["dest_head"]) or self.params["frontier_step"]
-        return MaskedActorCriticPolicy if masked else ActorCriticPolicy
+        return MaskedActorCriticPolicy if self.settings.masked else ActorCriticPolicy
 
     def algo_class(self) -> Any:
         raise NotImplementedError
 
     def algo_kwargs(self) -> dict[str, Any]:
-        kw = {k: self.params[k] for k in self.algo_keys}
-        if self.params["lr_decay"] and "learning_rate" in kw:
+        kw = {k: getattr(self.settings, k) for k in self.algo_keys}
+        if self.settings.lr_decay and "learning_rate" in kw:
             kw["learning_rate"] = LinearDecay(float(kw["learning_rate"]))
         return kw
 
     # ---- training -----------------------------------------------------------------------------------------
     def make_env(self, seed: int | None = None) -> Any:
-        """The training VecEnv (:func:`planners.rl.common.training_env`) of this planner's settings."""
-        return training_env(self.name, self.train_config(), self.params, self.seed if seed is None else seed,
+        """The training VecEnv (:func:`planners.rl.train_env.training_env`) of this planner's settings."""
+        return training_env(self.name, self.train_config(), self.settings, self.seed if seed is None else seed,
                             self.decentralized)
 
     def build(self, env: Any = None, tensorboard_log: str | None = None) -> Any:
         """Create the SB3 model (untrained) on ``env`` (default: :meth:`make_env`)."""
-        torch.set_num_threads(int(self.params["threads"]))
+        torch.set_num_threads(self.settings.threads)
         self._env = env if env is not None else self.make_env()
         with private_rng(self):
             self.model = self.algo_class()(self.policy_class(), self._env, policy_kwargs=self.policy_kwargs(),
                                            device="cpu", seed=None, verbose=0, tensorboard_log=tensorboard_log,
                                            **self.algo_kwargs())
-        self.trained_on = self._meta_config()
+        self.trained_on = self.train_config().to_dict()
         return self.model
 
     def learn(self, timesteps: int, callback: Any = None, progress_bar: bool = False,
@@ -168,8 +149,8 @@ class SB3Planner(ModelFiles, Planner):
             self.build()
         elif self.model.env is None:
             self.model.set_env(self.make_env(seed=self.seed + int(self.model.num_timesteps)))
-        torch.set_num_threads(int(self.params["threads"]))
-        curve = TrainingCurve(self.info.setdefault("curve", {}), int(self.params["curve_every"]))
+        torch.set_num_threads(self.settings.threads)
+        curve = TrainingCurve(self.info.setdefault("curve", {}), self.settings.curve_every)
         extra = callback if isinstance(callback, list) else [callback] if callback is not None else []
         callback = CallbackList([curve, *extra])
         with private_rng(self):
@@ -186,32 +167,41 @@ class SB3Planner(ModelFiles, Planner):
         return self
 
     def _fit(self, budget: int | None) -> None:
-        ref = self.params["pretrained"]
+        ref = self.settings.pretrained
         if ref:  # a trained model stands in the table beside the trainings of the run
             self.load(pretrained_path(ref))
             self.info["pretrained"] = ref
             return
         budget = budget if budget is not None else 100_000
-        if self.model is None:
-            self._shrink_for_budget(budget)
+        shrunk = shrunk_rollout(self.settings, self.config.n_uavs, budget) if self.model is None else None
+        if shrunk is not None:  # a budget smaller than one rollout trains that budget, not a whole rollout
+            self.settings = shrunk
+            self.info["shrunk_rollout"] = {"n_copies": shrunk.n_copies, "n_steps": shrunk.n_steps}
         self.learn(budget)
-
-    def _shrink_for_budget(self, budget: int) -> None:
-        """A budget smaller than one rollout (``n_copies x UAVs x n_steps``) would still train a whole
-        rollout: shrink the rollout to the budget instead (smoke tests, tiny fits); noted in ``info``."""
-        p, U = self.params, self.config.n_uavs
-        if budget >= int(p["n_copies"]) * U * int(p["n_steps"]):
-            return
-        copies = max(1, min(int(p["n_copies"]), budget // (U * 8)))
-        steps = max(8, -(-budget // (copies * U)))
-        p.update(n_copies=copies, n_steps=steps)
-        if "batch_size" in p:
-            p["batch_size"] = min(int(p["batch_size"]), copies * U * steps)
-        self.info["shrunk_rollout"] = {"n_copies": copies, "n_steps": steps}
 
     @property
     def num_timesteps(self) -> int:
         return int(self.model.num_timesteps) if self.model is not None else 0
+
+    # ---- model files: held by ``files`` (planners.rl.model_files.ModelFiles) --------------------------------
+    def save(self, path: str | Path) -> Path:
+        return self.files.save(path)
+
+    def load(self, path: str | Path, env: Any = None) -> Self:
+        """Load a saved model (its settings replace this planner's); refuses a model that does not fit."""
+        self.files.load(path, env)
+        return self
+
+    def default_model_path(self) -> Path:
+        """The shipped model of this planner for this task's map knowledge."""
+        return shipped_model(self.name, self.config.sensing)
+
+    def load_default(self) -> Self:
+        return self.load(self.files.shipped())
+
+    def transfer(self, config: EnvConfig) -> SB3Planner:
+        """A planner for ``config`` that runs this planner's trained policy (same network object)."""
+        return self.files.transfer(config)
 
     # ---- acting -------------------------------------------------------------------------------------------
     def _require_model(self) -> None:
@@ -220,10 +210,10 @@ class SB3Planner(ModelFiles, Planner):
 
     def _numpy_actor(self) -> NumpyActor | None:
         """The exported actor, rebuilt whenever the model's parameters may have changed."""
-        if self.params["inference"] != "numpy" or self.decentralized:
+        if self.settings.inference != "numpy" or self.decentralized:
             return None
         key = (id(self.model), self.num_timesteps)
-        if getattr(self, "_np_key", None) != key:
+        if self._np_key != key:
             self._np_actor = NumpyActor(self.model.policy, self.scenario_obs_shape())
             self._np_key = key
         return self._np_actor
@@ -256,13 +246,13 @@ class SB3Planner(ModelFiles, Planner):
             with torch.inference_mode():
                 logits, state = self.logits(flat, state)
                 lg = logits.numpy()
-        if not self.params["deterministic"]:  # Gumbel-max sampling from the planner's own generator
-            temp = float(self.params["temperature"])
+        if not self.settings.deterministic:  # Gumbel-max sampling from the planner's own generator
+            temp = float(self.settings.temperature)
             if temp != 1.0:  # softmax(logits / T): below 1 sharper, still never stuck in argmax's loops
                 lg = lg / temp
             lg = lg + self.rng.gumbel(size=lg.shape)
         actions = lg.argmax(1).reshape(B, U)
-        if self.params["shield"]:
+        if self.settings.shield:
             actions = joint_move_rule(sim.sc, sim.pos, actions)
         return actions, state
 
@@ -285,7 +275,8 @@ class PPOPlanner(SB3Planner):
 
     name = "ppo"
     label = "PPO"
-    settings = PPOSettings
+    Settings = PPOSettings
+    settings: PPOSettings
     algo_keys = ("learning_rate", "n_steps", "batch_size", "n_epochs", "gamma", "gae_lambda", "clip_range",
                  "ent_coef", "vf_coef", "max_grad_norm")
 
@@ -300,7 +291,8 @@ class A2CPlanner(SB3Planner):
 
     name = "a2c"
     label = "A2C (sync. A3C)"
-    settings = A2CSettings
+    Settings = A2CSettings
+    settings: A2CSettings
     algo_keys = ("learning_rate", "n_steps", "gamma", "gae_lambda", "ent_coef", "vf_coef", "max_grad_norm")
 
     def algo_class(self) -> Any:
@@ -310,7 +302,7 @@ class A2CPlanner(SB3Planner):
 
     def algo_kwargs(self) -> dict[str, Any]:
         kw = super().algo_kwargs()
-        kw["use_rms_prop"] = bool(self.params["rms_prop"])
+        kw["use_rms_prop"] = self.settings.rms_prop
         return kw
 
 
@@ -319,7 +311,8 @@ class PGPlanner(SB3Planner):
 
     name = "pg"
     label = "PG (REINFORCE)"
-    settings = PGSettings
+    Settings = PGSettings
+    settings: PGSettings
     algo_keys = ("learning_rate", "n_steps", "gamma", "ent_coef", "vf_coef", "max_grad_norm", "baseline",
                  "normalize_advantage", "batch_size", "minibatch_steps")
 
@@ -336,13 +329,9 @@ class RecurrentPPOPlanner(SB3Planner):
     name = "recurrent_ppo"
     label = "PPO + LSTM"
     recurrent = True
-    settings = RecurrentPPOSettings
+    Settings = RecurrentPPOSettings
+    settings: RecurrentPPOSettings
     algo_keys = PPOPlanner.algo_keys
-
-    def __init__(self, config: EnvConfig, seed: int = 0, **params: Any):
-        super().__init__(config, seed, **params)
-        if self.params["lstm"] not in ("actor", "both"):
-            raise ValueError(f"planner {self.name!r}: lstm must be 'actor' or 'both', got {self.params['lstm']!r}")
 
     def algo_class(self) -> Any:
         from sb3_contrib import RecurrentPPO
@@ -352,13 +341,12 @@ class RecurrentPPOPlanner(SB3Planner):
     def policy_class(self) -> Any:
         from sb3_contrib.common.recurrent.policies import RecurrentActorCriticPolicy
 
-        masked = self.params["mask"] or int(self.params["dest_head"]) or self.params["frontier_step"]
-        return MaskedRecurrentActorCriticPolicy if masked else RecurrentActorCriticPolicy
+        return MaskedRecurrentActorCriticPolicy if self.settings.masked else RecurrentActorCriticPolicy
 
     def policy_kwargs(self) -> dict[str, Any]:
         kw = super().policy_kwargs()
-        kw.update(lstm_hidden_size=int(self.params["lstm_hidden_size"]), n_lstm_layers=1, shared_lstm=False,
-                  enable_critic_lstm=self.params["lstm"] == "both")
+        kw.update(lstm_hidden_size=self.settings.lstm_hidden_size, n_lstm_layers=1, shared_lstm=False,
+                  enable_critic_lstm=self.settings.lstm == "both")
         return kw
 
     def _reset(self, sim: CoverageSim) -> Any:

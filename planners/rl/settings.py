@@ -15,7 +15,11 @@ from planners.settings import PlannerSettings, Setting, setting
 MODES = ("centralized", "decentralized")
 
 
-@dataclass
+def _n_steps(default: int) -> Any:
+    return setting(default, "agent-steps per sub-env per rollout", 1, 100_000)
+
+
+@dataclass(frozen=True)
 class RLSettings(PlannerSettings):
     """Settings common to the four learners (``ppo``, ``a2c``, ``recurrent_ppo``, ``pg``)."""
 
@@ -95,9 +99,26 @@ class RLSettings(PlannerSettings):
     vf_coef: float = setting(0.5, "value loss coefficient", 0, 100)
     max_grad_norm: float = setting(0.5, "gradient-norm clip", 0, 1e6, lo_open=True)
 
+    # every learner has it, with its own default (declared last here, first in each learner's settings)
+    n_steps: int = _n_steps(64)
 
-def _n_steps(default: int) -> Any:
-    return setting(default, "agent-steps per sub-env per rollout", 1, 100_000)
+    def validate(self) -> None:
+        from planners.rl.paths import pretrained_path
+
+        if self.pretrained and not pretrained_path(self.pretrained).is_file():
+            raise ValueError(f"pretrained model {self.pretrained!r}: no such file")
+        if self.dest_head and self.view != "ego":
+            raise ValueError("dest_head (a learned score of each move's destination) needs view='ego'")
+        if self.frontier_step and (self.view != "ego" or not self.frontier):
+            raise ValueError("frontier_step (a learned logit per step of the frontier distance) needs "
+                             "frontier=true and view='ego'")
+        if self.patch and self.view != "ego":
+            raise ValueError("patch (a patch round the UAV) needs view='ego'")
+
+    @property
+    def masked(self) -> bool:
+        """Whether the policy is one of the masked classes (the mask, a destination head or frontier steps)."""
+        return bool(self.mask or self.dest_head or self.frontier_step)
 
 
 _PPO_SPACE: dict[str, tuple[Any, ...]] = {
@@ -114,7 +135,7 @@ _PPO_SPACE: dict[str, tuple[Any, ...]] = {
 _ONE_STEP = {k: _PPO_SPACE[k] for k in ("learning_rate", "ent_coef", "gamma")}
 
 
-@dataclass
+@dataclass(frozen=True)
 class PPOSettings(RLSettings):
     """PPO (clipped surrogate, GAE)."""
 
@@ -126,7 +147,7 @@ class PPOSettings(RLSettings):
     clip_range: float = setting(0.2, "PPO's clip range", 0, 10, lo_open=True)
 
 
-@dataclass
+@dataclass(frozen=True)
 class A2CSettings(RLSettings):
     """A2C: n-step returns, one update per rollout."""
 
@@ -139,7 +160,7 @@ class A2CSettings(RLSettings):
     rms_prop: bool = setting(False, "RMSprop instead of Adam")
 
 
-@dataclass
+@dataclass(frozen=True)
 class PGSettings(RLSettings):
     """REINFORCE (planners.rl.pg)."""
 
@@ -155,7 +176,7 @@ class PGSettings(RLSettings):
     minibatch_steps: bool = setting(False, "one gradient step per minibatch (false: one per rollout)")
 
 
-@dataclass
+@dataclass(frozen=True)
 class RecurrentPPOSettings(PPOSettings):
     """PPO with an LSTM after the CNN (the paper's Fig. 3)."""
 
@@ -163,6 +184,11 @@ class RecurrentPPOSettings(PPOSettings):
     lstm: str = setting("both", "actor: an LSTM in the actor, feed-forward critic; both: an LSTM in the critic too",
                         choices=("actor", "both"))
     lstm_hidden_size: int = setting(64, "LSTM width", 1, 4096)
+
+    def validate(self) -> None:
+        super().validate()
+        if self.mode == "decentralized":
+            raise ValueError("decentralized mode is not supported for the LSTM policy")
 
 
 __all__ = ["MODES", "A2CSettings", "PGSettings", "PPOSettings", "RLSettings", "RecurrentPPOSettings"]
