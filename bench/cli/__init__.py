@@ -95,7 +95,11 @@ def main(argv: Sequence[str] | None = None) -> int:
 
     parser = build_parser()
     try:
-        args = parser.parse_args(argv)
+        args, extra = parser.parse_known_args(argv)
+        if extra and getattr(args, "command", None) == "maps" and not any(e.startswith("-") for e in extra):
+            args.maps += extra  # files after an option (``maps validate --unreachable ignore A B``)
+        elif extra:
+            parser.error(f"unrecognized arguments: {' '.join(extra)}")
     except SystemExit as exc:  # --help (0) or a refused option (2, its line already printed)
         return exc.code if isinstance(exc.code, int) else EXIT_USAGE
     try:
