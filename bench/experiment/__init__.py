@@ -20,7 +20,7 @@ An experiment is a product of axes (BenchMARL's ``Benchmark(algorithms, tasks, s
     [planners.ppo]                            # one table per planner (registry name)
     budgets  = [60000]                        # agent-steps for learners, the planner's unit otherwise
     budget_unit = "agent-steps"               # optional: what the budget counts, for the tables
-    settings = { n_copies = 8 }               # planner settings (checked against its defaults)
+    settings = { n_copies = 8 }               # planner settings (checked by its settings dataclass)
     env      = { starts = "random" }          # optional EnvConfig overrides for this planner
 
     [planners.ppo_paper]                      # a variant: a registered planner under another name,
