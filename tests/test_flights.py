@@ -15,11 +15,10 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from bench.speed.flights import greedy_metrics, packed_task
 from envs.config import EnvConfig
-from envs.maps import load_map
-from envs.metrics import EpisodeMetrics
 from envs.rollout import rollout
-from envs.sim import CoverageSim, Scenario
+from envs.sim import Scenario
 from planners import PLANNERS, make_planner
 from planners.flight_check import retime
 
@@ -28,44 +27,14 @@ OFFLINE = [n for n, cls in PLANNERS.items() if cls.offline and not cls.learns]
 NOT_SLOWER_THAN_GREEDY = ("ga", "moead")
 
 
-def task(tmp_path: Path, ref: str, n_uavs: int, packing: str, seed: int = 0, actions: int = 4) -> EnvConfig:
-    """The generated map ``ref`` with ``n_uavs`` start cells placed by ``packing`` (``top``: the first free
-    cells, side by side; ``cluster``: the cells nearest one random cell; ``spread``: random cells), written to a
-    file; the step limit three times the default."""
-    gm = load_map(ref)
-    rows = [list(r) for r in gm.to_text().replace("S", ".").splitlines()]
-    free = [(r, c) for r, row in enumerate(rows) for c, ch in enumerate(row) if ch == "."]
-    rng = np.random.default_rng(seed)
-    if packing == "top":
-        pick = free[:n_uavs]
-    elif packing == "cluster":
-        r0, c0 = free[int(rng.integers(len(free)))]
-        pick = sorted(free, key=lambda p: (abs(p[0] - r0) + abs(p[1] - c0), p))[:n_uavs]
-    else:
-        pick = [free[i] for i in rng.choice(len(free), n_uavs, replace=False)]
-    for r, c in pick:
-        rows[r][c] = "S"
-    path = tmp_path / f"{ref.replace(':', '_')}_{n_uavs}_{packing}_{seed}.txt"
-    path.write_text("\n".join("".join(r) for r in rows) + "\n")
-    cfg = EnvConfig(map=str(path), n_uavs=n_uavs, actions=actions)
-    return EnvConfig(map=str(path), n_uavs=n_uavs, actions=actions, i_max=3 * Scenario(cfg).i_max)
-
-
-def greedy_flight(cfg: EnvConfig) -> EpisodeMetrics:
-    """One episode of ``greedy`` from the map's starts."""
-    planner = make_planner("greedy", cfg)
-    sim = CoverageSim(planner.scenario, 1)
-    sim.reset(seed=0)
-    state = planner.reset(sim)
-    while True:
-        a, state = planner.act(sim, state)
-        if sim.step(a).done[0]:
-            return sim.episode_metrics(0)
+def task(tmp_path: Path, ref: str, n_uavs: int, packing: str, seed: int = 0) -> EnvConfig:
+    """The map ``ref`` with ``n_uavs`` starts placed by ``packing``, the step limit three times the default."""
+    return packed_task(tmp_path, ref, n_uavs, packing, seed)
 
 
 def check_task(cfg: EnvConfig, seed: int, compare_greedy: bool = True) -> None:
     """Every offline planner (and greedy) on the task: the properties of the module docstring."""
-    greedy = greedy_flight(cfg)
+    greedy = greedy_metrics(cfg)
     where = f"{cfg.map} ({cfg.n_uavs} UAVs, seed {seed})"
     assert greedy.full_coverage and greedy.collisions_uav == 0 and greedy.collisions_obstacle == 0, \
         f"greedy on {where}: {greedy}"
