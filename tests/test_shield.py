@@ -20,9 +20,10 @@ def test_no_uav_collision_under_random_joint_actions(spec, actions, backend):
     for n_uavs in (2, 3, 8):
         sim = CoverageSim(EnvConfig(map=spec, n_uavs=n_uavs, actions=actions), 6, seed=1, backend=backend)
         sim.reset(seed=int(rng.integers(1000)))
-        for _ in range(150):
+        for t in range(150):
             a = rng.integers(0, actions, size=(6, n_uavs))
-            res = sim.step(joint_move_rule(sim.sc, sim.pos, a))
+            pref = rng.normal(size=(6, n_uavs, actions)) if t % 2 else None  # a policy's logits, or none
+            res = sim.step(joint_move_rule(sim.sc, sim.pos, a, preference=pref))
             assert int(sim.c_uav.sum()) == 0
             if res.done.any():
                 sim.reset(mask=res.done)
@@ -70,7 +71,7 @@ def test_off_by_default_and_in_the_papers_setting():
     from planners import PLANNERS
 
     for name in ("ppo", "a2c", "pg", "recurrent_ppo"):
-        assert PLANNERS[name].defaults["shield"] is False
+        assert PLANNERS[name].Settings().shield is False
 
 
 def test_a_learner_acting_through_the_rule_never_collides():
@@ -81,3 +82,22 @@ def test_a_learner_acting_through_the_rule_never_collides():
     planner.fit(64)  # an almost untrained policy: close to random moves, many would-be conflicts
     summary = evaluate(planner, episodes=2, seed=0).summary()
     assert summary["collisions_uav"] == 0
+
+
+def test_with_preferences_a_held_uav_takes_its_best_free_action():
+    """Two UAVs asked to swap: with preferences, each gives way by its next preferred free move, not a hold."""
+    sim = CoverageSim(EnvConfig(map="E1", n_uavs=2, actions=4), 1, backend="numpy")
+    sc = sim.sc
+    free = set(np.flatnonzero(sc.coverable & ~sc.nfz).tolist())
+    # two side-by-side cells, a free cell below the second one
+    c = next(c for c in sorted(free) if c + 1 in free and c + 1 + sc.W in free and (c % sc.W) + 1 < sc.W)
+    sim.reset(starts=np.array([c, c + 1]))
+    east, west = 1, 3  # 4-action set: N, E, S, W
+    pref = np.zeros((1, 2, 4))
+    pref[0, 0] = [0.0, 3.0, 0.0, 0.0]  # UAV 0: east first (into UAV 1's cell)
+    pref[0, 1] = [0.0, 1.0, 2.0, 3.0]  # UAV 1: west first (into UAV 0's cell), then south
+    a = joint_move_rule(sc, sim.pos, np.array([[east, west]]), preference=pref)
+    assert WAIT not in a[0].tolist() and a[0, 0] != east  # the swap is off; both find a free move
+    before = sim.pos.copy()
+    sim.step(a)
+    assert int(sim.c_uav.sum()) == 0 and (sim.pos != before).all()

@@ -4,14 +4,20 @@ The simulator resolves a UAV-UAV conflict (two UAVs ending in one cell, or swapp
 where they are and counting a collision on each. A planner that acts through :func:`joint_move_rule` never
 sends such a conflict: the moves of a joint action are resolved in UAV order (a lower index has the right of
 way), so a move into a cell another UAV holds or enters, or a swap, is turned into a hold of the UAV with the
-lower priority, repeated until no conflict is left (a UAV that holds can block another one). A held UAV
-holds with ``WAIT`` where it can stay (a hover in the 5-action set, else a cell next to an obstacle or the
-border); where it cannot (4 or 8 actions in the open) it takes the first free move instead (a cell no other
-UAV holds or enters, not a swap), and only when there is none a ``WAIT`` that the simulator counts as a
-blocked move. The simulator still counts every collision: a planner that does not use the rule shows its own.
+lower priority, repeated until no conflict is left (a UAV that holds can block another one).
+
+A UAV that gives way then takes, given the UAVs' preferences over their actions (a policy's logits), its most
+preferred free action (a hover, or a move into a cell no other UAV holds or enters, not a swap), so that two
+deterministic UAVs facing each other do not hold for ever. Without preferences it holds with ``WAIT`` where it
+can stay (a hover in the 5-action set, else a cell next to an obstacle or the border); where it cannot (4 or
+8 actions in the open) it takes the first free move instead, and only when there is none a ``WAIT`` that the
+simulator counts as a blocked move. The simulator still counts every collision: a planner that does not use
+the rule shows its own.
 
 Moves blocked by an obstacle and the UAV's own hover are left as chosen: the rule only touches conflicts
-between UAVs. It is one compiled loop over copies, a few microseconds a joint decision.
+between UAVs. It is one compiled loop over copies, a few microseconds a joint decision. Decentralized
+execution can follow it too when each UAV hears the intended moves of the UAVs before it in the order (one
+round of messages a step); it reads nothing but positions and intended moves.
 """
 
 from __future__ import annotations
@@ -24,19 +30,29 @@ from envs.sim.scenario import WAIT, Scenario
 __all__ = ["joint_move_rule"]
 
 
-def joint_move_rule(sc: Scenario, pos: np.ndarray, actions: np.ndarray) -> np.ndarray:
+def joint_move_rule(sc: Scenario, pos: np.ndarray, actions: np.ndarray,
+                    preference: np.ndarray | None = None) -> np.ndarray:
     """The joint actions ``actions`` (B, U) of UAVs on flat cells ``pos`` (B, U), rewritten so that the
-    simulator finds no UAV-UAV conflict in them (a new array; the input is not changed)."""
+    simulator finds no UAV-UAV conflict in them (a new array; the input is not changed).
+
+    ``preference`` (B, U, n_actions), e.g. a policy's logits: a UAV that must give way takes its most preferred
+    action that is free (a hover, or a move into a cell no other UAV holds or enters, not a swap) instead of
+    holding, so that two deterministic UAVs facing each other do not hold for ever; without it, it holds."""
     a = np.array(actions, np.int64).reshape(pos.shape)
     if pos.shape[1] < 2:
         return a
     n_moves = sc.next_cell.shape[1] - 2  # the last two columns are WAIT and IDLE
-    _rule_kernel(a, np.ascontiguousarray(pos, np.int64), sc.next_cell, sc.blocked, n_moves, WAIT)
+    if preference is None:
+        rank = np.empty((0, 0, 0), np.int64)
+    else:  # each UAV's actions, most preferred first
+        rank = np.argsort(-np.asarray(preference, np.float64).reshape(*pos.shape, n_moves), axis=2, kind="stable")
+    _rule_kernel(a, np.ascontiguousarray(pos, np.int64), sc.next_cell, sc.blocked, sc.action_hover, rank,
+                 n_moves, WAIT)
     return a
 
 
 @njit(cache=True, nogil=True)
-def _rule_kernel(a, pos, next_cell, blocked, n_moves, wait):  # pragma: no cover - compiled
+def _rule_kernel(a, pos, next_cell, blocked, hover, rank, n_moves, wait):  # pragma: no cover - compiled
     B, U = a.shape
     tgt = np.empty(U, np.int64)
     held = np.zeros(U, np.bool_)
@@ -60,17 +76,23 @@ def _rule_kernel(a, pos, next_cell, blocked, n_moves, wait):  # pragma: no cover
                     tgt[k] = pos[b, k]
                     held[k] = True
                     changed = True
+        ranked = rank.shape[0] > 0
         for u in range(U):
             if not held[u]:
                 continue
             cur = pos[b, u]
             a[b, u] = wait
-            if not blocked[cur, next_cell.shape[1] - 2]:
+            if not ranked and not blocked[cur, next_cell.shape[1] - 2]:
                 continue  # a hold is possible here
-            for m in range(n_moves):  # no stay possible: the first move into a free cell
+            # ranked: the most preferred free action; else (no stay possible) the first move into a free cell
+            for k in range(n_moves):
+                m = rank[b, u, k] if ranked else k
                 c = next_cell[cur, m]
                 if c == cur:
-                    continue
+                    if hover[m]:
+                        a[b, u] = m
+                        break
+                    continue  # a blocked move is no way out
                 free = True
                 for v in range(U):
                     if v != u and (tgt[v] == c or (c == pos[b, v] and tgt[v] == cur)):

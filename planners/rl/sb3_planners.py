@@ -150,12 +150,31 @@ class SB3Planner(Planner):
         elif self.model.env is None:
             self.model.set_env(self.make_env(seed=self.seed + int(self.model.num_timesteps)))
         torch.set_num_threads(self.settings.threads)
+        if self.settings.demonstrations and "demonstrations" not in self.info and not self.num_timesteps:
+            self.info["demonstrations"] = self.clone_demonstrations()
         curve = TrainingCurve(self.info.setdefault("curve", {}), self.settings.curve_every)
         extra = callback if isinstance(callback, list) else [callback] if callback is not None else []
         callback = CallbackList([curve, *extra])
         with private_rng(self):
             self.model.learn(int(timesteps), callback=callback, progress_bar=progress_bar,
                              reset_num_timesteps=False, tb_log_name=tb_log_name or self.name)
+
+    def clone_demonstrations(self) -> dict[str, Any]:
+        """Behaviour cloning from the ``demonstrations`` expert's flights (:mod:`planners.rl.demonstrations`),
+        before the first RL update; returns what it did (recorded in ``info``)."""
+        from planners.rl.demonstrations import clone, fly_demonstrations
+        from planners.rl.vec_env import parse_episode_maps
+
+        s = self.settings
+        em = s.episode_maps
+        specs = parse_episode_maps([em] if isinstance(em, str) else list(em))
+        with private_rng(self):
+            demos = fly_demonstrations(s.demonstrations, self.train_config(), specs, s.demo_maps, self.seed,
+                                       s.gamma, s.reward_scale)
+            done = clone(self.model.policy, demos, s.demo_epochs, s.demo_lr, 256, s.vf_coef, self.seed)
+        self._np_key = None  # the parameters changed: rebuild the exported actor
+        return {"expert": s.demonstrations, "maps": len(demos.maps), "expert_steps": int(sum(demos.steps)),
+                "fly_s": demos.wall_s, **done}
 
     def fit(self, budget: int | None = None) -> SB3Planner:
         """Train; or, with ``pretrained``, load the model and report the training time its learning curve
@@ -253,7 +272,7 @@ class SB3Planner(Planner):
             lg = lg + self.rng.gumbel(size=lg.shape)
         actions = lg.argmax(1).reshape(B, U)
         if self.settings.shield:
-            actions = joint_move_rule(sim.sc, sim.pos, actions)
+            actions = joint_move_rule(sim.sc, sim.pos, actions, preference=lg.reshape(B, U, -1))
         return actions, state
 
 

@@ -13,6 +13,8 @@ from typing import Any, ClassVar
 from planners.settings import PlannerSettings, Setting, setting
 
 MODES = ("centralized", "decentralized")
+#: planners that can demonstrate (setting ``demonstrations``): they plan on the known map and fly without learning
+EXPERTS = ("", "greedy", "ga", "moead", "darp", "boustrophedon")
 
 
 def _n_steps(default: int) -> Any:
@@ -69,6 +71,13 @@ class RLSettings(PlannerSettings):
     shield: bool = setting(False, "act through the joint-move rule (not in the paper; off by default): a move into a "
                            "cell another UAV holds or enters, or a swap, becomes a hold of the UAV of lower priority "
                            "(envs.sim.shield.joint_move_rule), in training and acting alike, so no two UAVs collide")
+    demonstrations: str = setting("", "learning from demonstrations (not in the paper; off by default): before the "
+                                  "RL updates, the policy is cloned from this planner's flights of demo_maps "
+                                  "generated maps (planners.rl.demonstrations)", choices=EXPERTS)
+    demo_maps: int = setting(64, "with demonstrations: maps the expert flies (drawn from episode_maps, else the "
+                             "task map)", 1, 100_000)
+    demo_epochs: int = setting(8, "with demonstrations: passes of behaviour cloning over the samples", 1, 1000)
+    demo_lr: float = setting(1e-3, "with demonstrations: the cloning's Adam step size", 0, 1, lo_open=True)
     dest_head: int = setting(0, "layers of a learned score of each move's destination cell, added to its logit "
                              "(0: none; not in the paper): shared 3x3 convolutions over the crop round the UAV, the "
                              "same weights for every direction (planners.rl.masking.DestinationScore); ego view, "
@@ -114,6 +123,8 @@ class RLSettings(PlannerSettings):
                              "frontier=true and view='ego'")
         if self.patch and self.view != "ego":
             raise ValueError("patch (a patch round the UAV) needs view='ego'")
+        if self.demonstrations and self.mode != "centralized":
+            raise ValueError("demonstrations (behaviour cloning) needs mode='centralized'")
 
     @property
     def masked(self) -> bool:
@@ -189,6 +200,8 @@ class RecurrentPPOSettings(PPOSettings):
         super().validate()
         if self.mode == "decentralized":
             raise ValueError("decentralized mode is not supported for the LSTM policy")
+        if self.demonstrations:
+            raise ValueError("demonstrations (behaviour cloning) are not supported for the LSTM policy")
 
 
-__all__ = ["MODES", "A2CSettings", "PGSettings", "PPOSettings", "RLSettings", "RecurrentPPOSettings"]
+__all__ = ["EXPERTS", "MODES", "A2CSettings", "PGSettings", "PPOSettings", "RLSettings", "RecurrentPPOSettings"]

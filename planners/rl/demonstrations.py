@@ -1,0 +1,136 @@
+"""Learning from demonstrations: a search planner flies generated maps, the policy is cloned from its flights.
+
+Behaviour cloning (setting ``demonstrations``, the expert's registry name): before the first RL update, the
+expert (``ga``, ``moead``, ``darp``, ``greedy``, ...) plans and flies ``demo_maps`` generated maps drawn from
+the learner's ``episode_maps`` specs (the task map when there are none), from the learner's training start
+rule, in the learner's own observation (view, window, channels). Every UAV's observation and the expert's
+move at every step are a sample; the actor is trained on them by cross-entropy (``-log pi(a | o)``) through the
+policy's own ``evaluate_actions`` (so the masks and learned biases are part of what is cloned), and the critic
+on the flights' discounted returns, so that the RL fine-tuning that follows starts from a sensible value. A
+declared hold (``WAIT``) or a finished UAV (``IDLE``) is no action a policy can take: those samples are left
+out. The samples are the expert's agent-steps, not the learner's: the RL budget is what follows them; the
+expert's flights and the cloning are timed into the training time like the rest of ``fit``.
+
+The maps, the starts and the order of the minibatches come from generators seeded by the planner seed, and the
+expert is seeded by it too: same seed, same model.
+"""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Sequence
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+import torch
+import torch.nn.functional as F
+
+from envs.config import EnvConfig
+from envs.sim import CoverageSim, Scenario
+from planners.rl.settings import EXPERTS
+
+__all__ = ["EXPERTS", "Demonstrations", "clone", "fly_demonstrations"]
+
+
+@dataclass
+class Demonstrations:
+    """The samples of an expert's flights: observations (N, C, h, w) uint8, actions (N,), returns (N,)."""
+
+    obs: np.ndarray
+    actions: np.ndarray
+    returns: np.ndarray
+    maps: list[str]
+    steps: list[int]  #: the expert's flown steps per map
+    wall_s: float
+
+
+def fly_demonstrations(expert: str, task: EnvConfig, specs: Sequence[tuple[str, int, int]], n_maps: int,
+                       seed: int, gamma: float, reward_scale: float) -> Demonstrations:
+    """``expert`` flies ``n_maps`` maps drawn from ``specs`` (``task``'s map when empty) from ``task``'s start
+    rule; the samples are in ``task``'s observation."""
+    from planners import make_planner
+    from planners.rl.vec_env import EpisodeMapSampler
+
+    t0 = time.perf_counter()
+    ss = np.random.SeedSequence((seed, 0x64656D6F))
+    sampler = EpisodeMapSampler(specs, max(8, task.n_uavs), np.random.default_rng(ss)) if specs else None
+    starts = np.random.default_rng(ss.spawn(1)[0])
+    obs, acts, rets, maps, steps = [], [], [], [], []
+    for i in range(n_maps):
+        if sampler is not None:
+            grid, _ = sampler.draw()
+            scenario, cfg = Scenario(task, grid=grid), task.replace(map=grid.name)
+        else:
+            scenario, cfg = Scenario(task), task
+        sim = CoverageSim(scenario, 1, seed=int(starts.integers(2**63)))
+        sim.reset()
+        planner = make_planner(expert, cfg, seed=seed + i)
+        o, a, r = _fly(planner, sim)
+        keep = (a >= 0) & (a < task.actions)
+        obs.append(o[keep])
+        acts.append(a[keep])
+        rets.append(_discounted(r, gamma)[keep] * reward_scale)
+        maps.append(scenario.map.name)
+        steps.append(int(sim.t[0]))
+    return Demonstrations(np.concatenate(obs), np.concatenate(acts), np.concatenate(rets).astype(np.float32),
+                          maps, steps, time.perf_counter() - t0)
+
+
+def _fly(planner: Any, sim: CoverageSim) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """One episode of ``planner`` on ``sim`` (one copy): (T, U, C, h, w) observations, (T, U) actions and
+    rewards."""
+    obs, acts, rews = [], [], []
+    state = planner.reset(sim)
+    while True:
+        obs.append(sim.observe()[0])
+        a, state = planner.act(sim, state)
+        res = sim.step(a)
+        acts.append(np.asarray(a)[0])
+        rews.append(res.reward[0])
+        if res.done[0]:
+            break
+    return np.stack(obs), np.stack(acts), np.stack(rews)
+
+
+def _discounted(rewards: np.ndarray, gamma: float) -> np.ndarray:
+    """(T, U) returns of (T, U) rewards of one episode that ended at its last step."""
+    out = np.empty_like(rewards, dtype=np.float64)
+    acc = np.zeros(rewards.shape[1])
+    for t in range(rewards.shape[0] - 1, -1, -1):
+        acc = rewards[t] + gamma * acc
+        out[t] = acc
+    return out
+
+
+def clone(policy: Any, demos: Demonstrations, epochs: int, lr: float, batch_size: int, vf_coef: float,
+          seed: int) -> dict[str, Any]:
+    """Train ``policy`` (an SB3 actor-critic) on ``demos``: cross-entropy on the actions, squared error on the
+    returns; returns what it did (samples, epochs, the last epoch's loss and action accuracy)."""
+    t0 = time.perf_counter()
+    gen = torch.Generator().manual_seed(int(seed))
+    opt = torch.optim.Adam(policy.parameters(), lr=lr)
+    obs = torch.from_numpy(demos.obs)
+    acts = torch.from_numpy(demos.actions.astype(np.int64))
+    rets = torch.from_numpy(demos.returns)
+    n = len(acts)
+    policy.set_training_mode(True)
+    loss_sum = 0.0
+    for _ in range(epochs):
+        loss_sum = 0.0
+        for idx in torch.randperm(n, generator=gen).split(batch_size):
+            values, log_prob, _ = policy.evaluate_actions(obs[idx].float(), acts[idx])
+            loss = -log_prob.mean() + vf_coef * F.mse_loss(values.flatten(), rets[idx])
+            opt.zero_grad()
+            loss.backward()
+            torch.nn.utils.clip_grad_norm_(policy.parameters(), 0.5)
+            opt.step()
+            loss_sum += float(loss.detach()) * len(idx)
+    policy.set_training_mode(False)
+    acc_sum = 0.0
+    with torch.no_grad():  # how often the clone's most likely move is the expert's
+        for idx in torch.arange(n).split(4096):
+            probs = policy.get_distribution(obs[idx].float()).distribution.probs
+            acc_sum += float((probs.argmax(1) == acts[idx]).sum())
+    return {"samples": n, "epochs": epochs, "loss": loss_sum / max(n, 1), "accuracy": acc_sum / max(n, 1),
+            "clone_s": time.perf_counter() - t0}

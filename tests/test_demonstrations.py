@@ -1,0 +1,70 @@
+"""Learning from demonstrations (planners.rl.demonstrations): the expert's flights become samples, the cloned
+policy imitates them, and a demonstrations recipe is reproducible (same seed, same model)."""
+
+import numpy as np
+import pytest
+import torch
+
+from envs import EnvConfig
+from planners import make_planner
+from planners.rl.demonstrations import fly_demonstrations
+from planners.rl.vec_env import parse_episode_maps
+
+SMALL = dict(mask=True, frontier=True, ego_radius=5, channels=[4, 8, 8], features_dim=16, net_arch=[16], n_copies=2,
+             n_steps=16, batch_size=96, episode_maps=["random:8-10", "maze:8-10"], demonstrations="greedy", demo_maps=4,
+             demo_epochs=12)
+
+
+def _params(p) -> list[np.ndarray]:
+    return [t.detach().numpy().copy() for t in p.model.policy.parameters()]
+
+
+def test_the_samples_are_the_experts_moves_in_the_learners_observation():
+    cfg = EnvConfig(map="E1", n_uavs=3, actions=4, view="ego", ego_radius=5, frontier=True)
+    d = fly_demonstrations("greedy", cfg, parse_episode_maps(["random:8-10"]), 3, seed=0, gamma=0.99,
+                           reward_scale=0.1)
+    assert d.obs.shape[1:] == (5, 11, 11) and d.obs.dtype == np.uint8
+    assert len(d.obs) == len(d.actions) == len(d.returns) > 0
+    assert ((d.actions >= 0) & (d.actions < 4)).all()  # holds and finished UAVs are no policy action
+    assert len(d.maps) == 3 and all(m.startswith("random:") for m in d.maps)
+
+
+def test_same_seed_same_model_and_the_clone_imitates():
+    cfg = EnvConfig(map="E1", n_uavs=3, actions=4)
+    a = make_planner("ppo", cfg, seed=3, **SMALL).fit(96)
+    b = make_planner("ppo", cfg, seed=3, **SMALL).fit(96)
+    for x, y in zip(_params(a), _params(b), strict=True):
+        np.testing.assert_array_equal(x, y)
+    info = a.info["demonstrations"]
+    assert info["expert"] == "greedy" and info["maps"] == 4 and info["samples"] > 0
+    # the clone agrees with the expert more often than the same network untrained does
+    untrained = make_planner("ppo", cfg, seed=3, **{**SMALL, "demonstrations": ""})
+    untrained.build()
+    d = fly_demonstrations("greedy", a.train_config(), parse_episode_maps(SMALL["episode_maps"]), 4, seed=3,
+                           gamma=0.99, reward_scale=0.1)
+    with torch.no_grad():
+        probs = untrained.model.policy.get_distribution(torch.from_numpy(d.obs).float()).distribution.probs
+    assert info["accuracy"] > float((probs.argmax(1).numpy() == d.actions).mean()) + 0.1
+    c = make_planner("ppo", cfg, seed=4, **SMALL).fit(96)
+    assert any(not np.array_equal(x, y) for x, y in zip(_params(a), _params(c), strict=True))
+
+
+def test_the_global_random_state_is_untouched():
+    torch.manual_seed(123)
+    np.random.seed(123)  # noqa: NPY002 - the global state is what this test checks
+    make_planner("ppo", EnvConfig(map="E1", n_uavs=3), seed=0, **SMALL).fit(96)
+    after = (torch.rand(1).item(), np.random.random())  # noqa: NPY002
+    torch.manual_seed(123)
+    np.random.seed(123)  # noqa: NPY002 - the global state is what this test checks
+    assert after == (torch.rand(1).item(), np.random.random())  # noqa: NPY002
+
+
+@pytest.mark.parametrize("bad", [dict(demonstrations="ppo"), dict(demonstrations="greedy", mode="decentralized")])
+def test_refused_with_one_line(bad):
+    with pytest.raises(ValueError, match="demonstrations"):
+        make_planner("ppo", EnvConfig(map="E1", n_uavs=3), **bad)
+
+
+def test_refused_for_the_lstm():
+    with pytest.raises(ValueError, match="LSTM"):
+        make_planner("recurrent_ppo", EnvConfig(map="E1", n_uavs=3), demonstrations="greedy")
