@@ -28,14 +28,14 @@ from typing import Any, TextIO
 
 import numpy as np
 
-from bench.atomic import write_text
 from bench.experiment import load_experiment
 from bench.results.aggregate import Row, aggregate
 from bench.results.metrics import FLOORS  # the checked metrics: their smallest difference of means that fails
-from bench.results.provenance import git_commit, machine, package_versions
 from bench.results.store import load_records, records_path
 from bench.run import run_experiment
 from bench.stats import t_half_width, t_interval
+from planners.atomic import write_text
+from planners.provenance import git_commit, machine, package_versions
 
 RULE = "intervals overlap: mean ± max(floor / 2, t_{0.975, n-1} * sd / sqrt(n)), baseline and run alike"
 
@@ -163,7 +163,7 @@ def cmd_check(args: argparse.Namespace) -> int:
 
 def add_check(c: argparse.ArgumentParser) -> None:
     """``uavbench check``'s options (``c`` is its parser)."""
-    from bench.cli import int_in
+    from bench.cli.common import int_in
 
     c.add_argument("--baseline", required=True, help="baseline JSON (results/baseline/quick.json)")
     c.add_argument("--experiment", default="quick", help="experiment to run (default quick)")

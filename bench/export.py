@@ -30,10 +30,10 @@ import math
 from pathlib import Path
 from typing import Any
 
-from bench.atomic import write_text
 from bench.results import metrics
 from bench.results.record import Record
 from bench.stats import quality_score, record_scores
+from planners.atomic import write_text
 
 FORMATS = ("marl-eval",)
 #: the order of the metrics in an export (as earlier exports had them); a new metric of

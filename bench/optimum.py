@@ -1,4 +1,5 @@
-"""``python -m bench.optimum``: the cached table of exact minimum makespans (``results/optimum.json``).
+"""``uavbench optimum``: the cached table of exact minimum makespans (``results/optimum.json``), and its reading
+(:func:`best_bounds`, the optimum column of the report's tables and of ``uavbench bench plan``).
 
 For each map, the incumbent planners fly the task (:func:`planner_steps`: their fewest collision-free
 full-coverage steps, an upper bound), then :func:`planners.exact.min_makespan` raises the horizon from the lower
@@ -8,6 +9,9 @@ It lives in ``bench`` because it flies the planners through :func:`bench.evaluat
 
 from __future__ import annotations
 
+import argparse
+import json
+from pathlib import Path
 from typing import Any
 
 from envs.sim import Scenario
@@ -15,6 +19,17 @@ from planners.exact import BACKENDS, collision_free, have_cpsat, min_makespan, p
 
 DEFAULT_MAPS = ("E1", "E2", "E3", "random:12:12:1", "maze:12:12:1", "rooms:12:12:1")
 INCUMBENT_PLANNERS = ("ga", "moead", "boustrophedon", "greedy")
+OPTIMUM = Path(__file__).resolve().parents[1] / "results" / "optimum.json"
+
+
+def best_bounds(path: Path = OPTIMUM) -> dict[tuple[str, int], dict[str, Any]]:
+    """(map, UAVs) -> the cached exact result (``uavbench optimum``): ``lower`` (proven bound), ``upper``,
+    ``optimal``; empty when the file is missing."""
+    try:
+        doc = json.loads(path.read_text())
+    except (OSError, ValueError):
+        return {}
+    return {(r["map"], int(r["n_uavs"])): r for r in doc.get("results", []) if r.get("actions") == 4}
 
 
 def planner_steps(cfg: Any, seeds: int = 5) -> dict[str, int]:
@@ -33,17 +48,8 @@ def planner_steps(cfg: Any, seeds: int = 5) -> dict[str, int]:
     return out
 
 
-def main(argv: list[str] | None = None) -> int:
-    import argparse
-    import json
-    import os
-    import platform
-    import sys
-
-    from bench.atomic import write_text
-    from envs.config import EnvConfig
-
-    ap = argparse.ArgumentParser(prog="python -m bench.optimum", description=__doc__.split("\n")[0])
+def add_optimum(ap: argparse.ArgumentParser) -> None:
+    """``uavbench optimum``'s options (``ap`` is its parser)."""
     ap.add_argument("--maps", nargs="+", default=list(DEFAULT_MAPS))
     ap.add_argument("--uavs", type=int, default=3)
     ap.add_argument("--time-limit", type=float, default=120.0, help="seconds per horizon")
@@ -52,7 +58,15 @@ def main(argv: list[str] | None = None) -> int:
                     help="auto: the walks model where it is small, else the time-expanded one (planners/exact)")
     ap.add_argument("--max-horizons", type=int, default=4)
     ap.add_argument("--out", help="write the table here as JSON (default: print it)")
-    a = ap.parse_args(argv)
+    ap.set_defaults(func=cmd_optimum)
+
+
+def cmd_optimum(a: argparse.Namespace) -> int:
+    from bench.cli.common import UsageError
+    from envs.config import EnvConfig
+    from planners.atomic import write_text
+    from planners.provenance import machine_load
+
     backend = a.backend if a.backend != "auto" or have_cpsat() else "highs"
     version = "scipy " + __import__("scipy").__version__
     if backend != "highs":
@@ -65,11 +79,9 @@ def main(argv: list[str] | None = None) -> int:
             cfg = EnvConfig(map=ref, n_uavs=a.uavs, actions=4)
             sc = Scenario(cfg)
         except ValueError as e:  # MapError is a ValueError
-            print(f"python -m bench.optimum: error: {e}", file=sys.stderr)
-            return 2
+            raise UsageError(str(e)) from None
         if sc.fixed_starts is None:
-            print(f"python -m bench.optimum: error: {ref}: the map has no start cells", file=sys.stderr)
-            return 2
+            raise UsageError(f"{ref}: the map has no start cells")
         tasks.append((ref, cfg, sc, sc.fixed_starts))
     rows = []
     for ref, cfg, sc, starts in tasks:
@@ -87,20 +99,12 @@ def main(argv: list[str] | None = None) -> int:
         print(f"{ref}: lower {res.lower}, upper {res.upper}, optimal {res.optimal}, planners {steps}, "
               f"{res.solve_s:.0f} s", flush=True)
         rows.append(row)
-    load = os.getloadavg() if hasattr(os, "getloadavg") else None
     doc = {"problem": "minimum full-coverage makespan, UAV-UAV collisions ignored, pauses only by a blocked move or "
                       "after landing (planners/exact/)", "backend": backend, "solver": version,
-           "time_limit_s": a.time_limit, "threads": a.threads,
-           "machine": {"cpus": os.cpu_count(), "python": platform.python_version(),
-                       "load_avg_after": None if load is None else [round(v, 2) for v in load]},
-           "results": rows}
+           "time_limit_s": a.time_limit, "threads": a.threads, "machine_after": machine_load(), "results": rows}
     text = json.dumps(doc, indent=1, sort_keys=True) + "\n"
     if a.out:
         write_text(a.out, text)
     else:
         print(text)
     return 0
-
-
-if __name__ == "__main__":
-    raise SystemExit(main())

@@ -4,9 +4,8 @@ step) or a PNG (the final state with every path), drawn by :mod:`envs.render`.
 
 from __future__ import annotations
 
-import os
-import tempfile
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 from PIL import Image
@@ -14,6 +13,7 @@ from PIL import Image
 from envs.config import UNKNOWN
 from envs.render import Trace, draw, frame_ansi, frame_rgb
 from envs.sim import CoverageSim
+from planners.atomic import atomic_write
 from planners.base import Planner
 
 __all__ = ["Trace", "draw", "frame_ansi", "frame_rgb", "render_rollout", "trace_episode", "write_atomic_image"]
@@ -49,22 +49,18 @@ def trace_episode(planner: Planner, seed: int = 0) -> tuple[Trace, CoverageSim]:
 
 def write_atomic_image(frames: list[Image.Image], out: Path, fps: int = 6) -> None:
     """Write a PNG (last frame) or a GIF (all frames) via a temporary file, then rename."""
-    out.parent.mkdir(parents=True, exist_ok=True)
     suffix = out.suffix.lower()
-    fd, tmp = tempfile.mkstemp(dir=out.parent, prefix=f".{out.name}.", suffix=suffix)
-    os.close(fd)
-    try:
+    if suffix not in (".gif", ".png"):
+        raise ValueError(f"{out}: output must end in .gif or .png")
+
+    def write(fh: Any) -> None:
         if suffix == ".gif":
-            frames[0].save(tmp, save_all=True, append_images=frames[1:] + [frames[-1]] * fps,
+            frames[0].save(fh, format="GIF", save_all=True, append_images=frames[1:] + [frames[-1]] * fps,
                            duration=int(1000 / fps), loop=0)
-        elif suffix == ".png":
-            frames[-1].save(tmp)
         else:
-            raise ValueError(f"{out}: output must end in .gif or .png")
-        os.replace(tmp, out)
-    finally:
-        if os.path.exists(tmp):
-            os.unlink(tmp)
+            frames[-1].save(fh, format="PNG")
+
+    atomic_write(out, write, binary=True)
 
 
 def render_rollout(planner: Planner, out: str | Path, seed: int = 0, cell: int = 32, fps: int = 6) -> Trace:

@@ -19,8 +19,8 @@ from typing import Any
 
 import numpy as np
 
-from bench.atomic import write_text
 from envs.config import EnvConfig
+from planners.atomic import write_text
 
 
 def space(planner: str) -> dict[str, tuple[Any, ...]]:

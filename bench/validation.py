@@ -17,7 +17,7 @@ from typing import Any
 
 import numpy as np
 
-from bench.atomic import write_text
+from planners.atomic import write_text
 
 #: seeds of the validation maps start here, far from any training map seed (1-1000 in the recipes)
 VALIDATION_SEEDS = 9001

@@ -22,7 +22,7 @@ import numpy as np
 from envs.config import EnvConfig
 from envs.rollout import rollout
 from envs.sim import IDLE, WAIT, CoverageSim, Scenario
-from planners.tours import Schedule
+from planners.tours.flown import Schedule
 
 
 class FlightError(ValueError):
@@ -267,7 +267,7 @@ def check_schedule(sc: Scenario, starts: np.ndarray, sch: Schedule) -> Schedule:
 def greedy_schedule(config: EnvConfig, starts: np.ndarray) -> Schedule | None:
     """The ``greedy`` planner's own flight from ``starts`` (its episode on the known map, as a plan), checked
     like any plan (None: it cannot be flown cleanly); the search planners fly it when it covers sooner."""
-    from planners import make_planner
+    from planners.registry import make_planner
 
     planner = make_planner("greedy", config)
     sim = CoverageSim(planner.scenario, 1)

@@ -145,9 +145,9 @@ def test_planbench_reports_the_gap_to_the_best_bound():
 
 
 def test_optimum_command_refuses_a_bad_task_in_one_line(tmp_path, capsys):
-    from bench.optimum import main
+    from bench.cli import main
 
     out = tmp_path / "o.json"
-    assert main(["--maps", "E1", "nosuch:1", "--out", str(out)]) == 2
+    assert main(["optimum", "--maps", "E1", "nosuch:1", "--out", str(out)]) == 2
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and "nosuch:1" in err[0] and not out.exists()  # checked before any work

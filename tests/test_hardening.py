@@ -100,7 +100,7 @@ PROBES: list[tuple[str, list[str]]] = [
     ("train-threads-0", ["train", "--planner", "ppo", "--threads", "0", "--out", "{d}/t"]),
     ("train-threads--1", ["train", "--planner", "ppo", "--threads", "-1", "--out", "{d}/t"]),
     ("run-threads-0", ["run", "quick", "--threads", "0", "--out", "{d}/r"]),
-    ("bench-rl-threads-0", ["bench-rl", "latency", "--threads", "0"]),
+    ("bench-rl-threads-0", ["bench", "rl", "latency", "--threads", "0"]),
     ("train-timesteps-huge", ["train", "--planner", "ppo", "--timesteps", "100000000000", "--out", "{d}/t"]),
     ("run-toml-population-big", ["run", "{d}/ga_population_big.toml", "--out", "{d}/r"]),
     ("run-toml-population-huge", ["run", "{d}/ga_population_huge.toml", "--out", "{d}/r"]),
@@ -140,11 +140,11 @@ PROBES: list[tuple[str, list[str]]] = [
     ("genmap-out-name-too-long", ["genmap", "--size", "8", "--seed", "1", "--out", "{d}/" + LONG + ".txt"]),
     ("run-name-300-chars", ["run", "{d}/name_300_chars.toml", "--out", "{d}/r"]),
     ("run-name-with-slash", ["run", "{d}/name_with_slash.toml", "--out", "{d}/r"]),
-    ("bench-rl-out-directory", ["bench-rl", "latency", "--out", "{d}/adir", "--calls", "1"]),
+    ("bench-rl-out-directory", ["bench", "rl", "latency", "--out", "{d}/adir", "--calls", "1"]),
     # part 2: counts and sizes before work
     ("bench-env-copies-0", ["bench", "env", "--copies", "0"]),
-    ("bench-rl-calls-0", ["bench-rl", "latency", "--calls", "0"]),
-    ("bench-rl-rounds-0", ["bench-rl", "latency", "--rounds", "0"]),
+    ("bench-rl-calls-0", ["bench", "rl", "latency", "--calls", "0"]),
+    ("bench-rl-rounds-0", ["bench", "rl", "latency", "--rounds", "0"]),
     ("run-cells-too-many", ["run", "{d}/cells_too_many.toml", "--out", "{d}/r"]),
     ("run-ga-2-63-generations", ["run", "{d}/ga_generations_2_63.toml", "--out", "{d}/r"]),
     ("run-large-without-yes", ["run", "{d}/needs_yes.toml", "--out", "{d}/r"]),
@@ -166,7 +166,7 @@ PROBES: list[tuple[str, list[str]]] = [
     ("run-env-reward-string", ["run", "{d}/env_reward_string.toml", "--out", "{d}/r"]),
     ("evaluate-set-w_coverage-NaN", ["evaluate", "--planner", "ga", "--set", "w_coverage=NaN"]),
     ("evaluate-set-cx_prob-Infinity", ["evaluate", "--planner", "ga", "--set", "cx_prob=Infinity"]),
-    ("bench-rl-settings-NaN", ["bench-rl", "throughput", "--settings", '{"n_steps": NaN}']),
+    ("bench-rl-settings-NaN", ["bench", "rl", "throughput", "--settings", '{"n_steps": NaN}']),
     # part 3: options that would do nothing
     ("evaluate-i-max-0", ["evaluate", "--planner", "greedy", "--i-max", "0"]),
     ("train-max-minutes--1", ["train", "--planner", "ppo", "--max-minutes", "-1", "--out", "{d}/t"]),
@@ -301,9 +301,9 @@ def _strict(text: str) -> Any:
 
 
 def test_json_output_and_records_are_strict(tmp_path: Path, capsys: pytest.CaptureFixture[str]):
-    from bench.cli import dumps
     from bench.results.record import Record
     from bench.results.store import write_record
+    from planners.atomic import dumps
 
     assert dumps({"a": math.nan, "b": [math.inf, 1.0], "c": np.float64("nan"), "d": np.array([np.inf, 2.0])}) == \
         '{"a": null, "b": [null, 1.0], "c": null, "d": [null, 2.0]}'

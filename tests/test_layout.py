@@ -164,3 +164,35 @@ def test_no_import_circle_anywhere():
 def test_the_circle_finder_finds_a_circle():
     assert import_cycles({"a": {"b"}, "b": {"c"}, "c": {"a"}, "d": {"a"}}) == [["a", "b", "c"]]
     assert import_cycles({"a": {"b"}, "b": set()}) == []
+
+
+#: bench's inner layers, lowest first (bench/__init__.py says what each holds): a module imports from its own
+#: part and the layers below only; ``python -m`` entry points (``__main__``) stand above them all
+BENCH_LAYERS = (("cli.common", "stats"), ("evaluate", "render"), ("validation", "optimum"), ("recipes",),
+                ("experiment",), ("results",), ("run", "speed", "export", "tune"), ("check", "report"),
+                ("studies",), ("cli",))
+
+
+def _bench_part(module: str) -> str | None:
+    parts = module.split(".")
+    if parts[0] != "bench" or len(parts) < 2:
+        return None
+    return "cli.common" if parts[1:3] == ["cli", "common"] else parts[1]
+
+
+def test_bench_keeps_its_inner_layers():
+    rank = {part: i for i, layer in enumerate(BENCH_LAYERS) for part in layer}
+    bad, unplaced = [], []
+    for module, targets in sorted(import_graph().items()):
+        part = _bench_part(module)
+        script = not (ROOT / module.replace(".", "/")).parent.joinpath("__init__.py").exists()  # beside its data
+        if part is None or module.endswith("__main__") or script:
+            continue
+        if part not in rank:
+            unplaced.append(module)
+            continue
+        for target in sorted(targets):
+            other = _bench_part(target)
+            if other is not None and other != part and rank.get(other, len(rank)) >= rank[part]:
+                bad.append(f"{module} ({part}) imports {target} ({other})")
+    assert not unplaced and not bad, unplaced + bad

@@ -91,7 +91,7 @@ def _cli_entry_points(model: Path, out: Path) -> list[list[str]]:
     return [
         ["evaluate", "--planner", "ppo", "--model", str(model), "--episodes", "1"],
         ["render", "--planner", "ppo", "--model", str(model), "--out", str(out / "r.png")],
-        ["bench-rl", "latency", "--model", str(model), "--calls", "5", "--rounds", "1"],
+        ["bench", "rl", "latency", "--model", str(model), "--calls", "5", "--rounds", "1"],
     ]
 
 

@@ -1,8 +1,8 @@
 """The optimum (or best proven bound) of results/optimum.json beside each planner's steps in the report."""
 
+from bench.optimum import best_bounds
 from bench.report.tables import optimum_cell
 from bench.results.aggregate import Row
-from bench.speed.plan_tables import best_bounds
 
 
 def _row(test_map, uavs=3, actions=4):

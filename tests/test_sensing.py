@@ -288,7 +288,7 @@ def test_runner_skips_an_offline_planner_on_an_unknown_map_with_the_reason(tmp_p
 
 
 def test_unknown_report_summarises_by_planner_and_radius(tmp_path):
-    from bench.unknown_report import summarise, to_markdown
+    from bench.report.unknown import summarise, to_markdown
 
     rows = [{"status": "ok", "planner": "frontier", "variant": v, "test_map": m, "coverage": "1",
              "full_coverage_rate": "1", "makespan_ratio": str(x), "collisions_uav": "0", "collisions_obstacle": "0",
@@ -312,7 +312,7 @@ def test_unknown_report_summarises_by_planner_and_radius(tmp_path):
 def test_unknown_section_goes_into_the_main_report_once(tmp_path):
     import csv
 
-    from bench.unknown_report import report_section, write
+    from bench.report.unknown import report_section, write
 
     rows = [{"status": "ok", "planner": p, "variant": v, "test_map": "E1", "coverage": "1",
              "full_coverage_rate": str(f), "makespan_ratio": str(x), "collisions_uav": "0",

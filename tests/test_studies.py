@@ -10,7 +10,6 @@ from pathlib import Path
 
 import pytest
 
-from bench.atomic import atomic_write
 from bench.cli import main
 from bench.experiment import EXPERIMENTS_DIR
 from bench.results.aggregate import mean_ci
@@ -20,6 +19,7 @@ from bench.studies import cost, definitions, markdown, points, variants
 from bench.studies.definitions import STUDIES, Fig, Study, Variant
 from bench.studies.summary import _trend, summary
 from envs.maps import load_map, random_map
+from planners.atomic import atomic_write
 
 TINY = """
 name = "study_tiny"

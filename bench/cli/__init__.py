@@ -13,11 +13,9 @@ exit code 2, never as a traceback.
 from __future__ import annotations
 
 import argparse
-import importlib
 import re
 import sys
-from collections.abc import Callable, Sequence
-from typing import Any
+from collections.abc import Sequence
 
 from bench.cli.common import (
     EXIT_USAGE,
@@ -29,18 +27,18 @@ from bench.cli.common import (
     add_unreachable_arg,
     build_planner,
     check_out,
-    dumps,
     env_config,
     error,
-    finite,
     float_in,
     int_in,
     os_error_line,
     parse_json,
     parse_settings,
+    resolve,
     sensing_arg,
     task_map,
 )
+from planners.atomic import dumps, finite
 
 #: every command, in ``uavbench --help`` order, one line each: its name, the "module:function" that fills its
 #: parser, and its help (columns apart by two spaces or more)
@@ -53,10 +51,10 @@ render    bench.cli.evaluate:add_render    draw a rollout as a GIF animation or 
 bench     bench.speed:add_bench            speed benchmarks: env (simulator), rl (learners), plan (offline planners)
 recipes   bench.cli.train:add_recipes      list the training recipes (uavbench train --recipe NAME)
 train     bench.cli.train:add_train        train an RL planner (progress bar, TensorBoard, checkpoints, --resume)
-bench-rl  bench.speed.rl:add_rl            RL training throughput (vs the reference sketch) and decision latency
 run       bench.run.cli:add_run            run an experiment (resumable: finished cells are skipped)
 report    bench.report.cli:add_report      tables, figures and REPORT.md from an experiment's records
 check     bench.check:add_check            run quick.toml and compare with a baseline (non-zero exit on regression)
+optimum   bench.optimum:add_optimum        the exact minimum makespans of small tasks (results/optimum.json)
 export    bench.export:add_export          an experiment's raw results in another tool's layout (marl-eval JSON)
 tune      bench.tune:add_tune              search a learner's hyper-parameters with Optuna (resumable)
 studies   bench.studies.cli:add_studies    the paper's studies (Figs 5-20): list, run, figures, maps
@@ -72,12 +70,6 @@ def _commands(table: str) -> dict[str, tuple[str, str]]:
 
 #: name -> ("module:function", help)
 COMMANDS: dict[str, tuple[str, str]] = _commands(_TABLE)
-
-
-def resolve(target: str) -> Callable[..., Any]:
-    """The function a ``"module:function"`` table entry names (imported now)."""
-    module, func = target.split(":")
-    return getattr(importlib.import_module(module), func)  # an ImportError propagates: never a silent skip
 
 
 def build_parser() -> argparse.ArgumentParser:

@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import argparse
 import errno
+import importlib
 import json
 import math
 import os
@@ -85,23 +86,10 @@ def sensing_arg(value: str) -> str | int:
 sensing_arg.__name__ = "sensing"
 
 
-def dumps(obj: Any, **kw: Any) -> str:
-    """JSON for output (``--json``, records, train.json): strict, so a non-finite number is never written as
-    a bare ``NaN``; non-finite floats become ``null``."""
-    return json.dumps(finite(obj), allow_nan=False, **kw)
-
-
-def finite(obj: Any) -> Any:
-    """``obj`` with every non-finite float replaced by None (strict JSON parsers reject NaN / Infinity)."""
-    if isinstance(obj, float):
-        return obj if math.isfinite(obj) else None
-    if isinstance(obj, dict):
-        return {k: finite(v) for k, v in obj.items()}
-    if isinstance(obj, list | tuple):
-        return [finite(v) for v in obj]
-    if hasattr(obj, "tolist") and hasattr(obj, "dtype"):  # numpy scalars and arrays
-        return finite(obj.tolist())
-    return obj
+def resolve(target: str) -> Callable[..., Any]:
+    """The function a ``"module:function"`` command-table entry names (imported now)."""
+    module, func = target.split(":")
+    return getattr(importlib.import_module(module), func)  # an ImportError propagates: never a silent skip
 
 
 def check_out(path: str | Path, kind: str = "folder", what: str = "--out") -> Path:

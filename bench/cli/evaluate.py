@@ -6,7 +6,8 @@ import argparse
 from pathlib import Path
 from typing import Any
 
-from bench.cli.common import MAX_EPISODES, UsageError, add_task_args, build_planner, check_out, dumps, int_in
+from bench.cli.common import MAX_EPISODES, UsageError, add_task_args, build_planner, check_out, int_in
+from planners.atomic import dumps
 
 
 def add_evaluate(e: argparse.ArgumentParser) -> None:

@@ -103,7 +103,7 @@ def _map_summary(gm: GridMap) -> str:
 
 def _maps_import(args: argparse.Namespace) -> int:
     """``maps import FILE.map``: a Moving AI map as a text map, on stdout or atomically in ``--out``."""
-    from bench.atomic import write_text
+    from planners.atomic import write_text
 
     if len(args.maps) != 1:
         raise UsageError(f"maps import takes one FILE.map, got {len(args.maps)}")

@@ -16,7 +16,8 @@ import math
 from pathlib import Path
 from typing import Any
 
-from bench.cli.common import UsageError, dumps
+from bench.cli.common import UsageError
+from planners.atomic import dumps
 
 #: the curve's columns, in the order printed (a model may lack some: older ones, other learners)
 CURVE_COLUMNS = ("timesteps", "wall_s", "episodes", "coverage", "episode_return")

@@ -32,17 +32,16 @@ from typing import Any
 
 import numpy as np
 
-from bench.atomic import write_text
 from bench.cli.common import (
     UsageError,
     add_task_args,
     check_out,
-    dumps,
     env_config,
     float_in,
     int_in,
     parse_settings,
 )
+from planners.atomic import dumps, write_text
 
 
 def _default_out(args: argparse.Namespace) -> Path:

@@ -23,6 +23,8 @@ Outputs under ``OUT`` (default ``results/``)::
     figures/*.png             coverage, timings, quality against compute
     figures/aggregate_poi.{png,csv}       probability of improvement, every pair of planners
     figures/aggregate_profiles.{png,csv}  performance profiles with bands
+    tables/sensing.{csv,md}, figures/sensing.png   each planner against the sensor radius (an experiment whose
+                              planners play unknown maps: :mod:`~bench.report.unknown`)
     REPORT.md                 all of it, linked, with provenance
 
 The package, in the order of the flow: :mod:`bench.results` reads the records (or runs.csv) and aggregates
@@ -36,15 +38,17 @@ from __future__ import annotations
 
 from pathlib import Path
 
-from bench.atomic import write_text
+from bench.report import unknown
 from bench.report.aggregates import aggregates
 from bench.report.context import Context, order
 from bench.report.figures import figures
 from bench.report.markdown import declared_planners, report_markdown
 from bench.report.tables import table3, table4, table5, table_planners
+from bench.report.unknown import compares_radii
 from bench.results.aggregate import STATS, aggregate
 from bench.results.inputs import read_inputs
 from bench.results.runs_csv import write_runs_csv
+from planners.atomic import write_text
 
 
 def write_report(experiment: str = "paper", out: str | Path = "results", records: str | Path | None = None,
@@ -70,6 +74,8 @@ def write_report(experiment: str = "paper", out: str | Path = "results", records
     written += agg.table.write(out / "tables") + agg.csvs + agg.figures
     figs = figures(rows, ctx, out / "figures")
     written += figs
+    if compares_radii(experiment):
+        written += unknown.write(experiment, out)
     rep = out / "REPORT.md"
     write_text(rep, report_markdown(ctx, tables, figs, out, agg))
     written.append(rep)

@@ -12,12 +12,12 @@ from typing import Any
 import numpy as np
 
 from bench import stats as st
-from bench.atomic import atomic_write
 from bench.report.context import QUALITY_WORDS, Context
 from bench.report.figures import pyplot, save_png
 from bench.report.format import Table
 from bench.results.aggregate import Row, unique
 from bench.results.runs_csv import num
+from planners.atomic import atomic_write
 
 #: the normalised scores the aggregates are computed on
 SCORES = {"coverage": "Coverage", "quality": "Quality score"}

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import argparse
 
-from bench import cli
+from bench.cli import common as cli
 
 
 def cmd_report(args: argparse.Namespace) -> int:

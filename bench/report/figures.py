@@ -7,10 +7,10 @@ import math
 from pathlib import Path
 from typing import Any
 
-from bench.atomic import write_bytes
 from bench.report.context import Context
 from bench.report.tables import PAPER_TABLE3
 from bench.results.aggregate import Row, mean_ci, unique
+from planners.atomic import write_bytes
 
 
 def pyplot() -> Any:

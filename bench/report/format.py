@@ -8,9 +8,9 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-from bench.atomic import atomic_write, write_text
 from bench.results.aggregate import Estimate
 from bench.results.runs_csv import num
+from planners.atomic import atomic_write, write_text
 
 
 def _decimals(mean: float, digits: int, fixed: int | None) -> int:

@@ -1,6 +1,6 @@
 """REPORT.md: the tables, the aggregates and the figures of one experiment, with what else the results
 folder holds: the studies (read from ``OUT/STUDIES.md``, which ``uavbench studies figures`` writes) and the
-unknown-map experiment (read from ``OUT/unknown/tables/sensing.*``, which ``python -m bench.unknown_report``
+unknown-map experiment (read from ``OUT/unknown/tables/sensing.*``, which ``uavbench report unknown``
 writes). The flow runs one way: those commands write their own files only, and ``uavbench report`` reads
 them when it writes REPORT.md.
 """
@@ -13,8 +13,8 @@ from pathlib import Path
 from bench.report.aggregates import Aggregates, aggregate_markdown
 from bench.report.context import Context
 from bench.report.format import Table
+from bench.report.unknown import report_section
 from bench.results.aggregate import unique
-from bench.unknown_report import report_section
 
 #: the sections read from other files, between these markers (as REPORT.md always had them)
 STUDIES_BEGIN, STUDIES_END = "<!-- studies -->", "<!-- /studies -->"

@@ -132,7 +132,7 @@ def table5(rows: list[Row], ctx: Context) -> Table:
 
 
 def optimum_cell(bounds: dict[tuple[str, int], dict[str, Any]], r: Row) -> tuple[str, Any, Any]:
-    """The cached exact result for a row's task (``results/optimum.json``, ``python -m bench.optimum``):
+    """The cached exact result for a row's task (``results/optimum.json``, ``uavbench optimum``):
     markdown text, the steps (optimum or best proven bound) and whether they are the optimum; "—" when the
     task was not solved (other map, UAVs or action set)."""
     b = bounds.get((r.test_map, r.uavs))
@@ -144,7 +144,7 @@ def optimum_cell(bounds: dict[tuple[str, int], dict[str, Any]], r: Row) -> tuple
 
 
 def table_planners(rows: list[Row], ctx: Context) -> Table:
-    from bench.speed.plan_tables import best_bounds
+    from bench.optimum import best_bounds
 
     how = ctx.stats
     bounds = best_bounds()
@@ -174,7 +174,7 @@ def table_planners(rows: list[Row], ctx: Context) -> Table:
     caption = [f"Every planner x map x metric, {ctx.interval_words} (each run: one seed, the mean of "
                f"{ctx.episodes} episodes). Collisions, NFZ entries and energy are per episode, summed over UAVs. "
                f"Quality score: {QUALITY_WORDS} Optimum or bound: the fewest steps to full coverage of the task "
-               "(collisions ignored) from the exact solver (`python -m bench.optimum`, results/optimum.json), or "
+               "(collisions ignored) from the exact solver (`uavbench optimum`, results/optimum.json), or "
                "the best bound it proved where it found no optimum; — where the task was not solved.",
                ctx.budget_line(), ctx.hardware_line()]
     return Table("planners", "All planners x maps x metrics", caption, header, md, csv_header, cs)

@@ -8,7 +8,6 @@
   (``mean_ci``) and the provenance of a set of records;
 - :mod:`~bench.results.runs_csv`: ``tables/runs.csv``, written from records and read back as records;
 - :mod:`~bench.results.inputs`: what a report or an export reads (records or runs.csv, less stale cells);
-- :mod:`~bench.results.provenance`: the one ``git_commit``, ``package_versions`` and ``machine``.
 
 The runner (:mod:`bench.run`) writes records; the reports (:mod:`bench.report`), the studies
 (:mod:`bench.studies`), ``uavbench check`` and ``uavbench export`` read them, all through this package.

@@ -15,9 +15,9 @@ from pathlib import Path
 from typing import Any
 
 from bench import stats as st
-from bench.atomic import atomic_write
 from bench.results.metrics import AGGREGATED
 from bench.results.record import Manifest, Record, RunCell, budget_unit
+from planners.atomic import atomic_write
 
 RUNS_COLUMNS = ["id", "status", "planner", "train_map", "test_map", "uavs", "actions", "reward", "budget", "seed",
                 "episodes", *AGGREGATED, "trained_steps", "group_wall_s", "group_cpu_s", "threads", "jobs", "backend",

@@ -25,13 +25,13 @@ from collections.abc import Iterator
 from pathlib import Path
 from typing import Any, TextIO
 
-from bench.atomic import write_text
 from bench.results.record import STATUSES, Record
+from planners.atomic import write_text
 
 
 def write_record(records_dir: Path, rec: Record) -> Path:
     """Write ``rec`` to ``records_dir/ID.json`` atomically, as strict JSON (no bare NaN)."""
-    from bench.cli import dumps
+    from planners.atomic import dumps
 
     records_dir.mkdir(parents=True, exist_ok=True)
     path = records_dir / f"{rec.id}.json"

@@ -5,7 +5,7 @@ from __future__ import annotations
 import argparse
 import os
 
-from bench import cli
+from bench.cli import common as cli
 
 _jobs = cli.int_in(1, 256)
 _threads = cli.int_in(1, 1024)

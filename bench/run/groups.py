@@ -18,9 +18,9 @@ from typing import Any
 
 from bench.experiment import Cell, Experiment
 from bench.results.metrics import EPISODE_KEYS
-from bench.results.provenance import git_commit, machine, package_versions
 from bench.results.record import SCHEMA, Manifest, Record, RunCell, budget_unit
 from bench.run.models import jsonable, try_load, try_save
+from planners.provenance import git_commit, machine, package_versions
 from planners.settings import defaults_of
 
 

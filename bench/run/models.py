@@ -10,8 +10,8 @@ import json
 from pathlib import Path
 from typing import Any
 
-from bench.atomic import write_text
 from bench.results.store import is_number, refuse_constant
+from planners.atomic import write_text
 
 
 def try_load(planner: Any, path: Path | None) -> float | None:
@@ -48,7 +48,7 @@ def try_save(planner: Any, path: Path | None, fit_s: float) -> str | None:
     except NotImplementedError:
         return None
     saved = Path(saved) if saved else path
-    from bench.cli import dumps
+    from planners.atomic import dumps
 
     write_text(path.with_suffix(".json"), dumps({"file": str(saved), "fit_s": fit_s,
                                                  "info": jsonable(dict(planner.info))}))

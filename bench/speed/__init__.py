@@ -1,7 +1,7 @@
 """Speed benchmarks, one command: ``uavbench bench env|rl|plan``.
 
 - ``env`` (:mod:`bench.speed.env`): simulator and VecEnv agent-steps per second beside the reference sketch;
-- ``rl`` (:mod:`bench.speed.rl`; also ``uavbench bench-rl``): RL training throughput, decision latency and the
+- ``rl`` (:mod:`bench.speed.rl`; also ``uavbench bench rl``): RL training throughput, decision latency and the
   shipped models' evaluation;
 - ``plan`` (:mod:`bench.speed.plan`): plan time and plan quality of the offline tour planners.
 """
@@ -20,7 +20,7 @@ BENCHMARKS: dict[str, tuple[str, str]] = {
 
 def add_bench(b: argparse.ArgumentParser) -> None:
     """``uavbench bench``: one subcommand per benchmark."""
-    from bench.cli import resolve
+    from bench.cli.common import resolve
 
     sub = b.add_subparsers(dest="benchmark", required=True, metavar="{" + ",".join(BENCHMARKS) + "}")
     for name, (target, help_) in BENCHMARKS.items():

@@ -26,10 +26,11 @@ from typing import Any
 
 import numpy as np
 
-from bench.cli.common import UsageError, add_unreachable_arg, dumps, float_in, int_in, sensing_arg, task_map
-from bench.results.provenance import machine_description
+from bench.cli.common import UsageError, add_unreachable_arg, float_in, int_in, sensing_arg, task_map
 from envs.config import EnvConfig
 from envs.sim import CoverageSim
+from planners.atomic import dumps
+from planners.provenance import machine
 
 DEFAULT_REFERENCE = Path(__file__).resolve().parents[2].parent / "shared" / "reference" / "sketch_env.py"
 
@@ -116,7 +117,7 @@ def run_env_bench(copies: tuple[int, ...] = (1, 16, 64, 256), uavs: tuple[int, .
         if one_core and saved:
             os.sched_setaffinity(0, saved)
     return {"map": map_name, "seconds_per_cell": seconds, "one_core": one_core, "sensing": sensing,
-            "machine": machine_description(), "rows": rows}
+            "machine": machine(), "rows": rows}
 
 
 def _measure(copies: tuple[int, ...], uavs: tuple[int, ...], seconds: float, map_name: str,

@@ -34,9 +34,6 @@ from __future__ import annotations
 
 import argparse
 import json
-import math
-import os
-import platform
 import statistics
 import sys
 import tempfile
@@ -46,7 +43,6 @@ from typing import Any
 
 from bench.cli.common import UsageError
 from bench.evaluate import evaluate
-from bench.results.provenance import load_avg
 from bench.speed.plan_tables import (
     HUGE_MAPS,
     HUGE_SIDE,
@@ -64,15 +60,10 @@ from bench.speed.plan_tables import (
 from envs.config import EnvConfig
 from envs.maps import random_map
 from planners import PLANNERS
+from planners.provenance import machine_load
 
 #: the speed and quality targets (plan time in seconds, makespan ratio)
 TARGETS = {"ga": {"plan_s": 0.5}, "moead": {"plan_s": 5.0}, "makespan_ratio": 1.15}
-
-
-def machine() -> dict[str, Any]:
-    """The machine and its load now (printed with the tables: timings on a shared machine are noisy)."""
-    return {"python": platform.python_version(), "platform": platform.platform(), "cpus": os.cpu_count(),
-            "load_avg_1_5_15": load_avg() or [math.nan] * 3}
 
 
 def _timed_plan(planner: Any) -> tuple[float, float]:
@@ -221,15 +212,15 @@ def cmd_plan(a: argparse.Namespace) -> int:
         if a.json:
             print(json.dumps(rec, sort_keys=True), flush=True)
 
-    before = machine()
+    before = machine_load()
     t0 = time.perf_counter()
     main_recs = [] if "main" in a.skip else main_table(seeds, repeats, planners, emit)
     scal_recs = ([] if "scaling" in a.skip else
                  scaling_table(sseeds, sizes, uavs, tuple(p for p in planners if p in SCALING_PLANNERS), emit))
     large_recs = large_table(planners, emit) if a.large else []
     huge_recs = huge_table(planners, huge_maps, a.huge_uavs, emit) if a.huge else []
-    after = machine()
-    summary = {"machine_before": before, "load_avg_after": after["load_avg_1_5_15"],
+    after = machine_load()
+    summary = {"machine_before": before, "load_avg_after": after["load_avg"],
                "wall_s": round(time.perf_counter() - t0, 1),
                "main": summarize_main(main_recs) if main_recs else [],
                "scaling": summarize_scaling(scal_recs) if scal_recs else [], "large": large_recs,
@@ -264,8 +255,8 @@ def _print_tables(a: argparse.Namespace, summary: dict[str, Any], after: dict[st
                   counts: tuple[int, int, int]) -> None:
     seeds, repeats, sseeds = counts
     before = summary["machine_before"]
-    print(f"machine: {before['platform']}, {before['cpus']} CPUs, python {before['python']}; load average "
-          f"(1/5/15 min) before {before['load_avg_1_5_15']}, after {after['load_avg_1_5_15']}; "
+    print(f"machine: {before['platform']}, {before['cores']} CPUs, python {before['python']}; load average "
+          f"(1/5/15 min) before {before['load_avg']}, after {after['load_avg']}; "
           f"wall {summary['wall_s']} s")
     if summary["main"]:
         print(f"\nE1-E3, 3 UAVs, 4 actions, map starts; {seeds} seeds; plan time: median over seeds of the "
@@ -285,13 +276,8 @@ def _print_tables(a: argparse.Namespace, summary: dict[str, Any], after: dict[st
 
 
 def main(argv: list[str] | None = None) -> int:
-    """``python -m bench.speed.plan``: ``--cell PLANNER MAP UAVS`` measures one huge-table record in this
-    (fresh) process; anything else is ``uavbench bench plan``."""
-    argv = list(sys.argv[1:] if argv is None else argv)
-    if "--cell" not in argv:
-        from bench.cli import main as uavbench
-
-        return uavbench(["bench", "plan", *argv])
+    """``python -m bench.speed.plan --cell PLANNER MAP UAVS``: one huge-table record, measured in this (fresh)
+    process for :func:`run_huge` (the benchmark itself is ``uavbench bench plan``)."""
     ap = argparse.ArgumentParser(prog="python -m bench.speed.plan")
     ap.add_argument("--cell", nargs=3, metavar=("PLANNER", "MAP", "UAVS"), required=True)
     a = ap.parse_args(argv)

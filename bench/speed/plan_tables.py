@@ -3,11 +3,10 @@ their markdown. Intervals are the one Student t interval of every table (:func:`
 
 from __future__ import annotations
 
-import json
 import statistics
-from pathlib import Path
 from typing import Any
 
+from bench.optimum import best_bounds
 from bench.stats import t_interval
 
 MAIN_PLANNERS = ("ga", "moead", "boustrophedon", "darp", "greedy")
@@ -50,19 +49,6 @@ def render_huge(recs: list[dict[str, Any]]) -> str:
                      f"{r['peak_rss_mb']:.0f} | {r['steps']} | {r['makespan_ratio']:.2f} | {r['coverage']:.3f} | "
                      f"{r['collisions_uav']} | {r['collisions_obstacle']} | {r['waits']} |")
     return "\n".join(lines)
-
-
-OPTIMUM = Path(__file__).resolve().parents[2] / "results" / "optimum.json"
-
-
-def best_bounds(path: Path = OPTIMUM) -> dict[tuple[str, int], dict[str, Any]]:
-    """(map, UAVs) -> the cached exact result (``python -m bench.optimum``): ``lower`` (proven bound),
-    ``upper``, ``optimal``; empty when the file is missing."""
-    try:
-        doc = json.loads(path.read_text())
-    except (OSError, ValueError):
-        return {}
-    return {(r["map"], int(r["n_uavs"])): r for r in doc.get("results", []) if r.get("actions") == 4}
 
 
 def summarize_main(recs: list[dict[str, Any]]) -> list[dict[str, Any]]:

@@ -1,4 +1,4 @@
-"""``uavbench bench rl`` (also ``uavbench bench-rl``, ``python -m bench.speed.rl``): RL training throughput and
+"""``uavbench bench rl`` (also ``python -m bench.speed.rl``): RL training throughput and
 decision latency.
 
 Throughput, side by side in one run: ``../shared/reference/sketch_ppo.py`` (plain SB3 PPO with a small CNN
@@ -30,7 +30,6 @@ from __future__ import annotations
 import argparse
 import json
 import os
-import platform
 import re
 import statistics
 import subprocess
@@ -39,7 +38,7 @@ import time
 from pathlib import Path
 from typing import Any
 
-from bench.results.provenance import load_avg
+from planners.provenance import machine_load
 
 DEFAULT_SKETCH = Path(__file__).resolve().parents[2].parent / "shared" / "reference" / "sketch_ppo.py"
 
@@ -260,12 +259,6 @@ def run_eval(planners: list[str], episodes: int, seed: int, sizes: list[int], ua
 
 
 # ---- command --------------------------------------------------------------------------------------------------
-def machine() -> dict[str, Any]:
-    """The machine and its load now (stated before and after the measurements: timings are noisy)."""
-    return {"cpu_count": os.cpu_count(), "platform": platform.platform(), "python": platform.python_version(),
-            "load_avg": load_avg()}
-
-
 def cmd_bench_rl(args: argparse.Namespace) -> int:
     from bench.cli.common import UsageError, check_out, parse_json, task_map
 
@@ -278,7 +271,7 @@ def cmd_bench_rl(args: argparse.Namespace) -> int:
         PLANNERS["ppo"].check_settings(settings)
     if args.out:
         check_out(args.out, "file")
-    res: dict[str, Any] = {"machine_before": machine()}
+    res: dict[str, Any] = {"machine_before": machine_load()}
     if args.what == "eval":
         import tempfile
 
@@ -308,9 +301,8 @@ def cmd_bench_rl(args: argparse.Namespace) -> int:
         if "ratio" in thr:
             line += f", sketch_ppo {thr['sketch_median']:.0f}: ratio {thr['ratio']:.2f}x"
         print(line)
-    res["machine_after"] = machine()
-    from bench.atomic import write_text
-    from bench.cli.common import dumps
+    res["machine_after"] = machine_load()
+    from planners.atomic import dumps, write_text
 
     if args.json:
         print(dumps(res, indent=1, default=str))
@@ -359,7 +351,7 @@ def learners() -> list[str]:
 
 
 def add_rl(b: argparse.ArgumentParser) -> None:
-    """The options of ``uavbench bench rl`` (and of ``uavbench bench-rl``)."""
+    """The options of ``uavbench bench rl``."""
     add_arguments(b)
     b.set_defaults(func=cmd_bench_rl)
 

@@ -1,5 +1,7 @@
 """``python -m bench.studies ARGS`` is ``uavbench studies ARGS``."""
 
-from bench.studies.cli import main
+import sys
 
-raise SystemExit(main())
+from bench.cli import main
+
+raise SystemExit(main(["studies", *sys.argv[1:]]))

@@ -6,7 +6,7 @@ import argparse
 import sys
 from collections.abc import Sequence
 
-from bench import cli
+from bench.cli import common as cli
 from bench.experiment import ExperimentError
 from bench.run.cli import add_run_args
 from bench.studies.cost import RATES, RECIPE_SPEEDUP, estimate
@@ -101,7 +101,3 @@ def add_genmap(g: argparse.ArgumentParser) -> None:
     g.add_argument("--out", required=True, help="map file to write")
     g.set_defaults(func=cmd_genmap)
 
-
-def main(argv: Sequence[str] | None = None) -> int:
-    """``python -m bench.studies ARGS``: ``uavbench studies ARGS``."""
-    return cli.main(["studies", *(sys.argv[1:] if argv is None else argv)])

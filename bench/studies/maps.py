@@ -4,8 +4,8 @@ from __future__ import annotations
 
 from pathlib import Path
 
-from bench.atomic import write_text
 from bench.studies.definitions import MAPS, MAPS_DIR, StudyError
+from planners.atomic import write_text
 
 
 def generate_map(size: int, seed: int, out: str | Path, width: int | None = None, obstacles: float = 0.2,

@@ -4,7 +4,6 @@ from __future__ import annotations
 
 from pathlib import Path
 
-from bench.atomic import write_text
 from bench.results.aggregate import summarise
 from bench.results.record import Record
 from bench.results.store import records_path
@@ -12,6 +11,7 @@ from bench.studies.definitions import STUDIES, Study, StudyError
 from bench.studies.plot import draw, write_csv
 from bench.studies.points import points, table
 from bench.studies.summary import summary
+from planners.atomic import write_text
 
 _VARIANTS = " and its variants in bench/studies/definitions.py"
 

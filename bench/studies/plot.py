@@ -8,11 +8,11 @@ import textwrap
 from pathlib import Path
 from typing import Any
 
-from bench.atomic import atomic_write
 from bench.report.figures import pyplot, save_png
 from bench.results.runs_csv import num
 from bench.studies.definitions import METRIC_LABELS, PERCENT, Fig
 from bench.studies.points import Series, sortable
+from planners.atomic import atomic_write
 
 
 def write_csv(fig: Fig, rows: list[Series], path: Path) -> Path:

@@ -8,11 +8,11 @@ from pathlib import Path
 from typing import Any
 
 from bench.results.aggregate import mean_ci
-from bench.results.provenance import REPO
 from bench.results.record import Record
 from bench.results.store import load_records, records_path
 from bench.studies.definitions import CURVE_BINS, PERCENT, Fig, Study
 from bench.studies.variants import experiments
+from planners.provenance import REPO
 
 _SHAPES: dict[str, tuple[int, int]] = {}
 

@@ -18,7 +18,7 @@ footprint). ``T`` is raised from the lower bound (:func:`lower_bound`: the simul
 parity bound) while each horizon is proven infeasible, so a first feasible ``T`` is optimal; where a solve
 hits its time limit, the horizon one below the incumbent (a planner's plan, or a witness) is tried next. The
 result holds the best bound proven (``lower``), the incumbent (``upper``) and the gap, labelled ``optimal:
-false`` unless they meet. ``results/optimum.json``, written by ``python -m bench.optimum``, says which
+false`` unless they meet. ``results/optimum.json``, written by ``uavbench optimum``, says which
 horizons were decided, by which model and how long each took.
 """
 

@@ -20,7 +20,6 @@ from __future__ import annotations
 
 import io
 import json
-import os
 import stat
 import zipfile
 from pathlib import Path
@@ -28,6 +27,7 @@ from typing import Any
 
 import torch
 
+from planners.atomic import atomic_write
 from planners.settings import PlannerSettings, defaults_of
 
 META_NAME = "uavbench.json"
@@ -183,9 +183,8 @@ def write_model(sb3_zip: Path, meta: dict[str, Any], path: Path) -> Path:
     """Rewrite the zip SB3 saved at ``sb3_zip`` as a pickle-free uavbench model at ``path``, atomically
     (temporary file in the same folder, then rename): ``data`` loses its pickled values, ``uavbench.json``
     is added, the weights are copied."""
-    tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp.zip")
-    try:
-        with zipfile.ZipFile(sb3_zip) as src, zipfile.ZipFile(tmp, "w", zipfile.ZIP_DEFLATED) as dst:
+    def write(fh: Any) -> None:
+        with zipfile.ZipFile(sb3_zip) as src, zipfile.ZipFile(fh, "w", zipfile.ZIP_DEFLATED) as dst:
             for info in src.infolist():
                 if info.filename in (META_NAME, "pytorch_variables.pth"):
                     continue  # pytorch_variables is empty for these algorithms (no entropy coefficient)
@@ -194,12 +193,8 @@ def write_model(sb3_zip: Path, meta: dict[str, Any], path: Path) -> Path:
                     raw = json.dumps(strip_pickles(json.loads(raw)), indent=1).encode()
                 dst.writestr(info.filename, raw)
             dst.writestr(META_NAME, json.dumps(meta, indent=1, sort_keys=True, allow_nan=False))
-        with open(tmp, "rb") as fh:
-            os.fsync(fh.fileno())
-        os.replace(tmp, path)
-    finally:
-        tmp.unlink(missing_ok=True)
-    return path
+
+    return atomic_write(path, write, binary=True)
 
 
 def holds_pickles(path: str | Path) -> bool:

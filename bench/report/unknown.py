@@ -1,9 +1,7 @@
 """The unknown-map report: each planner against the sensor radius, from an experiment's runs.
 
-``python -m bench.unknown_report [--experiment unknown] [--out results/unknown]`` reads
-``OUT/tables/runs.csv`` (written by ``uavbench report EXPERIMENT --out OUT``), takes every row's sensing from
-the experiment file (the row's variant names a planner entry, whose ``env.sensing`` is the radius; none:
-the known map), and writes
+``uavbench report EXPERIMENT --out OUT``, for an experiment whose planner entries compare sensor radii (an
+entry's ``env.sensing``; none: the known map), writes beside its other tables, from ``OUT/tables/runs.csv``:
 
 - ``OUT/tables/sensing.md`` / ``.csv``: per planner and radius, over every map and seed, coverage,
   full-coverage rate, steps / lower bound (the makespan ratio, censored at ``i_max`` when coverage is not
@@ -11,22 +9,21 @@ the known map), and writes
   half-width over runs (one run: one seed on one map, the mean of its episodes);
 - ``OUT/figures/sensing.png``: the same against the radius, one line per planner.
 
-``uavbench report`` reads these two files into the unknown-maps section of REPORT.md
-(:func:`report_section`) when it writes the report of the folder above (``results/REPORT.md`` for
-``results/unknown``); this module writes only its own files.
+The report of the folder above (``results/REPORT.md`` for ``results/unknown``) reads these two files into its
+unknown-maps section (:func:`report_section`).
 """
 
 from __future__ import annotations
 
-import argparse
+import contextlib
 import csv
+import io
 import math
-from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
-from bench.atomic import atomic_write, write_text
 from bench.stats import t_interval
+from planners.atomic import atomic_write, write_text
 
 METRICS = (("coverage", "Coverage %", 100.0), ("full_coverage_rate", "Full coverage %", 100.0),
            ("makespan_ratio", "Steps / LB", 1.0), ("collisions_uav", "UAV collisions", 1.0),
@@ -124,7 +121,19 @@ def figure(rows: list[dict[str, Any]], path: Path) -> Path:
     return save_png(fig, path)
 
 
+def compares_radii(experiment: str) -> bool:
+    """Whether some planner entry of the experiment plays an unknown map (then its report has these tables);
+    False when the experiment file does not load (a report of records alone)."""
+    try:
+        with contextlib.redirect_stderr(io.StringIO()):
+            sensing = _sensing_of(experiment)
+    except ValueError:
+        return False
+    return any(radius != "known" for _, radius in sensing.values())
+
+
 def write(experiment: str = "unknown", out: str | Path = "results/unknown") -> list[Path]:
+    """``OUT/tables/sensing.{md,csv}`` and ``OUT/figures/sensing.png`` from ``OUT/tables/runs.csv``."""
     out = Path(out)
     rows = summarise(out / "tables" / "runs.csv", experiment)
     md = out / "tables" / "sensing.md"
@@ -161,7 +170,7 @@ def _lead(rows: list[dict[str, str]]) -> str:
 
 def report_section(report_dir: str | Path, sub: str = "unknown") -> str:
     """results/REPORT.md's section on unknown maps, from ``REPORT_DIR/SUB/tables/sensing.{md,csv}`` (written by
-    this module; read by ``uavbench report``); empty when that experiment has not been reported there."""
+    :func:`write`); empty when that experiment has not been reported there."""
     base = Path(report_dir) / sub
     md, cs = base / "tables" / "sensing.md", base / "tables" / "sensing.csv"
     if not (md.exists() and cs.exists()):
@@ -171,8 +180,8 @@ def report_section(report_dir: str | Path, sub: str = "unknown") -> str:
     body = "\n".join(line for line in md.read_text().splitlines() if not line.startswith("### ")).strip()
     lines = ["## Unknown maps: planners against the sensor radius", "",
              f"From [{sub}/REPORT.md]({sub}/REPORT.md) (`uavbench run {sub} --out {base.as_posix()}`, "
-             f"`uavbench report {sub} --out {base.as_posix()}`, then `python -m bench.unknown_report --out "
-             f"{base.as_posix()}`; docs/unknown.md). The offline rows plan with the whole map in hand.", "",
+             f"then `uavbench report {sub} --out {base.as_posix()}`; docs/unknown.md). The offline rows plan with the "
+             "whole map in hand.", "",
              body, ""]
     lead = _lead(rows)
     if lead:
@@ -181,17 +190,3 @@ def report_section(report_dir: str | Path, sub: str = "unknown") -> str:
         lines += [f"![sensing]({sub}/figures/sensing.png)", "",
                   f"Files: [sensing.csv]({sub}/tables/sensing.csv), [sensing.md]({sub}/tables/sensing.md)", ""]
     return "\n".join(lines)
-
-
-def main(argv: Sequence[str] | None = None) -> int:
-    p = argparse.ArgumentParser(prog="python -m bench.unknown_report", description=__doc__.split("\n")[0])
-    p.add_argument("--experiment", default="unknown")
-    p.add_argument("--out", default="results/unknown")
-    args = p.parse_args(argv)
-    for path in write(args.experiment, args.out):
-        print(f"wrote {path}")
-    return 0
-
-
-if __name__ == "__main__":
-    raise SystemExit(main())

@@ -1,7 +1,8 @@
 """Where a number came from: the one ``git_commit``, ``package_versions`` and ``machine`` of uavbench.
 
-Every record's manifest, ``uavbench check`` baselines and the speed benchmarks state these beside their
-timings; each is computed once per process.
+Every model file, record manifest, ``uavbench check`` baseline and speed benchmark states these beside its
+numbers; each is computed once per process (:func:`machine_load` adds the load average of the moment). It
+lives in ``planners/``, the lowest layer that states them (a model file's versions), so that ``bench`` reuses it.
 """
 
 from __future__ import annotations
@@ -15,7 +16,7 @@ from importlib import metadata
 from pathlib import Path
 from typing import Any
 
-REPO = Path(__file__).resolve().parents[2]
+REPO = Path(__file__).resolve().parents[1]
 #: the packages whose versions a record states (a number may change with any of them)
 PACKAGES = ("uavbench", "numpy", "torch", "stable-baselines3", "sb3-contrib", "gymnasium", "pymoo", "deap", "ray")
 
@@ -45,8 +46,10 @@ def package_versions() -> dict[str, str | None]:
     return out
 
 
-def machine_description() -> dict[str, Any]:
-    """CPU model, core count, Python and numpy versions and the platform: stated beside every timing."""
+@functools.cache
+def machine() -> dict[str, Any]:
+    """CPU model, core count, Python and numpy versions, the platform and the host name: stated beside every
+    timing and in every record's manifest."""
     import numpy as np
 
     cpu = platform.processor() or platform.machine()
@@ -58,15 +61,13 @@ def machine_description() -> dict[str, Any]:
     except OSError:
         pass
     return {"cpu": cpu, "cores": os.cpu_count(), "python": platform.python_version(), "numpy": np.__version__,
-            "platform": platform.platform()}
+            "platform": platform.platform(), "host": socket.gethostname()}
 
 
-@functools.cache
-def machine() -> dict[str, Any]:
-    """:func:`machine_description` plus the host name: what a record's manifest states."""
-    m = machine_description()
-    m["host"] = socket.gethostname()
-    return m
+def machine_load() -> dict[str, Any]:
+    """:func:`machine` and its load average now (benchmarks state it before and after: a shared machine is
+    noisy)."""
+    return {**machine(), "load_avg": load_avg()}
 
 
 def load_avg() -> list[float] | None:
