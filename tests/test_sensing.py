@@ -287,26 +287,29 @@ def test_runner_skips_an_offline_planner_on_an_unknown_map_with_the_reason(tmp_p
     assert recs["frontier"].status == "ok" and recs["frontier"].metrics["coverage"] == 1.0
 
 
-def test_unknown_report_summarises_by_planner_and_radius(tmp_path):
+def _run(planner, variant, test_map, full, ratio):
+    from bench.results.record import Manifest, Record, RunCell
+
+    cell = RunCell(planner=planner, train_map=None, test_map=test_map, uavs=3, actions=4, reward="shaped", seed=0,
+                   budget=None, episodes=1, label=planner, learns=False, offline=False, budget_unit="",
+                   variant=variant)
+    metrics = {"coverage": 1.0, "full_coverage_rate": full, "makespan_ratio": ratio, "collisions_uav": 0.0,
+               "collisions_obstacle": 0.0, "decision_ms": 1.5}
+    return Record(id=f"{variant}-{test_map}", status="ok", config_hash=f"{variant}{test_map}", cell=cell,
+                  manifest=Manifest(git={}), metrics=metrics)
+
+
+def test_unknown_report_summarises_by_planner_and_radius():
     from bench.report.unknown import summarise, to_markdown
 
-    rows = [{"status": "ok", "planner": "frontier", "variant": v, "test_map": m, "coverage": "1",
-             "full_coverage_rate": "1", "makespan_ratio": str(x), "collisions_uav": "0", "collisions_obstacle": "0",
-             "decision_ms": "1.5"} for v, m, x in (("frontier_r1", "E1", 1.2), ("frontier_r1", "E2", 1.4),
-                                                  ("frontier_known", "E1", 1.1))]
-    import csv
-
-    path = tmp_path / "runs.csv"
-    with open(path, "w", newline="") as f:
-        w = csv.DictWriter(f, fieldnames=list(rows[0]))
-        w.writeheader()
-        w.writerows(rows)
-    out = summarise(path, "unknown")
+    recs = [_run("frontier", v, m, 1.0, x) for v, m, x in (("frontier_r1", "E1", 1.2), ("frontier_r1", "E2", 1.4),
+                                                           ("frontier_known", "E1", 1.1))]
+    out = summarise(recs, "unknown")
     by = {(r["planner"], r["sensing"]): r for r in out}
     assert by[("frontier", "1")]["runs"] == 2 and by[("frontier", "1")]["makespan_ratio"] == pytest.approx(1.3)
     assert by[("frontier", "known")]["runs"] == 1
-    assert "| frontier | r = 1 |" in to_markdown(out)
-
+    assert by[("frontier", "1")]["full_coverage_rate"] == 1.0  # a fraction, as in every other table
+    assert "| frontier | known map | 100.0 | 100 | 1.10 |" in to_markdown(out)  # the markdown shows percentages
 
 
 def test_unknown_section_goes_into_the_main_report_once(tmp_path):
@@ -314,20 +317,15 @@ def test_unknown_section_goes_into_the_main_report_once(tmp_path):
 
     from bench.report.unknown import report_section, write
 
-    rows = [{"status": "ok", "planner": p, "variant": v, "test_map": "E1", "coverage": "1",
-             "full_coverage_rate": str(f), "makespan_ratio": str(x), "collisions_uav": "0",
-             "collisions_obstacle": "0", "decision_ms": "1.5"}
-            for p, v, f, x in (("frontier", "frontier_r1", 1, 1.5), ("ppo", "ppo_r1", 0.5, 2.0))]
-    (tmp_path / "unknown" / "tables").mkdir(parents=True)
-    with open(tmp_path / "unknown" / "tables" / "runs.csv", "w", newline="") as f:
-        w = csv.DictWriter(f, fieldnames=list(rows[0]))
-        w.writeheader()
-        w.writerows(rows)
+    recs = [_run("frontier", "frontier_r1", "E1", 1.0, 1.5), _run("ppo", "ppo_r1", "E1", 0.5, 2.0)]
     assert report_section(tmp_path) == ""  # nothing summarised yet: no section
-    write("unknown", tmp_path / "unknown")
+    write("unknown", tmp_path / "unknown", recs)
     section = report_section(tmp_path)
     assert "| frontier | r = 1 |" in section and "![sensing](unknown/figures/sensing.png)" in section
     assert "r = 1: PPO 50% of runs fully covered in 2.00 x LB, frontier 100% in 1.50 x LB" in section
+    with open(tmp_path / "unknown" / "tables" / "sensing.csv", newline="") as f:
+        rows = {r["planner"]: r for r in csv.DictReader(f)}
+    assert float(rows["ppo"]["full_coverage_rate"]) == 0.5  # the column holds the fraction its name says
     assert not (tmp_path / "REPORT.md").exists()  # uavbench report reads the section; nothing writes it back
 
 

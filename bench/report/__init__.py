@@ -75,7 +75,7 @@ def write_report(experiment: str = "paper", out: str | Path = "results", records
     figs = figures(rows, ctx, out / "figures")
     written += figs
     if compares_radii(experiment):
-        written += unknown.write(experiment, out)
+        written += unknown.write(experiment, out, recs)
     rep = out / "REPORT.md"
     write_text(rep, report_markdown(ctx, tables, figs, out, agg))
     written.append(rep)

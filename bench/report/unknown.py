@@ -1,7 +1,7 @@
 """The unknown-map report: each planner against the sensor radius, from an experiment's runs.
 
 ``uavbench report EXPERIMENT --out OUT``, for an experiment whose planner entries compare sensor radii (an
-entry's ``env.sensing``; none: the known map), writes beside its other tables, from ``OUT/tables/runs.csv``:
+entry's ``env.sensing``; none: the known map), writes beside its other tables, from its records:
 
 - ``OUT/tables/sensing.md`` / ``.csv``: per planner and radius, over every map and seed, coverage,
   full-coverage rate, steps / lower bound (the makespan ratio, censored at ``i_max`` when coverage is not
@@ -22,9 +22,13 @@ import math
 from pathlib import Path
 from typing import Any
 
+from bench.results.inputs import read_inputs
+from bench.results.record import Record
 from bench.stats import t_interval
 from planners.atomic import atomic_write, write_text
 
+#: (metric, its column in the markdown, the factor of that column): sensing.csv holds the metrics' own units
+#: (coverage and full-coverage rate as fractions, as every other table), the markdown shows percentages
 METRICS = (("coverage", "Coverage %", 100.0), ("full_coverage_rate", "Full coverage %", 100.0),
            ("makespan_ratio", "Steps / LB", 1.0), ("collisions_uav", "UAV collisions", 1.0),
            ("collisions_obstacle", "Obstacle collisions", 1.0), ("decision_ms", "Decision + replan (ms)", 1.0))
@@ -50,25 +54,25 @@ def _family(planner: str, radius: str) -> str:
     return f"{planner} (offline)" if planner in PLANNERS and PLANNERS[planner].offline else planner
 
 
-def summarise(runs_csv: Path, experiment: str) -> list[dict[str, Any]]:
-    """One row per (planner, radius) with the mean and half-width of every metric."""
+def summarise(records: list[Record], experiment: str) -> list[dict[str, Any]]:
+    """One row per (planner, radius) with the mean and half-width of every metric over the finished runs (the
+    radius: the experiment entry's ``env.sensing``, else the record's)."""
     sensing = _sensing_of(experiment)
-    groups: dict[tuple[str, str], list[dict[str, str]]] = {}
-    with open(runs_csv, newline="") as f:
-        for row in csv.DictReader(f):
-            if row.get("status") != "ok":
-                continue
-            key = row.get("variant") or row["planner"]
-            planner, radius = sensing.get(key, (row["planner"], "known"))
-            groups.setdefault((_family(planner, radius), radius), []).append(row)
+    groups: dict[tuple[str, str], list[Record]] = {}
+    for r in records:
+        if not r.ok:
+            continue
+        own = str((r.cell.env or {}).get("sensing", "known"))
+        planner, radius = sensing.get(r.cell.name, (r.cell.planner, own))
+        groups.setdefault((_family(planner, radius), radius), []).append(r)
     rows = []
     for (fam, radius), rs in sorted(groups.items(), key=lambda kv: (kv[0][0], RADII.index(kv[0][1])
                                                                     if kv[0][1] in RADII else 99)):
         out: dict[str, Any] = {"planner": fam, "sensing": radius, "runs": len(rs),
-                               "maps": len({r["test_map"] for r in rs})}
-        for key, _, scale in METRICS:
-            vals = [float(r[key]) * scale for r in rs if r.get(key) not in (None, "")]
-            m, h = t_interval(vals)
+                               "maps": len({r.cell.test_map for r in rs})}
+        for key, _, _ in METRICS:
+            vals = [float(r.metrics[key]) for r in rs if r.metrics and key in r.metrics]
+            m, h = t_interval([v for v in vals if not math.isnan(v)])
             out[key], out[key + "_hw"] = m, h
         rows.append(out)
     return rows
@@ -86,7 +90,7 @@ def to_markdown(rows: list[dict[str, Any]]) -> str:
     digits = {"coverage": 1, "full_coverage_rate": 0, "makespan_ratio": 2, "collisions_uav": 2,
               "collisions_obstacle": 2, "decision_ms": 2}
     for r in rows:
-        cells = [_fmt(r[k], r[k + "_hw"], digits[k]) for k, _, _ in METRICS]
+        cells = [_fmt(r[k] * scale, r[k + "_hw"] * scale, digits[k]) for k, _, scale in METRICS]
         radius = "known map" if r["sensing"] == "known" else f"r = {r['sensing']}"
         lines.append(f"| {r['planner']} | {radius} | " + " | ".join(cells) + f" | {r['runs']} |")
     return "\n".join(lines) + "\n"
@@ -98,13 +102,14 @@ def figure(rows: list[dict[str, Any]], path: Path) -> Path:
     plt = pyplot()
     shown = [("coverage", "Coverage %"), ("makespan_ratio", "Steps / lower bound"),
              ("collisions_uav", "UAV collisions / episode"), ("decision_ms", "Decision + replan (ms)")]
+    scale = {key: s for key, _, s in METRICS}
     fig, axes = plt.subplots(1, len(shown), figsize=(4.2 * len(shown), 3.6))
     fams = sorted({r["planner"] for r in rows})
     present = [rad for rad in RADII if any(r["sensing"] == rad for r in rows)]
     xs = {rad: i for i, rad in enumerate(present)}
     for ax, (key, label) in zip(axes, shown, strict=True):
         for fam in fams:
-            pts = sorted((xs[r["sensing"]], r[key], r[key + "_hw"]) for r in rows
+            pts = sorted((xs[r["sensing"]], r[key] * scale[key], r[key + "_hw"] * scale[key]) for r in rows
                          if r["planner"] == fam and r["sensing"] in xs)
             if not pts:
                 continue
@@ -132,10 +137,14 @@ def compares_radii(experiment: str) -> bool:
     return any(radius != "known" for _, radius in sensing.values())
 
 
-def write(experiment: str = "unknown", out: str | Path = "results/unknown") -> list[Path]:
-    """``OUT/tables/sensing.{md,csv}`` and ``OUT/figures/sensing.png`` from ``OUT/tables/runs.csv``."""
+def write(experiment: str = "unknown", out: str | Path = "results/unknown",
+          records: list[Record] | None = None) -> list[Path]:
+    """``OUT/tables/sensing.{md,csv}`` and ``OUT/figures/sensing.png`` from the experiment's records (read as
+    ``uavbench report`` reads them, :func:`bench.results.inputs.read_inputs`, unless given)."""
     out = Path(out)
-    rows = summarise(out / "tables" / "runs.csv", experiment)
+    if records is None:
+        records = read_inputs(experiment, out).records
+    rows = summarise(records, experiment)
     md = out / "tables" / "sensing.md"
     write_text(md, "### Unknown maps: planners against the sensor radius\n\n"
                   f"Experiment `{experiment}`; every planner over all its maps and seeds (one run: one seed on one "
@@ -160,9 +169,9 @@ def _lead(rows: list[dict[str, str]]) -> str:
     for rad in RADII[:-1]:
         ppo, fr = by.get(("ppo", rad)), by.get(("frontier", rad))
         if ppo and fr:
-            parts.append(f"r = {rad}: PPO {float(ppo['full_coverage_rate']):.0f}% of runs fully covered "
-                         f"in {float(ppo['makespan_ratio']):.2f} x LB, frontier {float(fr['full_coverage_rate']):.0f}% "
-                         f"in {float(fr['makespan_ratio']):.2f} x LB")
+            parts.append(f"r = {rad}: PPO {100 * float(ppo['full_coverage_rate']):.0f}% of runs fully covered "
+                         f"in {float(ppo['makespan_ratio']):.2f} x LB, frontier "
+                         f"{100 * float(fr['full_coverage_rate']):.0f}% in {float(fr['makespan_ratio']):.2f} x LB")
     if not parts:
         return ""
     return "Learner against the classical online baseline (mean over runs): " + "; ".join(parts) + "."
