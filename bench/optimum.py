@@ -70,6 +70,9 @@ def cmd_optimum(a: argparse.Namespace) -> int:
     backend = a.backend if a.backend != "auto" or have_cpsat() else "highs"
     version = "scipy " + __import__("scipy").__version__
     if backend != "highs":
+        if not have_cpsat():  # walks and cpsat are OR-Tools models: one line, not an ImportError
+            raise UsageError(f"--backend {backend} needs OR-Tools (pip install -e '.[exact]'); "
+                             "--backend highs or auto runs without it")
         import ortools
 
         version = "ortools " + ortools.__version__  # type: ignore[attr-defined]
