@@ -27,3 +27,17 @@ def test_optimum_walks_without_ortools_is_one_line(tmp_path, capsys, monkeypatch
     assert main(["optimum", "--maps", str(path), "--backend", "walks", "--time-limit", "1"]) == 2
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and "needs OR-Tools" in err[0]
+
+
+def test_n_starts_for_movingai_and_generated_maps(tmp_path, capsys):
+    rows = load_map("rooms:16:16:4").to_text().replace("S", ".").replace("N", ".").replace("#", "@").splitlines()
+    path = tmp_path / "rooms16.map"
+    path.write_text("type octile\nheight 16\nwidth 16\nmap\n" + "\n".join(rows) + "\n")
+    assert len(load_map(f"starts:16:{path}").starts) == 16
+    assert len(load_map("starts:24:maze:24:24:1").starts) == 24
+    assert main(["evaluate", "--planner", "darp", "--map", str(path), "--uavs", "16", "--episodes", "1"]) == 2
+    assert "8 start cell(s) but 16 UAVs" in capsys.readouterr().err
+    assert main(["evaluate", "--planner", "darp", "--map", str(path), "--n-starts", "16", "--uavs", "16",
+                 "--episodes", "1", "--json"]) == 0
+    assert main(["evaluate", "--planner", "darp", "--map", "E1", "--n-starts", "4", "--episodes", "1"]) == 2
+    assert "start cells of a text map are its S cells" in capsys.readouterr().err

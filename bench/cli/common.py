@@ -15,7 +15,7 @@ from pathlib import Path
 from typing import Any, NoReturn
 
 from envs.config import I_MAX_LIMIT, EnvConfig
-from envs.maps import UNREACHABLE_RULES, with_unreachable
+from envs.maps import STARTS_PREFIX, UNREACHABLE_RULES, with_unreachable
 
 EXIT_USAGE = 2
 
@@ -159,8 +159,12 @@ def add_unreachable_arg(p: argparse.ArgumentParser) -> None:
 
 
 def task_map(args: argparse.Namespace) -> str:
-    """The map reference of ``--map`` under ``--unreachable`` (``reachable:MAP`` for ignore)."""
-    return with_unreachable(args.map, getattr(args, "unreachable", None) or "error")
+    """The map reference of ``--map`` under ``--n-starts`` (``starts:N:MAP``) and ``--unreachable``
+    (``reachable:MAP`` for ignore)."""
+    ref = args.map
+    if getattr(args, "n_starts", None):
+        ref = f"{STARTS_PREFIX}{args.n_starts}:{ref}"
+    return with_unreachable(ref, getattr(args, "unreachable", None) or "error")
 
 
 def _no_constant(name: str) -> Any:
@@ -230,6 +234,9 @@ def add_task_args(p: argparse.ArgumentParser, planner: bool = True) -> None:
     p.add_argument("--sensing", type=sensing_arg, metavar="R|known",
                    help="known (default: the whole map is known) or a sensor radius R >= 1 (an unknown map)")
     add_unreachable_arg(p)
+    p.add_argument("--n-starts", type=int_in(1, 64), metavar="N",
+                   help="start cells of a Moving AI .map (N corner starts, default 8) or a generated map (N on the "
+                        "first free cells): the map reference starts:N:MAP")
     if planner:
         p.add_argument("--model", help="trained model to load (learning planners)")
         p.add_argument("--set", action="append", metavar="KEY=VALUE", help="planner setting (repeatable)")

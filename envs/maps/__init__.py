@@ -62,6 +62,7 @@ from envs.maps.grid import (
 )
 from envs.maps.load import (
     BUILTIN_DIR,
+    STARTS_PREFIX,
     builtin_maps,
     check_starts,
     load_map,
@@ -86,7 +87,8 @@ from envs.maps.movingai import (
 
 __all__ = ["ALLOWED", "BUILTIN_DIR", "FREE", "GENERATORS", "MAX_GENERATED_SIDE", "MAX_SCEN_BYTES", "MAX_SIDE",
            "MIN_SIDE", "MOVINGAI_BLOCKED", "MOVINGAI_MAX_SIDE", "MOVINGAI_PASSABLE", "NFZ", "N_STARTS", "OBSTACLE",
-           "POCKETS_HINT", "POCKET_RULES", "REACHABLE_PREFIX", "START", "START_RULES", "UNREACHABLE_RULES",
+           "POCKETS_HINT", "POCKET_RULES", "REACHABLE_PREFIX", "START", "STARTS_PREFIX", "START_RULES",
+           "UNREACHABLE_RULES",
            "FileRefused", "GridMap", "MapError", "builtin_maps", "check_actions", "check_starts", "corner_starts",
            "drop_pockets", "generated_map", "is_movingai", "load_map", "main_region", "map_digest", "map_file_of",
            "max_map_bytes", "maze_map", "movingai_map", "parse_map", "parse_text", "random_map", "read_map_file",

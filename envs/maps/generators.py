@@ -148,8 +148,9 @@ GENERATORS: dict[str, Any] = {"random": random_map, "maze": maze_map, "rooms": r
 MAX_GENERATED_SIDE = 256
 
 
-def generated_map(ref: str) -> GridMap:
-    """The map a reference ``KIND:H:W:SEED`` names (``KIND`` one of :data:`GENERATORS`), 8 start cells."""
+def generated_map(ref: str, n_starts: int = 8) -> GridMap:
+    """The map a reference ``KIND:H:W:SEED`` names (``KIND`` one of :data:`GENERATORS`), ``n_starts`` start
+    cells on the first free cells (8 unless the reference says ``starts:N:KIND:H:W:SEED``)."""
     kind, _, rest = ref.partition(":")
     try:
         h, w, seed = (int(v) for v in rest.split(":"))
@@ -157,4 +158,4 @@ def generated_map(ref: str) -> GridMap:
         raise MapError(ref, f"expected {kind}:H:W:SEED with integers") from None
     if not (4 <= h <= MAX_GENERATED_SIDE and 4 <= w <= MAX_GENERATED_SIDE) or seed < 0:
         raise MapError(ref, f"sides must be in 4..{MAX_GENERATED_SIDE} and the seed >= 0")
-    return GENERATORS[kind](h, w, seed, name=f"{kind}{h}x{w}_s{seed}")
+    return GENERATORS[kind](h, w, seed, n_starts=n_starts, name=f"{kind}{h}x{w}_s{seed}")

@@ -1,4 +1,5 @@
-"""Loading maps by name, generator reference or path, and the map references tasks hold (``reachable:REF``)."""
+"""Loading maps by name, generator reference or path, and the map references tasks hold (``reachable:REF``,
+``starts:N:REF``)."""
 
 from __future__ import annotations
 
@@ -19,21 +20,41 @@ from envs.maps.grid import (
 )
 from envs.maps.movingai import MOVINGAI_MAX_SIDE, is_movingai, movingai_map
 
+STARTS_PREFIX = "starts:"
+"""``starts:N:REF``: the map ``REF`` with ``N`` start cells, for the maps whose start cells come from a rule (a
+Moving AI ``.map`` file: ``N`` corner starts; a generated map: ``N`` cells on the first free cells)."""
+
 BUILTIN_DIR = Path(__file__).parent
 """The built-in maps (E1-E3): the ``.txt`` files of this package."""
 
 
 def parse_map(data: bytes | str, source: str = "<string>", name: str | None = None,
-              pockets: str = "error") -> GridMap:
-    """Parse and validate map text (or a Moving AI map, :func:`movingai_map` with its defaults); raise
-    :class:`MapError` on the first problem found. ``pockets="obstacle"``: see :func:`drop_pockets`."""
+              pockets: str = "error", n_starts: int | None = None) -> GridMap:
+    """Parse and validate map text (or a Moving AI map, :func:`movingai_map` with its defaults, ``n_starts``
+    corner starts when given); raise :class:`MapError` on the first problem found. ``pockets="obstacle"``: see
+    :func:`drop_pockets`."""
     _check_pockets_rule(pockets)
     text = _check_decodes(data, source) if isinstance(data, bytes) else data
     if text.startswith("\ufeff"):  # a BOM from some editors
         text = text[1:]
     if is_movingai(text):
-        return movingai_map(text, source, name, pockets=pockets)
+        if n_starts is None:
+            return movingai_map(text, source, name, pockets=pockets)
+        return movingai_map(text, source, name, n_starts=n_starts, pockets=pockets)
+    if n_starts is not None:
+        raise MapError(source, f"{STARTS_PREFIX}N applies to Moving AI maps and generated maps; the start cells "
+                               "of a text map are its S cells")
     return parse_text(text, source, name, pockets)
+
+
+def _starts_prefix(ref: str) -> tuple[str, int | None]:
+    """``ref`` without a ``starts:N:`` prefix, and ``N`` (None: no prefix)."""
+    if not ref.startswith(STARTS_PREFIX):
+        return ref, None
+    n, _, rest = ref[len(STARTS_PREFIX):].partition(":")
+    if not (n.isdigit() and 1 <= int(n) <= 64) or not rest:
+        raise MapError(ref, f"expected {STARTS_PREFIX}N:MAP with N in 1..64")
+    return rest, int(n)
 
 
 def builtin_maps() -> list[str]:
@@ -72,14 +93,15 @@ def load_map(map_ref: str | Path | GridMap, pockets: str = "error") -> GridMap:
     ref = str(map_ref)
     if ref.startswith(REACHABLE_PREFIX):  # the reachable part of the map named after the prefix
         ref, pockets = ref[len(REACHABLE_PREFIX):], "obstacle"
+    ref, n_starts = _starts_prefix(ref)
     if not ref or "\x00" in ref:
         raise MapError(repr(ref), "not a map name or path")
     if ref.split(":", 1)[0] in GENERATORS:
-        return generated_map(ref)
+        return generated_map(ref) if n_starts is None else generated_map(ref, n_starts)
     builtin = BUILTIN_DIR / f"{ref}.txt"
     if "/" not in ref and "\\" not in ref and not ref.endswith(".txt") and _exists(builtin):
-        return parse_map(read_map_file(builtin), source=f"builtin:{ref}", name=ref)
-    return parse_map(read_map_file(ref), source=ref, name=Path(ref).stem, pockets=pockets)
+        return parse_map(read_map_file(builtin), source=f"builtin:{ref}", name=ref, n_starts=n_starts)
+    return parse_map(read_map_file(ref), source=ref, name=Path(ref).stem, pockets=pockets, n_starts=n_starts)
 
 
 def with_unreachable(map_ref: str, rule: str) -> str:
@@ -95,9 +117,10 @@ def with_unreachable(map_ref: str, rule: str) -> str:
 
 def map_file_of(map_ref: str) -> str:
     """The file (or built-in name, or generator reference) a map reference reads: ``map_ref`` without
-    :data:`REACHABLE_PREFIX`."""
+    :data:`REACHABLE_PREFIX` and :data:`STARTS_PREFIX`."""
     ref = str(map_ref)
-    return ref[len(REACHABLE_PREFIX):] if ref.startswith(REACHABLE_PREFIX) else ref
+    ref = ref[len(REACHABLE_PREFIX):] if ref.startswith(REACHABLE_PREFIX) else ref
+    return _starts_prefix(ref)[0]
 
 
 def _exists(path: Path) -> bool:
