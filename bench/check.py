@@ -29,6 +29,7 @@ from typing import Any, TextIO
 import numpy as np
 
 from bench.experiment import load_experiment
+from bench.experiment.model import ROW_FIELDS, run_key
 from bench.results.aggregate import Row, aggregate
 from bench.results.metrics import FLOORS  # the checked metrics: their smallest difference of means that fails
 from bench.results.store import load_records, records_path
@@ -41,9 +42,7 @@ RULE = "intervals overlap: mean ± max(floor / 2, t_{0.975, n-1} * sd / sqrt(n))
 
 
 def _row_key(r: Row | dict[str, Any]) -> tuple[Any, ...]:
-    get = (lambda k: getattr(r, k)) if isinstance(r, Row) else r.get
-    return (get("planner"), get("train_map"), get("test_map"), get("uavs"), get("actions"), get("reward"),
-            get("budget"))
+    return run_key(r, ROW_FIELDS)  # a baseline cell written before variants were stated has none
 
 
 def interval(mean: float, sd: float, n: int, floor: float) -> tuple[float, float]:
@@ -73,7 +72,7 @@ def make_baseline(rows: list[Row], experiment: str, source: str) -> dict[str, An
                 metrics[m] = {"mean": mean, "sd": sd, "lo": lo, "hi": hi}
         cells.append({"planner": r.planner, "label": r.label, "train_map": r.train_map, "test_map": r.test_map,
                       "uavs": r.uavs, "actions": r.actions, "reward": r.reward, "budget": r.budget,
-                      "seeds": sorted(r.seeds), "metrics": metrics})
+                      "variant": r.variant, "seeds": sorted(r.seeds), "metrics": metrics})
     return {"experiment": experiment, "source": source, "rule": RULE,
             "floors": FLOORS, "created": time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime()),
             "git": git_commit(), "machine": machine(), "packages": package_versions(), "cells": cells}

@@ -61,3 +61,21 @@ def test_one_aggregation_and_one_interval() -> None:
     assert mean_ci is t_interval
     p = summarise(recs)
     assert p.finished == 2 and p.commits == ["b9b0a39e80"] and p.machines == ["Intel(R) Xeon(R) Processor (2 cores)"]
+
+
+def test_a_run_is_identified_in_one_place():
+    import dataclasses
+
+    from bench.experiment import load_experiment
+    from bench.experiment.model import RUN_FIELDS, Cell, run_key
+    from bench.results.aggregate import Row
+    from bench.results.record import RunCell
+    from bench.results.runs_csv import RUNS_COLUMNS
+
+    for cls in (Cell, RunCell):
+        assert set(RUN_FIELDS) <= {f.name for f in dataclasses.fields(cls)}, cls
+    assert set(RUN_FIELDS) <= set(RUNS_COLUMNS)
+    assert set(RUN_FIELDS) - {"seed", "episodes"} <= {f.name for f in dataclasses.fields(Row)}
+    cell = load_experiment("quick").cells()[0]
+    as_recorded = RunCell.from_json({**cell.key(), "label": "", "learns": False, "offline": False, "budget_unit": ""})
+    assert run_key(cell) == run_key(as_recorded) == run_key(cell.key())

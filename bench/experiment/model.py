@@ -146,6 +146,24 @@ class Experiment:
         return ()
 
 
+#: What identifies a run, in the order of runs.csv's columns, with the JSON types a record's cell may hold them
+#: in. A record's cell, runs.csv's columns, a runs.csv row's match to its cell, the tables' rows and the check's
+#: cells derive from it (:func:`run_key`); the config hash covers these and the settings, env and map contents
+#: of the :class:`Cell` (:meth:`Cell.key`).
+RUN_FIELDS: dict[str, tuple[type, ...]] = {
+    "planner": (str,), "train_map": (str, type(None)), "test_map": (str,), "uavs": (int,), "actions": (int,),
+    "reward": (str,), "budget": (int, type(None)), "seed": (int,), "episodes": (int,), "variant": (str, type(None))}
+#: a row of the tables and of ``uavbench check``: a run less its seed and its episode count (aggregated over)
+ROW_FIELDS: tuple[str, ...] = tuple(k for k in RUN_FIELDS if k not in ("seed", "episodes"))
+
+
+def run_key(cell: Any, fields: tuple[str, ...] = tuple(RUN_FIELDS)) -> tuple[Any, ...]:
+    """The identity of ``cell`` (a :class:`Cell`, a record's cell, a table row or a dict) over ``fields``: their
+    values in :data:`RUN_FIELDS` order, no variant as ``""``."""
+    get = cell.get if isinstance(cell, dict) else (lambda k: getattr(cell, k, None))
+    return tuple((get(k) or "") if k == "variant" else get(k) for k in fields)
+
+
 @dataclass(frozen=True)
 class Cell:
     """One run: a planner on one test map (trained on ``train_map`` if it learns) with one seed."""

@@ -17,6 +17,7 @@ from typing import Any
 import numpy as np
 
 from bench import stats as st
+from bench.experiment.model import ROW_FIELDS, run_key
 from bench.results.metrics import AGGREGATED
 from bench.results.record import Record
 
@@ -101,7 +102,7 @@ def aggregate(records: Iterable[Record]) -> list[Row]:
             continue
         c = r.cell
         variant = c.variant or ""
-        key = (c.planner, variant, c.train_map, c.test_map, c.uavs, c.actions, c.reward, c.budget)
+        key = run_key(c, ROW_FIELDS)
         row = rows.get(key)
         if row is None:
             row = rows[key] = Row(c.planner, c.label, c.learns, c.offline, c.train_map, c.test_map, c.uavs,

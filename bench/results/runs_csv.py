@@ -15,14 +15,17 @@ from pathlib import Path
 from typing import Any
 
 from bench import stats as st
+from bench.experiment.model import RUN_FIELDS, run_key
 from bench.results.metrics import AGGREGATED
 from bench.results.record import Manifest, Record, RunCell, budget_unit
 from planners.atomic import atomic_write
 
-RUNS_COLUMNS = ["id", "status", "planner", "train_map", "test_map", "uavs", "actions", "reward", "budget", "seed",
-                "episodes", *AGGREGATED, "trained_steps", "group_wall_s", "group_cpu_s", "threads", "jobs", "backend",
-                "git_commit", "git_dirty", "started", "finished", "config_hash", "reason", "quality", "label",
-                "variant", "budget_unit", "cpu", "cores", "torch"]
+#: the run's identity first (:data:`~bench.experiment.model.RUN_FIELDS`; the variant's column stays where the
+#: tables have always had it), then its metrics and its manifest
+RUNS_COLUMNS = ["id", "status", *(k for k in RUN_FIELDS if k != "variant"), *AGGREGATED, "trained_steps",
+                "group_wall_s", "group_cpu_s", "threads", "jobs", "backend", "git_commit", "git_dirty", "started",
+                "finished", "config_hash", "reason", "quality", "label", "variant", "budget_unit", "cpu", "cores",
+                "torch"]
 
 
 def num(v: float) -> str:
@@ -65,10 +68,16 @@ def write_runs_csv(records: list[Record], path: Path) -> Path:
     return atomic_write(path, write)
 
 
-def _fields(cell: dict[str, Any]) -> tuple[Any, ...]:
-    """What a runs.csv row says of its cell."""
-    return (*(cell.get(k) for k in ("planner", "train_map", "test_map", "uavs", "actions", "reward", "budget",
-                                    "seed", "episodes")), cell.get("variant") or "")
+def _stated(row: dict[str, str]) -> dict[str, Any]:
+    """What a runs.csv row says of its run's identity, typed as the record's cell holds it."""
+    out: dict[str, Any] = {}
+    for key, types in RUN_FIELDS.items():
+        text = row.get(key) or ""
+        if int in types:
+            out[key] = _opt_int(text) if type(None) in types else int(text)
+        else:
+            out[key] = text or (None if type(None) in types else "")
+    return out
 
 
 def _opt_int(v: str | None) -> int | None:
@@ -86,7 +95,7 @@ def _experiment_cells(experiment: str | None) -> tuple[dict[str, Any], dict[tupl
             exp_cells = load_experiment(experiment).cells()
     except ValueError:
         exp_cells = []
-    return {c.config_hash: c for c in exp_cells}, {_fields(c.key()): c for c in exp_cells}
+    return {c.config_hash: c for c in exp_cells}, {run_key(c.key()): c for c in exp_cells}
 
 
 def _cell(row: dict[str, str], known: Any) -> RunCell:
@@ -124,15 +133,12 @@ def load_runs_csv(path: str | Path, experiment: str | None = None) -> list[Recor
     recs = []
     with Path(path).open(newline="") as fh:
         for row in csv.DictReader(fh):
-            stated = {"planner": row["planner"], "train_map": row["train_map"] or None, "test_map": row["test_map"],
-                      "uavs": int(row["uavs"]), "actions": int(row["actions"]), "reward": row["reward"],
-                      "seed": int(row["seed"]), "budget": _opt_int(row["budget"]), "episodes": int(row["episodes"]),
-                      "variant": row.get("variant") or ""}
+            stated = _stated(row)
             known = cells.get(row["config_hash"])
             # a hash written under an older definition of it (before map contents were hashed, say): the cell
             # of the same planner, maps, UAVs, actions, reward, budget, seed and episodes
-            matched = known is None and _fields(stated) in by_fields
-            known = known or by_fields.get(_fields(stated))
+            matched = known is None and run_key(stated) in by_fields
+            known = known or by_fields.get(run_key(stated))
             metrics = {k: float(row[k]) for k in (*AGGREGATED, "quality") if row.get(k) not in ("", None)}
             info = {"trained_steps": _opt_int(row["trained_steps"])} if row.get("trained_steps") else {}
             recs.append(Record(id=row["id"], status=row["status"], config_hash=row["config_hash"],

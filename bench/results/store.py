@@ -25,6 +25,7 @@ from collections.abc import Iterator
 from pathlib import Path
 from typing import Any, TextIO
 
+from bench.experiment.model import RUN_FIELDS
 from bench.results.record import STATUSES, Record
 from planners.atomic import write_text
 
@@ -50,11 +51,11 @@ def records_path(out: str | Path, experiment: str) -> Path:
 
 
 MAX_RECORD_BYTES = 64 << 20
-#: what the runner, the reports and the studies read from a record's ``cell``: key -> accepted types
+#: what the runner, the reports and the studies read from a record's ``cell``: key -> accepted types (the run's
+#: identity, a variant's name optional, then what the planner is)
 _CELL: dict[str, tuple[type, ...]] = {
-    "planner": (str,), "train_map": (str, type(None)), "test_map": (str,), "uavs": (int,), "actions": (int,),
-    "reward": (str,), "seed": (int,), "budget": (int, type(None)), "episodes": (int,), "label": (str,),
-    "learns": (bool,), "offline": (bool,), "budget_unit": (str,)}
+    **{k: t for k, t in RUN_FIELDS.items() if k != "variant"}, "label": (str,), "learns": (bool,),
+    "offline": (bool,), "budget_unit": (str,)}
 
 
 def refuse_constant(name: str) -> Any:
@@ -81,6 +82,8 @@ def check_record(rec: Any) -> str | None:
         v = cell.get(key)
         if key not in cell or not isinstance(v, types) or (isinstance(v, bool) and bool not in types):
             return f"cell {key!r} is missing or not {' or '.join(t.__name__ for t in types)}"
+    if not isinstance(cell.get("variant"), RUN_FIELDS["variant"]):
+        return "cell 'variant' is not a string"
     if "settings" in cell and not isinstance(cell["settings"], dict):
         return "cell 'settings' is not an object"
     man = rec.get("manifest")
