@@ -92,14 +92,21 @@ def test_report_writes_every_table_and_figure(records_dir):
     for t in ("table3", "table4", "table5", "planners"):
         assert f"tables/{t}.csv" in names and f"tables/{t}.md" in names
     assert {"figures/coverage.png", "figures/time_vs_coverage.png", "figures/makespan_energy.png",
-            "REPORT.md"} <= names
+            "figures/quality_vs_time.png", "figures/quality_vs_time.csv", "REPORT.md"} <= names
+    trade = list(csv.DictReader(io.StringIO((records_dir / "figures" / "quality_vs_time.csv").read_text())))
+    assert {r["label"] for r in trade} == {"PPO", "GA", "Greedy (BFS)"}
+    ppo = next(r for r in trade if r["planner"] == "ppo")
+    assert float(ppo["one_off_s"]) == pytest.approx(602.0) and int(ppo["n_runs"]) == 15  # trained once, on E1
     for t in ("table3", "table4", "table5", "planners"):
         md = (records_dir / "tables" / f"{t}.md").read_text()
         assert "Budget:" in md and "Hardware: Test CPU (2 cores)" in md and "±" in md, t
     t3 = (records_dir / "tables" / "table3.md").read_text()
     # golden row: PPO trained on E1, 5 seeds; E2 = 97, 96, 95, 94, 93 -> 95.0 ± 2.0; paper 98.6 beside it
-    assert "| PPO | E1 | 60,000 agent-steps | 95.0 ± 2.0 | 98.6 | 88.0 ± 2.0 | 95.1 | 5 |" in t3
+    # beside each map's coverage: steps over the proven optimum (E2 38, E3 33: results/optimum.json) and UAV
+    # collisions per episode
+    assert "| PPO | E1 | 60,000 agent-steps | 95.0 ± 2.0 | 98.6 | " in t3 and "| 88.0 ± 2.0 | 95.1 | " in t3
     assert "| GA | — (plans per map) | 50 generations | 100.0 ± 0.0 | — |" in t3
+    assert "steps / optimum" in t3 and "UAV coll." in t3 and "| 1.32 ± 0.00 | 0.0 ± 0.0 |" in t3  # 50 / 38
     rows = list(csv.DictReader(io.StringIO((records_dir / "tables" / "table3.csv").read_text())))
     ppo = next(r for r in rows if r["planner"] == "ppo")
     assert float(ppo["E2_coverage_pct_mean"]) == pytest.approx(95.0) and ppo["E2_paper"] == "98.6"

@@ -21,6 +21,7 @@ Outputs under ``OUT`` (default ``results/``)::
     tables/planners.{csv,md}  every planner x map x metric
     tables/aggregate.{csv,md} IQM, mean, median, optimality gap over all tasks (stratified bootstrap)
     figures/*.png             coverage, timings, quality against compute
+    figures/quality_vs_time.* every planner's quality score against its decision and training/planning time
     figures/aggregate_poi.{png,csv}       probability of improvement, every pair of planners
     figures/aggregate_profiles.{png,csv}  performance profiles with bands
     tables/sensing.{csv,md}, figures/sensing.png   each planner against the sensor radius (an experiment whose
@@ -44,6 +45,7 @@ from bench.report.context import Context, order
 from bench.report.figures import figures
 from bench.report.markdown import declared_planners, report_markdown
 from bench.report.tables import table3, table4, table5, table_planners
+from bench.report.tradeoff import write_tradeoff
 from bench.report.unknown import compares_radii
 from bench.results.aggregate import STATS, aggregate
 from bench.results.inputs import read_inputs
@@ -73,7 +75,9 @@ def write_report(experiment: str = "paper", out: str | Path = "results", records
     agg = aggregates(rows, ctx, out)
     written += agg.table.write(out / "tables") + agg.csvs + agg.figures
     figs = figures(rows, ctx, out / "figures")
-    written += figs
+    trade = write_tradeoff(rows, ctx, out / "figures")
+    figs += [p for p in trade if p.suffix == ".png"]
+    written += figs + [p for p in trade if p.suffix != ".png"]
     if compares_radii(experiment):
         written += unknown.write(experiment, out, recs)
     rep = out / "REPORT.md"

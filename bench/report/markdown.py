@@ -62,6 +62,8 @@ def report_markdown(ctx: Context, tables: list[Table], figs: list[Path], out: Pa
         for f in figs:
             rel = f.relative_to(out)
             lines += [f"![{f.stem}]({rel.as_posix()})", ""]
+            if f.with_suffix(".csv").is_file():  # the figure's data beside it
+                lines += [f"Data: [{f.stem}.csv]({rel.with_suffix('.csv').as_posix()})", ""]
     lines += [STUDIES_BEGIN, studies_markdown(out), STUDIES_END, ""]
     unknown = report_section(out)
     if unknown:

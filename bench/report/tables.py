@@ -32,11 +32,15 @@ def table3(rows: list[Row], ctx: Context) -> Table:
     for r in rows:
         if r.test_map in maps and (not r.learns or r.train_map in train[:1]):
             keyed.setdefault((r.planner, r.variant, r.setting, r.budget), {})[r.test_map] = r
+    from bench.optimum import best_bounds
+
+    bounds = best_bounds()
     header = ["Planner", "Trained on", "Budget"]
     csv_header = ["planner", "label", "train_map", "uavs", "actions", "reward", "budget", "budget_unit", "n_seeds"]
     for m in maps:
-        header += [f"{m} coverage % (ours)", f"{m} (paper)"]
-        csv_header += [*est_cols(f"{m}_coverage_pct", how), f"{m}_paper"]
+        header += [f"{m} coverage % (ours)", f"{m} (paper)", f"{m} steps / optimum", f"{m} UAV coll."]
+        csv_header += [*est_cols(f"{m}_coverage_pct", how), f"{m}_paper", *est_cols(f"{m}_steps_over_optimum", how),
+                       *est_cols(f"{m}_collisions_uav", how)]
     header.append("Runs")
     md, cs = [], []
     blank = ["", ""] if how == "t" else ["", "", ""]
@@ -52,16 +56,22 @@ def table3(rows: list[Row], ctx: Context) -> Table:
                 e = per[m].est("coverage", how)
                 line += [fmt_est(e, scale=100, fixed=1), paper_text(paper, 1)]
                 crow += [*est_csv(e, 100), "" if paper is None else paper]
+                _, opt, is_opt = optimum_cell(bounds, per[m])
+                steps, uav = per[m].est("steps", how), per[m].est("collisions_uav", how)
+                line += [fmt_est(steps, scale=1 / opt, fixed=2) if is_opt else "—", fmt_est(uav, fixed=1)]
+                crow += [*(est_csv(steps, 1 / opt) if is_opt else blank), *est_csv(uav)]
             else:
-                line += ["—", paper_text(paper, 1)]
-                crow += [*blank, "" if paper is None else paper]
+                line += ["—", paper_text(paper, 1), "—", "—"]
+                crow += [*blank, "" if paper is None else paper, *blank, *blank]
         line.append(str(min(r.n for r in per.values())))
         md.append(line)
         cs.append(crow)
     caption = [f"Coverage of the test maps ({ctx.interval_words}; each run: one seed, the mean of {ctx.episodes} "
                f"episodes). Learners are trained on {', '.join(train)} and transferred; the others plan or act on "
                f"each map directly. Paper: Table 3 (A3C, PPO, PG trained on E1; its A3C figures stand beside our A2C, "
-               "the synchronous form of A3C).",
+               "the synchronous form of A3C). Steps / optimum: the steps flown (to full coverage, or the step limit) "
+               "over the proven minimum makespan of the task (`uavbench optimum`, results/optimum.json; — "
+               "where none is proven); UAV coll.: UAV-UAV collisions per episode, summed over UAVs.",
                ctx.budget_line(), ctx.hardware_line()]
     return Table("table3", "Table 3 — coverage on maps not trained on", caption, header, md, csv_header, cs)
 
