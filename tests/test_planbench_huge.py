@@ -2,13 +2,14 @@
 
 import json
 
+from bench.cli import main
 from bench.speed import plan as planbench
 
 
 def test_huge_table_measures_each_planner_in_its_own_process(monkeypatch, tmp_path, capsys):
     monkeypatch.setattr(planbench, "HUGE_SIDE", 16)  # the 256x256 run's code path on a small map
     out = tmp_path / "huge.json"
-    assert planbench.main(["--huge", "--skip", "main", "--skip", "scaling", "--planners", "darp,greedy",
+    assert main(["bench", "plan", "--huge", "--skip", "main", "--skip", "scaling", "--planners", "darp,greedy",
                            "--huge-uavs", "4", "--huge-maps", "rooms", "--out", str(out)]) == 0
     text = capsys.readouterr().out
     assert "| darp | rooms16_s1 | 4 |" in text and "peak memory MB" in text
@@ -18,5 +19,5 @@ def test_huge_table_measures_each_planner_in_its_own_process(monkeypatch, tmp_pa
 
 
 def test_huge_options_are_checked():
-    assert planbench.main(["--huge", "--huge-uavs", "65"]) == 2
-    assert planbench.main(["--huge", "--huge-maps", "spiral"]) == 2
+    assert main(["bench", "plan", "--huge", "--huge-uavs", "65"]) == 2
+    assert main(["bench", "plan", "--huge", "--huge-maps", "spiral"]) == 2

@@ -60,6 +60,7 @@ from bench.speed.plan_tables import (
 from envs.config import EnvConfig
 from envs.maps import random_map
 from planners import PLANNERS
+from planners.atomic import write_text
 from planners.provenance import machine_load
 
 #: the speed and quality targets (plan time in seconds, makespan ratio)
@@ -231,7 +232,7 @@ def cmd_plan(a: argparse.Namespace) -> int:
         _print_tables(a, summary, after, (seeds, repeats, sseeds))
     if a.out:
         records = main_recs + scal_recs + large_recs + huge_recs
-        Path(a.out).write_text(json.dumps({"records": records, **summary}, indent=1, sort_keys=True))
+        write_text(a.out, json.dumps({"records": records, **summary}, indent=1, sort_keys=True) + "\n")
     return 0
 
 
