@@ -112,8 +112,8 @@ def load_recipe(ref: str | Path) -> Recipe:
     for key in ("planner", "timesteps"):
         if key not in data:
             raise RecipeError(f"{src}: {key}: missing (a recipe names its planner and its agent-step budget)")
-    if data["timesteps"] < 1:
-        raise RecipeError(f"{src}: timesteps: must be >= 1, got {data['timesteps']}")
+    if data["timesteps"] < 0 or (data["timesteps"] == 0 and not dict(data.get("settings", {})).get("demonstrations")):
+        raise RecipeError(f"{src}: timesteps: must be >= 1 (0 only with demonstrations), got {data['timesteps']}")
     if "sensing" in data:
         from envs.config import parse_sensing
 

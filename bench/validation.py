@@ -97,6 +97,10 @@ def make_callback(planner: Any, vs: ValidationSet, best_path: Path, log_path: Pa
             self.last = self.log["points"][-1]["timesteps"] if self.log["points"] else 0
             self.best = max((_key(p) for p in self.log["points"]), default=(-1.0, -1.0, -float("inf")))
 
+        def _on_training_start(self) -> None:
+            if planner.info.get("demonstrations") and not self.log["points"]:
+                self.evaluate_now()  # the policy cloned from the demonstrations is a candidate too
+
         def _on_step(self) -> bool:
             return True
 

@@ -68,3 +68,28 @@ def test_refused_with_one_line(bad):
 def test_refused_for_the_lstm():
     with pytest.raises(ValueError, match="LSTM"):
         make_planner("recurrent_ppo", EnvConfig(map="E1", n_uavs=3), demonstrations="greedy")
+
+
+def test_train_zero_agent_steps_keeps_the_clone(tmp_path, capsys):
+    """`uavbench train --timesteps 0` with demonstrations: the cloned policy alone, scored on the validation maps
+    (a candidate like any checkpoint), its cost in the curve and train.json; without demonstrations, exit 2."""
+    import json
+
+    from bench.cli import main
+
+    out = tmp_path / "bc"
+    argv = ["train", "--planner", "ppo", "--map", "E1", "--timesteps", "0", "--set", "demonstrations=greedy",
+            "--set", "demo_maps=2", "--set", "demo_epochs=1", "--set", "mask=true", "--set",
+            'episode_maps=["random:8-10"]', "--val-maps", "random:8:8:9001", "--val-episodes", "1", "--out", str(out),
+            "--no-progress"]
+    assert main(argv) == 0
+    assert (out / "model.zip").is_file() and (out / "best.zip").is_file()
+    points = json.loads((out / "validation.json").read_text())["points"]
+    assert [p["timesteps"] for p in points] == [0]
+    train = json.loads((out / "train.json").read_text())
+    assert train["num_timesteps"] == 0 and train["demonstrations"]["maps"] == 2
+    p = make_planner("ppo", EnvConfig(map="E1", n_uavs=3)).load(out / "model.zip")
+    assert p.info["curve"]["wall_s"][0] > 0  # what the flights and the cloning cost
+    capsys.readouterr()
+    assert main(["train", "--planner", "ppo", "--map", "E1", "--timesteps", "0", "--out", str(tmp_path / "x")]) == 2
+    assert "0 only with demonstrations" in capsys.readouterr().err

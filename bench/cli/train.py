@@ -148,6 +148,8 @@ def cmd_train(args: argparse.Namespace) -> int:
               "wall_s": round(wall, 2), "agent_steps_per_s": round(sps, 1), "torch_threads": planner.settings.threads,
               "interrupted": interrupted, "stopped_by_max_minutes": stopped,
               "recipe": str(recipe.path) if recipe else None}
+    if planner.info.get("demonstrations"):  # the expert's flights and the cloning, before the RL steps
+        record["demonstrations"] = planner.info["demonstrations"]
     if validation is not None and (out / "validation.json").exists():
         vlog = json.loads((out / "validation.json").read_text())
         record["validation_best"] = vlog.get("best")
@@ -180,10 +182,10 @@ def _make_planner(args: argparse.Namespace, recipe: Any) -> tuple[Any, dict[str,
         raise UsageError(f"unknown planner {args.planner!r} (known: {', '.join(PLANNERS)})")
     if not PLANNERS[args.planner].learns:
         raise UsageError(f"planner {args.planner!r} does not learn; nothing to train")
-    if args.timesteps < 1:
-        raise UsageError(f"--timesteps must be >= 1, got {args.timesteps}")
     cfg = env_config(args)
     params = {**(recipe.settings if recipe else {}), **parse_settings(args.set)}
+    if args.timesteps < 1 and not (args.timesteps == 0 and params.get("demonstrations")):
+        raise UsageError(f"--timesteps must be >= 1 (0 only with demonstrations), got {args.timesteps}")
     explicit = dict(params)
     params["mode"] = args.mode
     if args.threads is not None:
@@ -229,8 +231,8 @@ def _resume(args: argparse.Namespace, planner: Any, explicit: dict[str, Any], ck
 def _learn(args: argparse.Namespace, planner: Any, validation: Any, out: Path, todo: int) -> tuple[bool, bool]:
     """Train ``todo`` more agent-steps (checkpoints, validation, SIGTERM and Ctrl-C saved as interrupts);
     whether it was interrupted, and whether ``--max-minutes`` stopped it."""
-    if todo <= 0:
-        return False, False
+    if todo <= 0 and not getattr(planner, "demonstrations_pending", False):
+        return False, False  # nothing to train (0 agent-steps still clone a demonstrations recipe's expert)
     interrupted = False
     max_s = args.max_minutes * 60 if args.max_minutes else None
     cb = _TrainCallback.make(planner, args.timesteps, args.checkpoint_every, out / "checkpoint.zip",
@@ -343,7 +345,8 @@ def add_train(t: argparse.ArgumentParser) -> None:
     t.add_argument("--planner", help="a learning planner (`uavbench planners` marks them: learns)")
     t.add_argument("--recipe", help="a training recipe (built-in name, `uavbench recipes`, or a TOML path): "
                                     "planner, task, budget, settings, validation maps")
-    t.add_argument("--timesteps", type=int_in(1, 10**10), help="total agent-steps (default 1e6, or the recipe's)")
+    t.add_argument("--timesteps", type=int_in(0, 10**10), help="total agent-steps (default 1e6, or the recipe's; 0 "
+                   "with demonstrations: the cloned policy alone)")
     t.add_argument("--val-maps", nargs="+", metavar="MAP",
                    help="validation maps (e.g. maze:16:16:9001-9004): OUT/best.zip keeps the best checkpoint")
     t.add_argument("--val-every", type=int_in(1), default=250_000, help="agent-steps between validations")

@@ -150,7 +150,7 @@ class SB3Planner(Planner):
         elif self.model.env is None:
             self.model.set_env(self.make_env(seed=self.seed + int(self.model.num_timesteps)))
         torch.set_num_threads(self.settings.threads)
-        if self.settings.demonstrations and "demonstrations" not in self.info and not self.num_timesteps:
+        if self.demonstrations_pending:
             self.info["demonstrations"] = self.clone_demonstrations()
         curve = TrainingCurve(self.info.setdefault("curve", {}), self.settings.curve_every)
         extra = callback if isinstance(callback, list) else [callback] if callback is not None else []
@@ -158,6 +158,11 @@ class SB3Planner(Planner):
         with private_rng(self):
             self.model.learn(int(timesteps), callback=callback, progress_bar=progress_bar,
                              reset_num_timesteps=False, tb_log_name=tb_log_name or self.name)
+
+    @property
+    def demonstrations_pending(self) -> bool:
+        """Whether the next :meth:`learn` clones the ``demonstrations`` expert first (a fresh model only)."""
+        return bool(self.settings.demonstrations) and "demonstrations" not in self.info and not self.num_timesteps
 
     def clone_demonstrations(self) -> dict[str, Any]:
         """Behaviour cloning from the ``demonstrations`` expert's flights (:mod:`planners.rl.demonstrations`),
@@ -173,6 +178,12 @@ class SB3Planner(Planner):
                                        s.gamma, s.reward_scale)
             done = clone(self.model.policy, demos, s.demo_epochs, s.demo_lr, 256, s.vf_coef, self.seed)
         self._np_key = None  # the parameters changed: rebuild the exported actor
+        # the curve's first point: what the expert's flights and the cloning cost, before any RL step (so a
+        # model cloned and never trained further still states its training time)
+        curve = self.info.setdefault("curve", {})
+        for key, value in (("timesteps", 0), ("wall_s", round(demos.wall_s + done["clone_s"], 4)),
+                           ("episodes", len(demos.maps)), ("episode_return", None), ("coverage", None)):
+            curve.setdefault(key, []).append(value)
         return {"expert": s.demonstrations, "maps": len(demos.maps), "expert_steps": int(sum(demos.steps)),
                 "fly_s": demos.wall_s, **done}
 
