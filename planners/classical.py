@@ -97,6 +97,26 @@ def boustrophedon(tm: TourModel, cells: np.ndarray, start: int) -> list[int]:
     return best
 
 
+def dfs_order(tm: TourModel, root: int) -> list[int]:
+    """The targets in the order a depth-first walk of the map's cells from ``root`` first meets them (the
+    spanning-tree coverage path of multi-robot STC, on cells): in a maze, one walk along every corridor."""
+    nbr = tm.sc.graph.nbr
+    is_target = np.zeros(tm.sc.HW, bool)
+    is_target[tm.targets] = True
+    seen = np.zeros(tm.sc.HW, bool)
+    out, stack = [], [root]
+    while stack:
+        c = stack.pop()
+        if seen[c]:
+            continue
+        seen[c] = True
+        if is_target[c]:
+            out.append(c)
+        stack.extend(int(n) for n in nbr[c][::-1] if n >= 0 and not seen[n])
+    missed = [int(c) for c in tm.targets if not seen[c]]  # only through no-fly cells: none on connected maps
+    return out + missed
+
+
 def split_path(tm: TourModel, order: list[int], uav_order: list[int]) -> list[list[int]]:
     """Split one coverage order into ``U`` consecutive pieces, piece ``k`` flown by UAV ``uav_order[k]``,
     with the smallest makespan (flight to the piece's first cell + the piece): a binary search on the
@@ -174,6 +194,10 @@ class BoustrophedonPlanner(OfflinePlanner):
         for i, order in enumerate(lawnmower_orders(tm, tm.targets)):
             for name, perm in (("fwd", list(range(U))), ("rev", list(range(U))[::-1])):
                 out.append((f"split/sweep{i}/{name}", split_path(tm, order, perm)))
+        for root in sorted({int(tm.starts[0]), int(tm.starts[-1])}):  # spanning-tree orders: mazes are trees
+            order = dfs_order(tm, root)
+            for name, perm in (("fwd", list(range(U))), ("rev", list(range(U))[::-1])):
+                out.append((f"split/tree{root}/{name}", split_path(tm, order, perm)))
         assign = grow_partition(tm)
         out.append(("partition", [boustrophedon(tm, tm.targets[assign == u], int(tm.starts[u])) for u in range(U)]))
         return out
