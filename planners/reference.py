@@ -222,8 +222,8 @@ class GreedyPlanner(Planner):
                 seen.add(v)
                 c = int(pos[v])
                 if not (hover or (sc.next_cell[c, : sc.n_actions] == c).any()):
-                    ok = False
-                    break
+                    ok = self._elsewhere(v, n, pos, d2, n2, undecided)  # no hold here: another free cell
+                    continue
                 d2[v], n2[v] = WAIT, c
                 stop += [x for x in range(len(pos)) if x != v and n2[x] == c and pos[x] != c]
             if ok and safe_move(u, n, pos, n2, undecided):
@@ -269,6 +269,18 @@ class GreedyPlanner(Planner):
         for v in undecided:
             if v != u and prefs[v] and safe_move(v, int(self.scenario.next_cell[pos[v], prefs[v][0]]),
                                                   pos, nxt, undecided):
+                return True
+        return False
+
+    def _elsewhere(self, v: int, n: int, pos: np.ndarray, decided: np.ndarray, nxt: np.ndarray,
+                   undecided: set[int]) -> bool:
+        """UAV ``v`` gives up cell ``n`` for another safe move (False: it has none)."""
+        sc = self.scenario
+        nxt[v] = -1
+        for a in range(sc.n_actions):
+            m = int(sc.next_cell[pos[v], a])
+            if sc.action_moves[a] and m not in (n, int(pos[v])) and safe_move(v, m, pos, nxt, undecided | {v}):
+                decided[v], nxt[v] = a, m
                 return True
         return False
 
