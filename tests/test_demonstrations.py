@@ -11,7 +11,8 @@ from planners.rl.demonstrations import fly_demonstrations
 from planners.rl.vec_env import parse_episode_maps
 
 SMALL = dict(mask=True, frontier=True, ego_radius=5, channels=[4, 8, 8], features_dim=16, net_arch=[16], n_copies=2,
-             n_steps=16, batch_size=96, episode_maps=["random:8-10", "maze:8-10"], demonstrations="greedy", demo_maps=4,
+             n_steps=16, batch_size=96, episode_maps=["random:8-10", "maze:8-10"], episode_share=1.0,
+             demonstrations="greedy", demo_maps=4,
              demo_epochs=12)
 
 
@@ -93,3 +94,11 @@ def test_train_zero_agent_steps_keeps_the_clone(tmp_path, capsys):
     capsys.readouterr()
     assert main(["train", "--planner", "ppo", "--map", "E1", "--timesteps", "0", "--out", str(tmp_path / "x")]) == 2
     assert "0 only with demonstrations" in capsys.readouterr().err
+
+
+def test_the_task_map_gets_its_share_of_the_flights():
+    cfg = EnvConfig(map="E1", n_uavs=3, actions=4, view="ego", ego_radius=5, frontier=True)
+    d = fly_demonstrations("greedy", cfg, parse_episode_maps(["random:8-10"]), 8, seed=1, gamma=0.99,
+                           reward_scale=0.1, share=0.5)
+    kinds = {m.split(":")[0] for m in d.maps}
+    assert "random" in kinds and len(kinds) == 2  # generated maps and E1's own

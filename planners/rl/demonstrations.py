@@ -1,15 +1,16 @@
 """Learning from demonstrations: a search planner flies generated maps, the policy is cloned from its flights.
 
 Behaviour cloning (setting ``demonstrations``, the expert's registry name): before the first RL update, the
-expert (``ga``, ``moead``, ``darp``, ``greedy``, ...) plans and flies ``demo_maps`` generated maps drawn from
-the learner's ``episode_maps`` specs (the task map when there are none), from the learner's training start
-rule, in the learner's own observation (view, window, channels). Every UAV's observation and the expert's
-move at every step are a sample; the actor is trained on them by cross-entropy (``-log pi(a | o)``) through the
-policy's own ``evaluate_actions`` (so the masks and learned biases are part of what is cloned), and the critic
-on the flights' discounted returns, so that the RL fine-tuning that follows starts from a sensible value. A
-declared hold (``WAIT``) or a finished UAV (``IDLE``) is no action a policy can take: those samples are left
-out. The samples are the expert's agent-steps, not the learner's: the RL budget is what follows them; the
-expert's flights and the cloning are timed into the training time like the rest of ``fit``.
+expert (``ga``, ``moead``, ``darp``, ``greedy``, ...) plans and flies ``demo_maps`` maps: generated ones drawn
+from the learner's ``episode_maps`` specs, and the task map for the share of copies that fly it (``1 -
+episode_share``), from the learner's training start rule, in the learner's own observation (view, window,
+channels). Every UAV's observation and the expert's move at every step are a sample; the actor is trained on
+them by cross-entropy (``-log pi(a | o)``) through the policy's own ``evaluate_actions`` (so the masks and
+learned biases are part of what is cloned), and the critic on the flights' discounted returns, so that the RL
+fine-tuning that may follow starts from a sensible value. A declared hold (``WAIT``) or a finished UAV
+(``IDLE``) is no action a policy can take: those samples are left out. The samples are the expert's
+agent-steps, not the learner's: the RL budget is what follows them; the expert's flights and the cloning are
+timed into the training time like the rest of ``fit``.
 
 The maps, the starts and the order of the minibatches come from generators seeded by the planner seed, and the
 expert is seeded by it too: same seed, same model.
@@ -46,19 +47,20 @@ class Demonstrations:
 
 
 def fly_demonstrations(expert: str, task: EnvConfig, specs: Sequence[tuple[str, int, int]], n_maps: int,
-                       seed: int, gamma: float, reward_scale: float) -> Demonstrations:
-    """``expert`` flies ``n_maps`` maps drawn from ``specs`` (``task``'s map when empty) from ``task``'s start
-    rule; the samples are in ``task``'s observation."""
+                       seed: int, gamma: float, reward_scale: float, share: float = 1.0) -> Demonstrations:
+    """``expert`` flies ``n_maps`` maps from ``task``'s start rule, each drawn from ``specs`` with probability
+    ``share`` (as the learner's ``episode_share`` of copies), else ``task``'s own map (always, when ``specs``
+    is empty); the samples are in ``task``'s observation."""
     from planners import make_planner
     from planners.rl.vec_env import EpisodeMapSampler
 
     t0 = time.perf_counter()
     ss = np.random.SeedSequence((seed, 0x64656D6F))
     sampler = EpisodeMapSampler(specs, max(8, task.n_uavs), np.random.default_rng(ss)) if specs else None
-    starts = np.random.default_rng(ss.spawn(1)[0])
+    starts, which = (np.random.default_rng(s) for s in ss.spawn(2))
     obs, acts, rets, maps, steps = [], [], [], [], []
     for i in range(n_maps):
-        if sampler is not None:
+        if sampler is not None and which.random() < share:
             grid, _ = sampler.draw()
             scenario, cfg = Scenario(task, grid=grid), task.replace(map=grid.name)
         else:

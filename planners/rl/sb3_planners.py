@@ -175,7 +175,7 @@ class SB3Planner(Planner):
         specs = parse_episode_maps([em] if isinstance(em, str) else list(em))
         with private_rng(self):
             demos = fly_demonstrations(s.demonstrations, self.train_config(), specs, s.demo_maps, self.seed,
-                                       s.gamma, s.reward_scale)
+                                       s.gamma, s.reward_scale, s.episode_share)
             done = clone(self.model.policy, demos, s.demo_epochs, s.demo_lr, 256, s.vf_coef, self.seed)
         self._np_key = None  # the parameters changed: rebuild the exported actor
         # the curve's first point: what the expert's flights and the cloning cost, before any RL step (so a
