@@ -183,7 +183,7 @@ class GreedyPlanner(Planner):
         sc = self.scenario
         moves = [a for a in range(sc.n_actions) if sc.action_moves[a]]
         progress = True
-        while undecided and progress:
+        while undecided and progress:  # a room made for one may open a cell next to another: again
             progress = False
             for u in sorted(undecided):
                 for a in prefs[u]:
@@ -193,14 +193,21 @@ class GreedyPlanner(Planner):
                         undecided.discard(u)
                         progress = True
                         break
-        for u in sorted(undecided):
-            if self._push(u, pos, decided, nxt) or self._take_over(u, pos, prefs[u], undecided, decided, nxt):
-                undecided.discard(u)
-        for u in sorted(undecided):
+            for u in sorted(undecided):
+                if self._push(u, pos, decided, nxt) or self._take_over(u, pos, prefs[u], undecided, decided, nxt):
+                    undecided.discard(u)
+                    progress = True
+        for u in sorted(undecided):  # the move that stops the fewest others (both UAVs of a conflict stay)
             p = int(pos[u])
-            stays = [a for a in moves if int(sc.next_cell[p, a]) == p or
-                     any(nxt[v] == pos[v] == sc.next_cell[p, a] for v in range(len(pos)))]
-            decided[u], nxt[u] = (stays or prefs[u] or moves)[0], p
+
+            def stopped(a: int, p: int = p) -> int:
+                n = int(sc.next_cell[p, a])
+                if n == p or any(nxt[v] == pos[v] == n for v in range(len(pos))):
+                    return 0  # a blocked move, or into a UAV that holds anyway
+                w = [v for v in range(len(pos)) if nxt[v] == n]
+                return len(w) + sum(1 for v in w for x in range(len(pos)) if nxt[x] == pos[v] != n)
+
+            decided[u], nxt[u] = min(moves, key=stopped), p
 
     def _take_over(self, u: int, pos: np.ndarray, prefs: list[int], undecided: set[int], decided: np.ndarray,
                    nxt: np.ndarray) -> bool:
