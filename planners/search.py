@@ -10,8 +10,10 @@
 3. :meth:`search` (the subclass): the first population from :meth:`seed_population`, the generations, and
    the candidates to fly (:class:`Found`);
 4. "time the best few, fly the best" (:meth:`fly_best`): each candidate timed collision-free by
-   :func:`planners.tours.schedule`; the one that reaches full coverage first is flown (ties: fewer forced
-   collisions, then less energy, then the candidates' order).
+   :func:`planners.tours.schedule` and checked in the simulator (:func:`planners.flight_check.check_schedule`,
+   repaired where it collides); the one that reaches full coverage first is flown (ties: fewer forced
+   collisions, then less energy, then the candidates' order); off blocks, ``greedy``'s own flight instead
+   when it covers sooner, so a search is never slower than greedy.
 
 Settings are checked once, before any work, by the subclass's settings dataclass (ranges and cross-field
 rules, :meth:`planners.settings.PlannerSettings.validate`); the tour tables' size by the planner
