@@ -49,12 +49,13 @@ def valid_flight(sc: Scenario, starts: np.ndarray, actions: np.ndarray, what: st
     """Fly ``actions`` from ``starts``; with a collision, repair the plan (module docstring) and fly it again.
     Raises :class:`FlightError` when no collision-free flight of the plan is found."""
     actions = np.asarray(actions, np.int64)
-    m = rollout(sc, actions, starts)
+    cells = [int(c) for c in starts]
+    m = rollout(sc, actions, cells)
     if m.collisions_uav == 0 and m.collisions_obstacle == 0:
         return Flown(actions, m.full_coverage_step, m.coverage, m.waits, False)
     fixed = retime(sc, starts, intended_paths(sc, starts, actions))
     if fixed is not None:
-        r = rollout(sc, fixed, starts)
+        r = rollout(sc, fixed, cells)
         # the repaired plan crosses every cell the plan crossed (coverage is lost only to the step limit)
         if r.collisions_uav == 0 and r.collisions_obstacle == 0:
             return Flown(fixed, r.full_coverage_step, r.coverage, r.waits, True)

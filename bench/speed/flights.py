@@ -12,6 +12,7 @@ import argparse
 import tempfile
 import time
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
@@ -19,7 +20,7 @@ from envs.config import EnvConfig
 from envs.maps import load_map
 from envs.rollout import rollout
 from envs.sim import CoverageSim, Scenario
-from planners import PLANNERS, make_planner
+from planners import PLANNERS, OfflinePlanner, make_planner
 
 CELLS = [("rooms:32:32:1", 8), ("maze:32:32:1", 8), ("random:32:32:1", 16), ("rooms:64:64:1", 16),
          ("maze:64:64:1", 16), ("random:64:64:1", 16), ("rooms:128:128:1", 16), ("maze:128:128:1", 16),
@@ -75,12 +76,15 @@ def main(argv: list[str] | None = None) -> int:
             cfg = packed_task(Path(tmp), ref, n)
             t0 = time.perf_counter()
             g = greedy_metrics(cfg)
-            rows = [("greedy", g, "-", time.perf_counter() - t0)]
+            rows: list[tuple[str, Any, Any, float]] = [("greedy", g, "-", time.perf_counter() - t0)]
             for name in offline:
                 planner = make_planner(name, cfg)
-                starts = planner.scenario.fixed_starts
+                assert isinstance(planner, OfflinePlanner)
+                fixed = planner.scenario.fixed_starts
+                assert fixed is not None  # the map's S cells
+                starts = [int(c) for c in fixed]
                 t0 = time.perf_counter()
-                plan = planner.plan(starts)
+                plan = planner.plan(np.asarray(starts))
                 rows.append((name, rollout(planner.scenario, plan, starts), planner.info.get("scheduled_makespan"),
                              time.perf_counter() - t0))
             for name, m, sched, s in rows:
