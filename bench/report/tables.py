@@ -19,7 +19,8 @@ PAPER_TABLE4: dict[str, Any] = {"planner": "ppo", "decision_s": 0.001262, "train
 PAPER_TABLE5_S: dict[str, float] = {"moead": 367.4, "ga": 4.42}
 
 
-def _setting_label(r: Row, vary: bool) -> str:
+def setting_label(r: Row, vary: bool) -> str:
+    """A row's setting in its label when an experiment varies it (`` [8 UAVs, 4 actions, shaped]``)."""
     return f" [{r.uavs} UAVs, {r.actions} actions, {r.reward}]" if vary else ""
 
 
@@ -46,7 +47,7 @@ def table3(rows: list[Row], ctx: Context) -> Table:
     blank = ["", ""] if how == "t" else ["", "", ""]
     for (planner, _variant, _setting, _budget), per in keyed.items():
         first = next(iter(per.values()))
-        line = [first.label + _setting_label(first, ctx.vary_setting), first.train_map or "— (plans per map)",
+        line = [first.label + setting_label(first, ctx.vary_setting), first.train_map or "— (plans per map)",
                 first.budget_text()]
         crow: list[Any] = [planner, first.label, first.train_map or "", first.uavs, first.actions, first.reward,
                            "" if first.budget is None else first.budget, first.budget_unit, first.n]
@@ -95,7 +96,7 @@ def table4(rows: list[Row], ctx: Context) -> Table:
         is_paper = r.planner == PAPER_TABLE4["planner"]
         p_dec = PAPER_TABLE4["decision_s"] if is_paper else None
         p_fit = PAPER_TABLE4["training_min"] if is_paper else None
-        md.append([r.label + _setting_label(r, ctx.vary_setting), r.budget_text(), fmt_est(dec, scale=1e-3),
+        md.append([r.label + setting_label(r, ctx.vary_setting), r.budget_text(), fmt_est(dec, scale=1e-3),
                    paper_text(p_dec), fmt_est(fit, scale=1 / 60), paper_text(p_fit), paper_num(sps_m),
                    fmt_est(cov, scale=100, fixed=1), str(r.n)])
         cs.append([r.planner, r.label, r.train_map, r.uavs, r.actions, r.reward,
@@ -127,7 +128,7 @@ def table5(rows: list[Row], ctx: Context) -> Table:
             pl = estimate(pl_total, how)
         cov, mk, en = r.est("coverage", how), r.est("makespan_ratio", how), r.est("energy", how)
         paper = PAPER_TABLE5_S.get(r.planner) if r.test_map == "E1" else None
-        md.append([r.label + _setting_label(r, ctx.vary_setting), r.test_map, r.budget_text(), fmt_est(pl),
+        md.append([r.label + setting_label(r, ctx.vary_setting), r.test_map, r.budget_text(), fmt_est(pl),
                    paper_text(paper), fmt_est(cov, scale=100, fixed=1), fmt_est(mk, fixed=3),
                    fmt_est(en, fixed=1), str(r.n)])
         cs.append([r.planner, r.label, r.test_map, r.uavs, r.actions, r.reward, "" if r.budget is None else r.budget,
@@ -168,7 +169,7 @@ def table_planners(rows: list[Row], ctx: Context) -> Table:
     csv_header += ["optimum_or_bound_steps", "is_optimum"]
     md, cs = [], []
     for r in rows:
-        line = [r.label + _setting_label(r, ctx.vary_setting), r.train_map or "—", r.test_map, r.budget_text()]
+        line = [r.label + setting_label(r, ctx.vary_setting), r.train_map or "—", r.test_map, r.budget_text()]
         crow: list[Any] = [r.planner, r.label, r.train_map or "", r.test_map, r.uavs, r.actions, r.reward,
                            "" if r.budget is None else r.budget, r.budget_unit, r.n]
         for m, _, scale, fixed in TABLE_COLUMNS:

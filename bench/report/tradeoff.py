@@ -24,8 +24,11 @@ COLUMNS = ["label", "planner", "learns", "budget", "maps", "n_runs", "quality_me
            "decision_ms", "one_off_s"]
 
 
-def tradeoff_points(rows: list[Row]) -> list[dict[str, Any]]:
-    """One point per planner row (label, budget, setting): pooled quality, decision ms, one-off seconds."""
+def tradeoff_points(rows: list[Row], vary_setting: bool = False) -> list[dict[str, Any]]:
+    """One point per planner row (label, budget, setting): pooled quality, decision ms, one-off seconds; with
+    ``vary_setting`` the label names the setting (UAVs, actions, reward), as the tables' rows do."""
+    from bench.report.tables import setting_label
+
     groups: dict[tuple[Any, ...], list[Row]] = {}
     for r in rows:
         groups.setdefault((r.label, r.budget, r.setting), []).append(r)
@@ -42,7 +45,7 @@ def tradeoff_points(rows: list[Row]) -> list[dict[str, Any]]:
         else:
             once = [p + f for r in rs for p, f in zip(r.values.get("plan_s", []), r.values.get("fit_s", []),
                                                       strict=False)]
-        out.append({"label": label, "planner": rs[0].planner, "learns": rs[0].learns,
+        out.append({"label": label + setting_label(rs[0], vary_setting), "planner": rs[0].planner, "learns": rs[0].learns,
                     "budget": "" if budget is None else budget, "maps": " ".join(r.test_map for r in rs),
                     "n_runs": len(quality), "quality_mean": q, "quality_ci95": 0.0 if math.isnan(q_ci) else q_ci,
                     "decision_ms": sum(dec) / len(dec) if dec else 0.0,
@@ -54,7 +57,7 @@ def write_tradeoff(rows: list[Row], ctx: Context, fig_dir: Path) -> list[Path]:
     """``quality_vs_time.png`` and its ``quality_vs_time.csv`` under ``fig_dir`` (nothing without points)."""
     from bench.report.figures import pyplot, save_png
 
-    pts = tradeoff_points(rows)
+    pts = tradeoff_points(rows, ctx.vary_setting)
     if not pts:
         return []
     buf = io.StringIO()
