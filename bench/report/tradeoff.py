@@ -45,8 +45,9 @@ def tradeoff_points(rows: list[Row], vary_setting: bool = False) -> list[dict[st
         else:
             once = [p + f for r in rs for p, f in zip(r.values.get("plan_s", []), r.values.get("fit_s", []),
                                                       strict=False)]
-        out.append({"label": label + setting_label(rs[0], vary_setting), "planner": rs[0].planner, "learns": rs[0].learns,
-                    "budget": "" if budget is None else budget, "maps": " ".join(r.test_map for r in rs),
+        out.append({"label": label + setting_label(rs[0], vary_setting), "planner": rs[0].planner,
+                    "learns": rs[0].learns, "budget": "" if budget is None else budget,
+                    "maps": " ".join(r.test_map for r in rs),
                     "n_runs": len(quality), "quality_mean": q, "quality_ci95": 0.0 if math.isnan(q_ci) else q_ci,
                     "decision_ms": sum(dec) / len(dec) if dec else 0.0,
                     "one_off_s": sum(once) / len(once) if once else 0.0})
