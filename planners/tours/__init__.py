@@ -36,9 +36,10 @@ is taken only into a cell no committed UAV will occupy, that no undecided UAV st
 swap. A UAV that cannot move waits: a declared hold (``WAIT``: a hover with 5 actions), else a sideways
 step, else a hold against a wall or the border (``WAIT``: the simulator counts a wait, not a collision),
 else a step back; a UAV that a
-higher-priority one wants to pass steps aside first. So the flown plan has no UAV collisions unless a UAV
-is boxed in on every side (then one is counted). A UAV whose tour is done lands (``IDLE`` for the rest of
-the episode, never before), and others route around it.
+higher-priority one wants to pass steps aside first. So the schedule has no UAV collisions unless a UAV
+is boxed in on every side (then it holds, which the simulator would count as a collision, and
+:mod:`planners.flight_check` re-times the plan before it is flown). A UAV whose tour is done lands (``IDLE``
+for the rest of the episode, never before), and others route around it.
 """
 
 
