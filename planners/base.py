@@ -228,13 +228,15 @@ class OfflinePlanner(Planner):
         key = tuple(int(s) for s in starts)
         if key not in self._plans:
             t0 = time.perf_counter()
+            self.info.pop("repaired", None)  # a planner that re-timed its plan while choosing it says so
             plan = np.asarray(self._plan(np.asarray(starts, np.int64)), np.int64)
             # what is scheduled is what is flown: repaired where it would collide, refused if it cannot be
             from planners.flight_check import valid_flight
 
             flown = valid_flight(self.scenario, np.asarray(starts, np.int64), plan, f"planner {self.name!r}")
             plan = flown.actions
-            self.info.update(scheduled_makespan=flown.full_step, waits=flown.waits, repaired=flown.repaired)
+            self.info.update(scheduled_makespan=flown.full_step, waits=flown.waits,
+                             repaired=flown.repaired or bool(self.info.get("repaired")))
             self.timings.plan_s_total += time.perf_counter() - t0
             self.timings.n_plans += 1
             self._plans[key] = plan

@@ -211,5 +211,5 @@ class BoustrophedonPlanner(OfflinePlanner):
         name, orders = cands[best]
         sch = scheds[best]
         self.info.update(n_evals=len(cands), construction=name, part_sizes=[len(o) for o in orders],
-                         scheduled_makespan=sch.full_step, waits=sch.waits)
+                         scheduled_makespan=sch.full_step, waits=sch.waits, repaired=sch.repaired)
         return sch.actions

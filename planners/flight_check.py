@@ -261,7 +261,7 @@ def check_schedule(sc: Scenario, starts: np.ndarray, sch: Schedule) -> Schedule:
     except FlightError:
         sch.full_step, sch.forced = None, max(sch.forced, 1)
         return sch
-    sch.actions, sch.full_step, sch.waits, sch.forced = f.actions, f.full_step, f.waits, 0
+    sch.actions, sch.full_step, sch.waits, sch.forced, sch.repaired = f.actions, f.full_step, f.waits, 0, f.repaired
     return sch
 
 

@@ -96,7 +96,7 @@ class SearchPlanner(OfflinePlanner):
             flown = greedy is not None and (greedy.makespan, greedy.forced) < (best.makespan, best.forced)
             best = greedy if flown and greedy is not None else best
             self.info["flown"] = "greedy's flight" if flown else "the search's best"
-        self.info.update(scheduled_makespan=best.full_step, waits=best.waits)
+        self.info.update(scheduled_makespan=best.full_step, waits=best.waits, repaired=best.repaired)
         return best.actions
 
     def search(self, tm: TourModel, starts: np.ndarray, anchor: np.ndarray | None) -> Found:

@@ -18,6 +18,7 @@ class Schedule:
     waits: int  #: steps some UAV could not advance (a hold or a detour)
     bumps: int  #: holds against a wall or the border (``WAIT`` without a hover in the action set)
     forced: int  #: steps some UAV was boxed in and had to collide
+    repaired: bool = False  #: re-timed by :func:`planners.flight_check.check_schedule` (it collided as timed)
 
     @property
     def makespan(self) -> float:
