@@ -18,9 +18,9 @@ import pytest
 from bench.speed.flights import greedy_metrics, packed_task
 from envs.config import EnvConfig
 from envs.rollout import rollout
-from envs.sim import Scenario
+from envs.sim import IDLE, Scenario
 from planners import PLANNERS, make_planner
-from planners.flight_check import retime
+from planners.flight_check import FlightError, retime, valid_flight
 
 #: the planners that compute a whole plan on the known map (offline, not learned)
 OFFLINE = [n for n, cls in PLANNERS.items() if cls.offline and not cls.learns]
@@ -89,3 +89,17 @@ def test_retime_repairs_a_head_on_corridor(tmp_path):
     assert acts is not None
     m = rollout(sc, acts, starts)
     assert (m.collisions_uav, m.collisions_obstacle, m.full_coverage) == (0, 0, True)
+
+
+def test_a_plan_that_cannot_be_flown_is_refused(tmp_path):
+    """One UAV planned through a one-cell corridor past another that stays where it starts: no collision-free
+    timing of those paths exists, so the plan is refused with one line (``FlightError``, a ``ValueError``),
+    never flown."""
+    path = tmp_path / "corridor.txt"
+    path.write_text("######\nS.S...\n######\n######\n")
+    sc = Scenario(EnvConfig(map=str(path), n_uavs=2))
+    first, second = sc.W, sc.W + 2
+    east = next(a for a in range(sc.n_actions) if sc.next_cell[first, a] == first + 1)
+    with pytest.raises(FlightError) as err:
+        valid_flight(sc, np.array([first, second]), np.array([[east] * 5, [IDLE] * 5]))
+    assert "\n" not in str(err.value) and "collides" in str(err.value)
