@@ -103,3 +103,25 @@ def test_a_plan_that_cannot_be_flown_is_refused(tmp_path):
     with pytest.raises(FlightError) as err:
         valid_flight(sc, np.array([first, second]), np.array([[east] * 5, [IDLE] * 5]))
     assert "\n" not in str(err.value) and "collides" in str(err.value)
+
+
+def test_a_run_records_a_plan_it_cannot_fly_as_failed(tmp_path, monkeypatch):
+    """In ``uavbench run``, a plan refused by the flight check is a ``failed`` record with the reason, and the
+    report is made from the others."""
+    import json
+
+    import planners.flight_check as flight_check
+    from bench.cli import main
+
+    def refuse(sc, starts, actions, what="plan"):  # type: ignore[no-untyped-def]
+        raise FlightError(f"{what}: flown as planned it collides")
+
+    monkeypatch.setattr(flight_check, "valid_flight", refuse)
+    exp = tmp_path / "refused.toml"
+    exp.write_text('name = "refused"\nepisodes = 1\ntrain_maps = ["E1"]\ntest_maps = ["E1"]\nuavs = [3]\n'
+                   'actions = [4]\nrewards = ["shaped"]\nseeds = [0]\n\n[planners.darp]\n\n[planners.greedy]\n')
+    main(["run", str(exp), "--out", str(tmp_path / "out"), "--jobs", "1"])
+    assert main(["report", str(exp), "--out", str(tmp_path / "out")]) == 0
+    recs = [json.loads(p.read_text()) for p in (tmp_path / "out").rglob("records/*.json")]
+    got = sorted((r["cell"]["planner"], r["status"], r.get("reason")) for r in recs)
+    assert got == [("darp", "failed", "planner 'darp': flown as planned it collides"), ("greedy", "ok", None)]

@@ -148,7 +148,10 @@ def _train_and_transfer(planner: Any, group: Group, models_dir: str | None, star
 
 
 def _plan_each(cls: Any, group: Group, extra: dict[str, Any], threads: int, started: str) -> list[Record]:
-    """A planner that does not learn: built, fit and evaluated on each test map."""
+    """A planner that does not learn: built, fit and evaluated on each test map (a plan it cannot fly as
+    planned, :class:`planners.flight_check.FlightError`: a ``failed`` record with the reason)."""
+    from planners.flight_check import FlightError
+
     records: list[Record] = []
     for c in group.cells:
         try:
@@ -158,7 +161,12 @@ def _plan_each(cls: Any, group: Group, extra: dict[str, Any], threads: int, star
             continue
         set_threads(threads)
         planner.fit(c.budget)
-        records.append(_evaluate_cell(planner, c, group, planner.timings.fit_s, {}, None, started))
+        try:
+            records.append(_evaluate_cell(planner, c, group, planner.timings.fit_s, {}, None, started))
+        except FlightError as exc:  # a plan that cannot be flown as planned: a failed record says why
+            rec = _base_record(c, group, "failed", started)
+            rec.reason = str(exc)
+            records.append(rec)
     return records
 
 
