@@ -58,6 +58,12 @@ def test_flown_as_scheduled(tmp_path, ref, n_uavs, packing, seed):
     check_task(task(tmp_path, ref, n_uavs, packing, seed), seed)
 
 
+@pytest.mark.parametrize(("ref", "n_uavs", "packing", "actions"), [("rooms:16:16:1", 16, "cluster", 5),
+                                                                    ("random:16:16:3", 24, "cluster", 8)])
+def test_flown_as_scheduled_with_hover_and_diagonals(tmp_path, ref, n_uavs, packing, actions):
+    check_task(packed_task(tmp_path, ref, n_uavs, packing, 0, actions=actions), 0)
+
+
 SLOW = [("rooms:32:32:3", 16, "cluster", 0), ("maze:32:32:4", 32, "top", 1), ("rooms:48:48:5", 32, "cluster", 1),
         ("random:64:64:3", 16, "spread", 0), ("rooms:64:64:1", 16, "top", 0), ("maze:64:64:2", 16, "cluster", 0),
         ("rooms:64:64:4", 32, "cluster", 2), ("random:128:128:1", 16, "top", 0),
