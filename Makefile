@@ -4,17 +4,23 @@ VENV    := .venv
 BIN     := $(VENV)/bin
 STAMP   := $(VENV)/.installed-stamp
 EXTRAS  ?= dev,ray
+comma   := ,
 
 .PHONY: venv venv-exact bench bench-full bench-env bench-plan test test-exact test-slow lint typecheck figures clean
+
+# $(call make_venv,DIR,EXTRAS): a venv in DIR with the CPU torch, then the project (editable) with EXTRAS
+define make_venv
+	test -x $(1)/bin/python || $(PY) -m venv $(1)
+	$(1)/bin/pip install -q --upgrade pip
+	$(1)/bin/pip install -q torch==2.13.0
+	$(1)/bin/pip install -q -e '.[$(2)]'
+	touch $(1)/.installed-stamp
+endef
 
 venv: $(STAMP)
 
 $(STAMP): pyproject.toml
-	test -x $(BIN)/python || $(PY) -m venv $(VENV)
-	$(BIN)/pip install -q --upgrade pip
-	$(BIN)/pip install -q torch==2.13.0
-	$(BIN)/pip install -q -e '.[$(EXTRAS)]'
-	touch $(STAMP)
+	$(call make_venv,$(VENV),$(EXTRAS))
 
 # the paper's Tables 3-5 (bench/experiments/paper.toml): <= 45 min on 2 cores; resumable (rerun after a kill)
 JOBS       ?= 2
@@ -62,11 +68,7 @@ EXACT_STAMP := $(EXACT_VENV)/.installed-stamp
 venv-exact: $(EXACT_STAMP)
 
 $(EXACT_STAMP): pyproject.toml
-	test -x $(EXACT_BIN)/python || $(PY) -m venv $(EXACT_VENV)
-	$(EXACT_BIN)/pip install -q --upgrade pip
-	$(EXACT_BIN)/pip install -q torch==2.13.0
-	$(EXACT_BIN)/pip install -q -e '.[dev,exact]'
-	touch $(EXACT_STAMP)
+	$(call make_venv,$(EXACT_VENV),dev$(comma)exact)
 
 test-exact: venv-exact
 	$(EXACT_BIN)/python -c "from planners.exact import have_cpsat; assert have_cpsat(), 'CP-SAT (ortools) does not import in $(EXACT_VENV)'"
