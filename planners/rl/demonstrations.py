@@ -31,7 +31,7 @@ from envs.config import EnvConfig
 from envs.sim import CoverageSim, Scenario
 from planners.rl.settings import EXPERTS
 
-__all__ = ["EXPERTS", "Demonstrations", "clone", "fly_demonstrations"]
+__all__ = ["EXPERTS", "Demonstrations", "clone", "clone_planner", "fly_demonstrations"]
 
 
 @dataclass
@@ -136,3 +136,23 @@ def clone(policy: Any, demos: Demonstrations, epochs: int, lr: float, batch_size
             acc_sum += float((probs.argmax(1) == acts[idx]).sum())
     return {"samples": n, "epochs": epochs, "loss": loss_sum / max(n, 1), "accuracy": acc_sum / max(n, 1),
             "clone_s": time.perf_counter() - t0}
+
+
+def clone_planner(planner: Any) -> dict[str, Any]:
+    """Clone an SB3 planner's fresh policy from its ``demonstrations`` expert's flights (its settings: the maps,
+    their share, the passes, the step size): the expert flies, the policy learns, the learning curve's first
+    point records what that cost; returns what it did."""
+    from planners.rl.vec_env import parse_episode_maps
+
+    s = planner.settings
+    specs = parse_episode_maps([s.episode_maps] if isinstance(s.episode_maps, str) else list(s.episode_maps))
+    demos = fly_demonstrations(s.demonstrations, planner.train_config(), specs, s.demo_maps, planner.seed, s.gamma,
+                               s.reward_scale, s.episode_share)
+    done = clone(planner.model.policy, demos, s.demo_epochs, s.demo_lr, 256, s.vf_coef, planner.seed)
+    # the curve's first point, before any RL step: a model cloned and never trained further states its cost too
+    curve = planner.info.setdefault("curve", {})
+    for key, value in (("timesteps", 0), ("wall_s", round(demos.wall_s + done["clone_s"], 4)),
+                       ("episodes", len(demos.maps)), ("episode_return", None), ("coverage", None)):
+        curve.setdefault(key, []).append(value)
+    return {"expert": s.demonstrations, "maps": len(demos.maps), "expert_steps": int(sum(demos.steps)),
+            "fly_s": demos.wall_s, **done}

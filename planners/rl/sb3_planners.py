@@ -165,27 +165,14 @@ class SB3Planner(Planner):
         return bool(self.settings.demonstrations) and "demonstrations" not in self.info and not self.num_timesteps
 
     def clone_demonstrations(self) -> dict[str, Any]:
-        """Behaviour cloning from the ``demonstrations`` expert's flights (:mod:`planners.rl.demonstrations`),
-        before the first RL update; returns what it did (recorded in ``info``)."""
-        from planners.rl.demonstrations import clone, fly_demonstrations
-        from planners.rl.vec_env import parse_episode_maps
+        """Behaviour cloning from the ``demonstrations`` expert's flights, before the first RL update
+        (:func:`planners.rl.demonstrations.clone_planner`); returns what it did (recorded in ``info``)."""
+        from planners.rl.demonstrations import clone_planner
 
-        s = self.settings
-        em = s.episode_maps
-        specs = parse_episode_maps([em] if isinstance(em, str) else list(em))
         with private_rng(self):
-            demos = fly_demonstrations(s.demonstrations, self.train_config(), specs, s.demo_maps, self.seed,
-                                       s.gamma, s.reward_scale, s.episode_share)
-            done = clone(self.model.policy, demos, s.demo_epochs, s.demo_lr, 256, s.vf_coef, self.seed)
+            done = clone_planner(self)
         self._np_key = None  # the parameters changed: rebuild the exported actor
-        # the curve's first point: what the expert's flights and the cloning cost, before any RL step (so a
-        # model cloned and never trained further still states its training time)
-        curve = self.info.setdefault("curve", {})
-        for key, value in (("timesteps", 0), ("wall_s", round(demos.wall_s + done["clone_s"], 4)),
-                           ("episodes", len(demos.maps)), ("episode_return", None), ("coverage", None)):
-            curve.setdefault(key, []).append(value)
-        return {"expert": s.demonstrations, "maps": len(demos.maps), "expert_steps": int(sum(demos.steps)),
-                "fly_s": demos.wall_s, **done}
+        return done
 
     def fit(self, budget: int | None = None) -> SB3Planner:
         """Train; or, with ``pretrained``, load the model and report the training time its learning curve
