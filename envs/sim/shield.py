@@ -42,17 +42,15 @@ def joint_move_rule(sc: Scenario, pos: np.ndarray, actions: np.ndarray,
     if pos.shape[1] < 2:
         return a
     n_moves = sc.next_cell.shape[1] - 2  # the last two columns are WAIT and IDLE
-    if preference is None:
-        rank = np.empty((0, 0, 0), np.int64)
-    else:  # each UAV's actions, most preferred first
-        rank = np.argsort(-np.asarray(preference, np.float64).reshape(*pos.shape, n_moves), axis=2, kind="stable")
-    _rule_kernel(a, np.ascontiguousarray(pos, np.int64), sc.next_cell, sc.blocked, sc.action_hover, rank,
+    pref = (np.empty((0, 0, 0)) if preference is None
+            else np.ascontiguousarray(preference, np.float64).reshape(*pos.shape, n_moves))
+    _rule_kernel(a, np.ascontiguousarray(pos, np.int64), sc.next_cell, sc.blocked, sc.action_hover, pref,
                  n_moves, WAIT)
     return a
 
 
 @njit(cache=True, nogil=True)
-def _rule_kernel(a, pos, next_cell, blocked, hover, rank, n_moves, wait):  # pragma: no cover - compiled
+def _rule_kernel(a, pos, next_cell, blocked, hover, pref, n_moves, wait):  # pragma: no cover - compiled
     B, U = a.shape
     tgt = np.empty(U, np.int64)
     held = np.zeros(U, np.bool_)
@@ -76,7 +74,7 @@ def _rule_kernel(a, pos, next_cell, blocked, hover, rank, n_moves, wait):  # pra
                     tgt[k] = pos[b, k]
                     held[k] = True
                     changed = True
-        ranked = rank.shape[0] > 0
+        ranked = pref.shape[0] > 0
         for u in range(U):
             if not held[u]:
                 continue
@@ -84,9 +82,11 @@ def _rule_kernel(a, pos, next_cell, blocked, hover, rank, n_moves, wait):  # pra
             a[b, u] = wait
             if not ranked and not blocked[cur, next_cell.shape[1] - 2]:
                 continue  # a hold is possible here
-            # ranked: the most preferred free action; else (no stay possible) the first move into a free cell
+            # ranked: the most preferred free action (sorted only for a UAV that gives way); else (no stay
+            # possible) the first move into a free cell
+            order = np.argsort(-pref[b, u], kind="mergesort") if ranked else np.arange(n_moves)
             for k in range(n_moves):
-                m = rank[b, u, k] if ranked else k
+                m = order[k]
                 c = next_cell[cur, m]
                 if c == cur:
                     if hover[m]:
