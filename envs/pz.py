@@ -14,12 +14,14 @@ state              ``state()`` / ``state_space``: the whole map with every UAV i
                    and layout as the observations)
 rewards            per UAV, the reward kind of the config (``T1``, ``T2``, ``T3`` or ``shaped``)
 termination        every coverable cell covered; truncation at ``i_max`` steps
-infos              from ``reset`` on, every step: ``coverage`` (team, float), ``collisions`` and
-                   ``nfz_entries`` (this UAV's counts so far, int); clients that build their info specs
-                   from the reset infos (TorchRL, BenchMARL) see them. At the episode's end each agent's
-                   info also holds ``"metrics"`` (the full :class:`~envs.metrics.EpisodeMetrics` dict),
-                   unless ``metrics_info=False``: TorchRL writes every step-info key into its spec and
-                   refuses a key that was not there at reset
+infos              numbers only, the same keys and types every step from ``reset`` on (what TorchRL, BenchMARL
+                   and SuperSuit accept by default): ``coverage`` (team, float), ``collisions`` and
+                   ``nfz_entries`` (this UAV's counts so far, int), and the episode's metrics flattened,
+                   ``metric_<name>`` (float) for every scalar of :class:`~envs.metrics.EpisodeMetrics`
+                   (:data:`METRIC_KEYS`): 0 until the episode's last step, the episode's figures there
+                   (``metric_full_coverage_step``: -1 when full coverage was not reached). Opt-in,
+                   ``metrics_info=True``: the last step's infos also hold ``"metrics"``, the whole dict
+                   (per-UAV lists included); TorchRL refuses it (a dict, and a key not seen at reset)
 =================  ====================================================================================
 
 ``from envs import parallel_env; env = parallel_env(map="E1", n_uavs=3, actions=4)``.
@@ -34,16 +36,32 @@ import numpy as np
 from pettingzoo import ParallelEnv
 
 from envs.config import EnvConfig
+from envs.metrics import EpisodeMetrics
 from envs.sim import ACTION_NAMES, CoverageSim, Scenario
 
 OBS_DTYPES: dict[str, Any] = {"uint8": np.uint8, "float32": np.float32}
+#: the episode metrics flattened into every step's infos as ``metric_<name>`` (the scalars of EpisodeMetrics)
+METRIC_KEYS = ("coverage", "full_coverage", "full_coverage_step", "steps", "lower_bound", "makespan_ratio",
+               "collisions_obstacle", "collisions_uav", "waits", "nfz_entries", "revisits", "turns", "energy",
+               "episode_return")
+
+
+def flat_metrics(m: EpisodeMetrics | None) -> dict[str, float]:
+    """``metric_<name>`` -> float for :data:`METRIC_KEYS` (all 0 for ``None``: an episode still running;
+    ``full_coverage_step`` -1 when full coverage was not reached)."""
+    if m is None:
+        return {f"metric_{k}": 0.0 for k in METRIC_KEYS}
+    d = m.to_dict()
+    if d["full_coverage_step"] is None:
+        d["full_coverage_step"] = -1
+    return {f"metric_{k}": float(d[k]) for k in METRIC_KEYS}
 
 
 class CoverageParallelEnv(ParallelEnv):
     metadata = {"name": "uav_coverage_v0", "render_modes": ["rgb_array", "ansi"], "render_fps": 4}
 
     def __init__(self, map: str = "E1", n_uavs: int = 3, render_mode: str | None = None,
-                 obs_dtype: str = "uint8", channels_last: bool = False, metrics_info: bool = True, **kwargs: Any):
+                 obs_dtype: str = "uint8", channels_last: bool = False, metrics_info: bool = False, **kwargs: Any):
         if obs_dtype not in OBS_DTYPES:
             raise ValueError(f"obs_dtype must be one of {', '.join(OBS_DTYPES)}, got {obs_dtype!r}")
         for flag, v in (("channels_last", channels_last), ("metrics_info", metrics_info)):
@@ -90,12 +108,13 @@ class CoverageParallelEnv(ParallelEnv):
         obs = self._convert(self.sim.observe()[0])
         return {a: obs[i] for i, a in enumerate(self.possible_agents)}
 
-    def _infos(self) -> dict[str, dict[str, Any]]:
-        """Flat numbers, the same keys and types every step from reset on."""
+    def _infos(self, final: EpisodeMetrics | None = None) -> dict[str, dict[str, Any]]:
+        """Flat numbers, the same keys and types every step from reset on (``final``: the ended episode's)."""
         sim = self.sim
         coverage = float(sim.n_covered[0] / self.scenario.n_coverable)
+        flat = flat_metrics(final)
         return {ag: {"coverage": coverage, "collisions": int(sim.c_obstacle[0, i] + sim.c_uav[0, i]),
-                     "nfz_entries": int(sim.c_nfz[0, i])} for i, ag in enumerate(self.possible_agents)}
+                     "nfz_entries": int(sim.c_nfz[0, i]), **flat} for i, ag in enumerate(self.possible_agents)}
 
     def reset(self, seed: int | None = None, options: dict | None = None):  # type: ignore[override]
         if seed is not None:
@@ -114,12 +133,13 @@ class CoverageParallelEnv(ParallelEnv):
         rew = {ag: float(res.reward[0, i]) for i, ag in enumerate(self.possible_agents)}
         term = {ag: bool(res.terminated[0]) for ag in self.possible_agents}
         trunc = {ag: bool(res.truncated[0]) for ag in self.possible_agents}
-        infos = self._infos()
-        if res.done[0] and self.metrics_info:
-            m = self.sim.episode_metrics(0).to_dict()
+        final = self.sim.episode_metrics(0) if res.done[0] else None
+        infos = self._infos(final)
+        if final is not None and self.metrics_info:
+            m = final.to_dict()
             for ag in self.possible_agents:
                 infos[ag]["metrics"] = m
-        if res.done[0]:
+        if final is not None:
             self.agents = []
         return obs, rew, term, trunc, infos
 

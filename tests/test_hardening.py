@@ -437,13 +437,17 @@ def test_pettingzoo_flat_infos_from_reset_and_opt_in_layout():
 
     env = parallel_env(map="E1", n_uavs=3, i_max=5)
     obs, infos = env.reset(seed=0)
-    keys = {"coverage": float, "collisions": int, "nfz_entries": int}
+    from envs.pz import METRIC_KEYS
+
+    keys = {"coverage": float, "collisions": int, "nfz_entries": int, **{f"metric_{k}": float for k in METRIC_KEYS}}
     assert obs["uav_0"].dtype == np.uint8 and obs["uav_0"].shape == (4, 12, 12)  # defaults unchanged
-    for _ in range(5):
-        assert all({k: type(v) for k, v in i.items() if k != "metrics"} == keys for i in infos.values())
-        obs, _, _, _, infos = env.step({a: 1 for a in env.agents})
-    assert "metrics" in infos["uav_0"] and infos["uav_0"]["coverage"] == infos["uav_0"]["metrics"]["coverage"]
-    env = parallel_env(map="E1", n_uavs=3, view="ego", obs_dtype="float32", channels_last=True, metrics_info=False)
+    for t in range(6):
+        assert all({k: type(v) for k, v in i.items()} == keys for i in infos.values())
+        assert all(v == 0.0 for k, v in infos["uav_2"].items() if k.startswith("metric_")) == (t < 5)
+        if t < 5:
+            obs, _, _, _, infos = env.step({a: 1 for a in env.agents})
+    assert infos["uav_0"]["metric_steps"] == 5.0 and infos["uav_0"]["coverage"] == infos["uav_0"]["metric_coverage"]
+    env = parallel_env(map="E1", n_uavs=3, view="ego", obs_dtype="float32", channels_last=True)
     obs, _ = env.reset(seed=0)
     assert obs["uav_1"].dtype == np.float32 and obs["uav_1"].shape == (15, 15, 4)
     assert env.state().shape == env.state_space.shape == (12, 12, 4)
@@ -460,7 +464,7 @@ def test_torchrl_receives_per_step_coverage():
     from envs import parallel_env
 
     # docs/env.md's lines
-    env = PettingZooWrapper(parallel_env(map="E1", n_uavs=3, i_max=20, obs_dtype="float32", metrics_info=False),
+    env = PettingZooWrapper(parallel_env(map="E1", n_uavs=3, i_max=20, obs_dtype="float32"),
                             categorical_actions=True, return_state=True)
     check_env_specs(env)
     td = env.rollout(25, break_when_any_done=False)
