@@ -60,7 +60,52 @@ def test_the_global_random_state_is_untouched():
     assert after == (torch.rand(1).item(), np.random.random())  # noqa: NPY002
 
 
-@pytest.mark.parametrize("bad", [dict(demonstrations="ppo"), dict(demonstrations="greedy", mode="decentralized")])
+DAGGER = dict(SMALL, demo_maps=3, demo_epochs=2, dagger_rounds=2, dagger_maps=2, dagger_epochs=1, shield=True,
+              dagger_maps_from=["random:8-9"])
+
+
+def test_dagger_labels_the_clones_own_flights_and_is_reproducible():
+    """Each DAgger round adds samples from the clone's own flights (its states, the expert's labels), and the
+    whole procedure is seeded: same seed, same model."""
+    cfg = EnvConfig(map="E1", n_uavs=3, actions=4)
+    a = make_planner("ppo", cfg, seed=3, **DAGGER).fit(0)
+    b = make_planner("ppo", cfg, seed=3, **DAGGER).fit(0)
+    for x, y in zip(_params(a), _params(b), strict=True):
+        np.testing.assert_array_equal(x, y)
+    info = a.info["demonstrations"]
+    assert len(info["dagger"]) == 2 and info["maps"] == 3 + 2 * 2
+    assert all(r["maps"] == 2 and r["samples"] > 0 for r in info["dagger"])
+    plain = make_planner("ppo", cfg, seed=3, **{**DAGGER, "dagger_rounds": 0}).fit(0)
+    assert "dagger" not in plain.info["demonstrations"]
+    assert info["samples"] == plain.info["demonstrations"]["samples"] + sum(r["samples"] for r in info["dagger"])
+
+
+def test_dagger_labels_are_the_online_experts_moves():
+    """On the clone's flight the labels are what the expert's receding-horizon form plays from the same state."""
+    from envs.sim import CoverageSim, Scenario
+    from planners.rl.demonstrations import _fly
+
+    cfg = EnvConfig(map="E1", n_uavs=3, actions=4, view="ego", ego_radius=5, frontier=True)
+    learner = make_planner("ppo", cfg, seed=0, **{**SMALL, "demonstrations": ""})
+    learner.build()
+    sim = CoverageSim(Scenario(cfg), 1, seed=5)
+    sim.reset()
+    _, labels, _ = _fly(learner, sim, make_planner("greedy", cfg, seed=0))
+    sim2, probe = CoverageSim(Scenario(cfg), 1, seed=5), make_planner("greedy", cfg, seed=0)
+    sim2.reset()
+    learner2 = make_planner("ppo", cfg, seed=0, **{**SMALL, "demonstrations": ""})
+    learner2.build()
+    learner2.model.policy.load_state_dict(learner.model.policy.state_dict())
+    ls, ps = learner2.reset(sim2), probe.reset(sim2)
+    for t in range(len(labels)):
+        want, ps = probe.act(sim2, ps)
+        np.testing.assert_array_equal(labels[t], want[0])
+        a, ls = learner2.act(sim2, ls)
+        sim2.step(a)
+
+
+@pytest.mark.parametrize("bad", [dict(demonstrations="ppo"), dict(demonstrations="greedy", mode="decentralized"),
+                                 dict(demonstrations="darp", dagger_rounds=1)])
 def test_refused_with_one_line(bad):
     with pytest.raises(ValueError, match="demonstrations"):
         make_planner("ppo", EnvConfig(map="E1", n_uavs=3), **bad)

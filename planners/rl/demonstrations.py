@@ -12,6 +12,12 @@ fine-tuning that may follow starts from a sensible value. A declared hold (``WAI
 agent-steps, not the learner's: the RL budget is what follows them; the expert's flights and the cloning are
 timed into the training time like the rest of ``fit``.
 
+DAgger (setting ``dagger_rounds``; Ross, Gordon and Bagnell, AISTATS 2011): a clone errs where the expert never
+went, and the expert never shows how to recover. After the cloning, each round the clone flies ``dagger_maps``
+maps as it acts (temperature, joint-move rule), the expert's receding-horizon form (``ga_online`` for ``ga``,
+...: it replans from wherever the clone's UAVs are) labels every UAV's move at every state the clone reached,
+the samples join the set and the clone is trained again on all of them for ``dagger_epochs`` passes.
+
 The maps, the starts and the order of the minibatches come from generators seeded by the planner seed, and the
 expert is seeded by it too: same seed, same model.
 """
@@ -29,9 +35,10 @@ import torch.nn.functional as F
 
 from envs.config import EnvConfig
 from envs.sim import CoverageSim, Scenario
-from planners.rl.settings import EXPERTS
+from planners.rl.settings import EXPERTS, ONLINE_EXPERTS
 
-__all__ = ["EXPERTS", "Demonstrations", "clone", "clone_planner", "fly_demonstrations"]
+__all__ = ["EXPERTS", "ONLINE_EXPERTS", "Demonstrations", "clone", "clone_planner", "fly_dagger",
+           "fly_demonstrations"]
 
 
 @dataclass
@@ -42,8 +49,14 @@ class Demonstrations:
     actions: np.ndarray
     returns: np.ndarray
     maps: list[str]
-    steps: list[int]  #: the expert's flown steps per map
+    steps: list[int]  #: the flown steps per map (the expert's; in a DAgger round the clone's)
     wall_s: float
+
+    def joined(self, other: Demonstrations) -> Demonstrations:
+        """Both sets of samples in one."""
+        return Demonstrations(np.concatenate([self.obs, other.obs]), np.concatenate([self.actions, other.actions]),
+                              np.concatenate([self.returns, other.returns]), self.maps + other.maps,
+                              self.steps + other.steps, self.wall_s + other.wall_s)
 
 
 def fly_demonstrations(expert: str, task: EnvConfig, specs: Sequence[tuple[str, int, int]], n_maps: int,
@@ -52,10 +65,38 @@ def fly_demonstrations(expert: str, task: EnvConfig, specs: Sequence[tuple[str, 
     ``share`` (as the learner's ``episode_share`` of copies), else ``task``'s own map (always, when ``specs``
     is empty); the samples are in ``task``'s observation."""
     from planners import make_planner
+
+    def expert_for(cfg: EnvConfig, i: int) -> tuple[Any, None]:
+        return make_planner(expert, cfg, seed=seed + i), None
+
+    return _fly_maps(expert_for, task, specs, n_maps, np.random.SeedSequence((seed, 0x64656D6F)), gamma,
+                     reward_scale, share)
+
+
+def fly_dagger(planner: Any, expert: str, specs: Sequence[tuple[str, int, int]], n_maps: int, round_: int,
+               share: float = 1.0) -> Demonstrations:
+    """One DAgger round: ``planner``'s policy flies ``n_maps`` maps (drawn as in :func:`fly_demonstrations`), the
+    online form of ``expert`` labels every UAV's move at every state it reaches."""
+    from planners import make_planner
+
+    s = planner.settings
+    seed = planner.seed
+
+    def learner_and_labeller(cfg: EnvConfig, i: int) -> tuple[Any, Any]:
+        learner = planner.transfer(cfg)
+        learner.rng = np.random.default_rng((seed, 0x64616767, round_, i))  # its own sampling per flight
+        return learner, make_planner(ONLINE_EXPERTS[expert], cfg, seed=seed + 7919 * (round_ + 1) + i)
+
+    return _fly_maps(learner_and_labeller, planner.train_config(), specs, n_maps,
+                     np.random.SeedSequence((seed, 0x64616767, round_)), s.gamma, s.reward_scale, share)
+
+
+def _fly_maps(make: Any, task: EnvConfig, specs: Sequence[tuple[str, int, int]], n_maps: int,
+              ss: np.random.SeedSequence, gamma: float, reward_scale: float, share: float) -> Demonstrations:
+    """``make(cfg, i)`` -> (the planner that flies map ``i``, the one that labels its moves or None: its own)."""
     from planners.rl.vec_env import EpisodeMapSampler
 
     t0 = time.perf_counter()
-    ss = np.random.SeedSequence((seed, 0x64656D6F))
     sampler = EpisodeMapSampler(specs, max(8, task.n_uavs), np.random.default_rng(ss)) if specs else None
     starts, which = (np.random.default_rng(s) for s in ss.spawn(2))
     obs, acts, rets, maps, steps = [], [], [], [], []
@@ -67,8 +108,8 @@ def fly_demonstrations(expert: str, task: EnvConfig, specs: Sequence[tuple[str, 
             scenario, cfg = Scenario(task), task
         sim = CoverageSim(scenario, 1, seed=int(starts.integers(2**63)))
         sim.reset()
-        planner = make_planner(expert, cfg, seed=seed + i)
-        o, a, r = _fly(planner, sim)
+        flier, labeller = make(cfg, i)
+        o, a, r = _fly(flier, sim, labeller)
         keep = (a >= 0) & (a < task.actions)
         obs.append(o[keep])
         acts.append(a[keep])
@@ -79,16 +120,19 @@ def fly_demonstrations(expert: str, task: EnvConfig, specs: Sequence[tuple[str, 
                           maps, steps, time.perf_counter() - t0)
 
 
-def _fly(planner: Any, sim: CoverageSim) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """One episode of ``planner`` on ``sim`` (one copy): (T, U, C, h, w) observations, (T, U) actions and
-    rewards."""
+def _fly(planner: Any, sim: CoverageSim, labeller: Any = None) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """One episode of ``planner`` on ``sim`` (one copy): (T, U, C, h, w) observations, (T, U) actions
+    (``labeller``'s at each state, where one is given) and rewards."""
     obs, acts, rews = [], [], []
     state = planner.reset(sim)
+    label_state = labeller.reset(sim) if labeller is not None else None
     while True:
         obs.append(sim.observe()[0])
+        if labeller is not None:
+            label, label_state = labeller.act(sim, label_state)
         a, state = planner.act(sim, state)
         res = sim.step(a)
-        acts.append(np.asarray(a)[0])
+        acts.append(np.asarray(a if labeller is None else label)[0])
         rews.append(res.reward[0])
         if res.done[0]:
             break
@@ -149,10 +193,23 @@ def clone_planner(planner: Any) -> dict[str, Any]:
     demos = fly_demonstrations(s.demonstrations, planner.train_config(), specs, s.demo_maps, planner.seed, s.gamma,
                                s.reward_scale, s.episode_share)
     done = clone(planner.model.policy, demos, s.demo_epochs, s.demo_lr, 256, s.vf_coef, planner.seed)
+    rounds = []
+    dspecs = parse_episode_maps(list(s.dagger_maps_from)) if s.dagger_maps_from else specs
+    for r in range(s.dagger_rounds):
+        planner._np_key = None  # the parameters changed: the next flight rebuilds the exported actor
+        more = fly_dagger(planner, s.demonstrations, dspecs, s.dagger_maps, r, s.episode_share)
+        demos = demos.joined(more)
+        done = clone(planner.model.policy, demos, s.dagger_epochs, s.demo_lr, 256, s.vf_coef, planner.seed + r + 1)
+        rounds.append({"maps": len(more.maps), "samples": len(more.actions), "clone_steps": int(sum(more.steps)),
+                       "fly_s": round(more.wall_s, 2), "accuracy": done["accuracy"], "clone_s": done["clone_s"]})
     # the curve's first point, before any RL step: a model cloned and never trained further states its cost too
     curve = planner.info.setdefault("curve", {})
-    for key, value in (("timesteps", 0), ("wall_s", round(demos.wall_s + done["clone_s"], 4)),
+    clone_s = done["clone_s"] + sum(r["clone_s"] for r in rounds[:-1])
+    for key, value in (("timesteps", 0), ("wall_s", round(demos.wall_s + clone_s, 4)),
                        ("episodes", len(demos.maps)), ("episode_return", None), ("coverage", None)):
         curve.setdefault(key, []).append(value)
-    return {"expert": s.demonstrations, "maps": len(demos.maps), "expert_steps": int(sum(demos.steps)),
-            "fly_s": demos.wall_s, **done}
+    out = {"expert": s.demonstrations, "maps": len(demos.maps), "expert_steps": int(sum(demos.steps)),
+           "fly_s": demos.wall_s, **done}
+    if rounds:
+        out["dagger"] = rounds
+    return out

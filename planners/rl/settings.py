@@ -15,6 +15,9 @@ from planners.settings import PlannerSettings, Setting, setting
 MODES = ("centralized", "decentralized")
 #: planners that can demonstrate (setting ``demonstrations``): they plan on the known map and fly without learning
 EXPERTS = ("", "greedy", "ga", "moead", "darp", "boustrophedon")
+#: the form of each expert that acts from any state (it replans where it must): DAgger's labeller
+ONLINE_EXPERTS = {"ga": "ga_online", "moead": "moead_online", "boustrophedon": "boustrophedon_online",
+                  "greedy": "greedy"}
 
 
 def _n_steps(default: int) -> Any:
@@ -78,6 +81,14 @@ class RLSettings(PlannerSettings):
                              "task map)", 1, 100_000)
     demo_epochs: int = setting(8, "with demonstrations: passes of behaviour cloning over the samples", 1, 1000)
     demo_lr: float = setting(1e-3, "with demonstrations: the cloning's Adam step size", 0, 1, lo_open=True)
+    dagger_rounds: int = setting(0, "with demonstrations: DAgger rounds after the cloning (0: none): the clone "
+                                 "flies dagger_maps maps, the expert's online form labels its moves from every "
+                                 "state it reached, the clone is trained again on all samples", 0, 100)
+    dagger_maps: int = setting(100, "with dagger_rounds: maps the clone flies per round", 1, 100_000)
+    dagger_maps_from: list[str] = setting([], "with dagger_rounds: the generated-map specs of its flights (as "
+                                          "episode_maps; empty: episode_maps)", items=Setting(kind=str),
+                                          length=(0, 16))
+    dagger_epochs: int = setting(3, "with dagger_rounds: passes over all samples after each round", 1, 1000)
     dest_head: int = setting(0, "layers of a learned score of each move's destination cell, added to its logit "
                              "(0: none; not in the paper): shared 3x3 convolutions over the crop round the UAV, the "
                              "same weights for every direction (planners.rl.masking.DestinationScore); ego view, "
@@ -125,6 +136,9 @@ class RLSettings(PlannerSettings):
             raise ValueError("patch (a patch round the UAV) needs view='ego'")
         if self.demonstrations and self.mode != "centralized":
             raise ValueError("demonstrations (behaviour cloning) needs mode='centralized'")
+        if self.dagger_rounds and self.demonstrations not in ONLINE_EXPERTS:
+            raise ValueError(f"dagger_rounds needs demonstrations from an expert that acts from any state "
+                             f"({', '.join(ONLINE_EXPERTS)}), got {self.demonstrations or 'none'!r}")
 
     @property
     def masked(self) -> bool:
