@@ -29,6 +29,7 @@ REGISTRY: dict[str, str] = {
     "a2c": "planners.rl.sb3_planners:A2CPlanner",
     "recurrent_ppo": "planners.rl.sb3_planners:RecurrentPPOPlanner",
     "pg": "planners.rl.sb3_planners:PGPlanner",
+    "onnx": "planners.onnx_policy:ONNXPlanner",
 }
 
 

@@ -1,5 +1,5 @@
-"""``uavbench models show|inspect|convert``: what a model file records, read without loading it, and old model
-files rewritten without pickled objects.
+"""``uavbench models show|inspect|convert|export-onnx``: what a model file records, read without loading it, old
+model files rewritten without pickled objects, and a model written as an ONNX policy.
 
 ``models show MODEL [--curve] [--json]`` prints the record: the JSON a model zip stores
 (:func:`planners.rl.persistence.read_meta`; nothing is unpickled and no weights are read): the planner, the
@@ -7,6 +7,10 @@ task it was trained on, its settings, the agent-step counter, the training's wal
 learning curve), the package versions, and with ``--curve`` the learning curve itself (one row per point:
 agent-steps, wall seconds, episodes, mean coverage and return). ``evaluate --json`` leaves the curve out;
 this is where to read it.
+
+``models export-onnx MODEL.zip --out policy.onnx`` writes an SB3 learner's actor (masking and biases included;
+a recurrent one with its LSTM state as extra inputs and outputs) as ONNX with its task and acting settings in
+the metadata, for ``--planner onnx --set model=policy.onnx`` (:mod:`planners.rl.onnx_export`, docs/policies.md).
 """
 
 from __future__ import annotations
@@ -96,9 +100,9 @@ def _hms(seconds: float) -> str:
 
 def add_models(mo: argparse.ArgumentParser) -> None:
     """The options of ``uavbench models``."""
-    mo.add_argument("action", choices=("show", "inspect", "convert"))
+    mo.add_argument("action", choices=("show", "inspect", "convert", "export-onnx"))
     mo.add_argument("files", nargs="+", metavar="FILE", help="model .zip files")
-    mo.add_argument("--out", help="convert: write here instead of in place (one FILE)")
+    mo.add_argument("--out", help="convert: write here instead of in place (one FILE); export-onnx: the .onnx file")
     mo.add_argument("--curve", action="store_true", help="show: print the training curve too")
     mo.add_argument("--json", action="store_true", help="show: print the record as JSON")
     mo.set_defaults(func=cmd_models)
@@ -109,10 +113,12 @@ def cmd_models(args: argparse.Namespace) -> int:
     ``models show``: its record (settings, task, agent-steps, wall time) and, with ``--curve``, its curve."""
     from planners.rl import persistence
 
+    if args.action == "export-onnx":
+        return _export_onnx(args)
     if args.out and len(args.files) != 1:
         raise UsageError("models convert --out takes one FILE")
     if args.action != "convert" and args.out:
-        raise UsageError(f"models {args.action}: --out applies to models convert only")
+        raise UsageError(f"models {args.action}: --out applies to models convert and export-onnx only")
     if args.action != "show" and (args.curve or args.json):
         raise UsageError(f"models {args.action}: --{'curve' if args.curve else 'json'} applies to models show only")
     if args.action == "show":
@@ -135,4 +141,29 @@ def cmd_models(args: argparse.Namespace) -> int:
         had = persistence.holds_pickles(path)
         out = persistence.convert(path, args.out)
         print(f"{'converted' if had else 'rewrote'} {path} -> {out} (pickle-free)")
+    return 0
+
+
+def _export_onnx(args: argparse.Namespace) -> int:
+    """``models export-onnx MODEL.zip --out policy.onnx``."""
+    from bench.cli.common import check_out
+
+    if len(args.files) != 1 or not args.out:
+        raise UsageError("models export-onnx takes one FILE and --out FILE.onnx")
+    if args.curve or args.json:
+        raise UsageError(f"models export-onnx: --{'curve' if args.curve else 'json'} applies to models show only")
+    out = check_out(args.out, "file")
+    if out.suffix.lower() != ".onnx":
+        raise UsageError(f"{out}: --out must end in .onnx")
+    try:
+        import onnx  # noqa: F401
+        import onnxruntime  # noqa: F401
+    except ImportError as exc:
+        raise UsageError(f"models export-onnx needs the onnx extra (pip install -e '.[onnx]'): {exc}") from None
+    from planners.rl.onnx_export import export_onnx
+
+    done = export_onnx(args.files[0], out)
+    print(f"wrote {done['out']}: planner {done['planner']}, {done['form']} form, inputs {', '.join(done['inputs'])}, "
+          f"outputs {', '.join(done['outputs'])}, {done['bytes']:,} bytes; largest logit difference from the torch "
+          f"actor {done['max_logit_diff']:.2g}")
     return 0

@@ -54,7 +54,7 @@ def blocked_moves(obs: Any, n_actions: int, view: str) -> Any:
     if view == "ego":
         ch0 = obs[:, 0].reshape(n, h * w)
         idx = (h // 2 + off[:, 0]) * w + (w // 2 + off[:, 1])
-        vals = ch0[:, torch.from_numpy(idx)] if is_torch else ch0[:, idx]
+        vals = ch0[:, torch.as_tensor(idx)] if is_torch else ch0[:, idx]
     else:
         wp = w + 2
         rel = off[:, 0] * wp + off[:, 1]
@@ -62,7 +62,7 @@ def blocked_moves(obs: Any, n_actions: int, view: str) -> Any:
             ch0 = F.pad(obs[:, 0].float(), (1, 1, 1, 1), value=2.0).reshape(n, -1)
             pos = obs[:, 1].reshape(n, -1).argmax(1)
             at = (pos // w + 1) * wp + pos % w + 1
-            vals = torch.gather(ch0, 1, at[:, None] + torch.from_numpy(rel)[None])
+            vals = torch.gather(ch0, 1, at[:, None] + torch.as_tensor(rel)[None])
         else:
             ch0 = np.pad(obs[:, 0], ((0, 0), (1, 1), (1, 1)), constant_values=2).reshape(n, -1)
             pos = obs[:, 1].reshape(n, -1).argmax(1)
@@ -83,7 +83,7 @@ def frontier_steps(obs: Any, n_actions: int) -> Any:
     idx = (h // 2 + off[:, 0]) * w + (w // 2 + off[:, 1])
     centre = (h // 2) * w + w // 2
     if isinstance(obs, torch.Tensor):
-        d = ch[:, torch.from_numpy(idx)].long() - ch[:, centre:centre + 1].long()
+        d = ch[:, torch.as_tensor(idx)].long() - ch[:, centre:centre + 1].long()
         return d.clamp(-1, 1)
     d = ch[:, idx].astype(np.int64) - ch[:, centre:centre + 1].astype(np.int64)
     return np.clip(d, -1, 1)
