@@ -2,17 +2,19 @@
 ``import planners`` stays cheap (torch, SB3, pymoo and DEAP are imported only by the planners that use them).
 
 Adding a planner: write one module with a :class:`~planners.base.Planner` subclass, add one line to
-:data:`REGISTRY`. The tests parametrize over :data:`PLANNERS`, so it is tested at once.
+:data:`REGISTRY`. The tests parametrize over :data:`PLANNERS`, so it is tested at once. A planner of another
+package joins by entry point instead (:mod:`planners.plugins`): :data:`PLANNERS` lists it after the built-ins.
 """
 
 from __future__ import annotations
 
 import importlib
 from collections.abc import Iterator, Mapping
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, cast
 
 if TYPE_CHECKING:  # the planner classes import this module (base.py names the online forms it lists)
     from planners.base import Planner
+    from planners.plugins import Plugin
 
 REGISTRY: dict[str, str] = {
     "random": "planners.reference:RandomPlanner",
@@ -34,28 +36,65 @@ REGISTRY: dict[str, str] = {
 
 
 class _Registry(Mapping[str, "type[Planner]"]):
-    """``PLANNERS[name]`` -> planner class, importing its module on first access."""
+    """``PLANNERS[name]`` -> planner class, importing its module on first access: the built-in ``entries``,
+    then the plug-ins other packages declare by entry point (:mod:`planners.plugins`, read on first need)."""
 
     def __init__(self, entries: dict[str, str]):
         self._entries = entries
         self._cache: dict[str, type[Planner]] = {}
 
     def __getitem__(self, name: str) -> type[Planner]:
-        if name not in self._entries:
-            raise KeyError(f"unknown planner {name!r} (known: {', '.join(self._entries)})")
         if name not in self._cache:
-            module, cls = self._entries[name].split(":")
-            self._cache[name] = getattr(importlib.import_module(module), cls)
+            if name in self._entries:
+                module, cls = self._entries[name].split(":")
+                self._cache[name] = getattr(importlib.import_module(module), cls)
+            else:
+                self._cache[name] = self._plugin(name)
         return self._cache[name]
 
+    def _plugin(self, name: str) -> type[Planner]:
+        from planners import plugins
+
+        why = plugins.refusal(name, self._entries)
+        if why is not None:
+            raise plugins.PluginError(why)
+        found = plugins.plugins(self._entries).get(name)
+        if found is None:
+            raise KeyError(f"unknown planner {name!r} (known: {', '.join(self)})")
+        # by name, as the built-ins' modules are: the planner modules import this registry
+        return cast("type[Planner]", plugins.load(found, importlib.import_module("planners.base").Planner))
+
+    def __contains__(self, name: object) -> bool:
+        if name in self._entries:
+            return True
+        from planners import plugins
+
+        return isinstance(name, str) and (name in plugins.plugins(self._entries)
+                                          or plugins.refusal(name, self._entries) is not None)
+
     def __iter__(self) -> Iterator[str]:
-        return iter(self._entries)
+        from planners import plugins
+
+        yield from self._entries
+        yield from sorted(plugins.plugins(self._entries))
+
+    def plugins(self) -> dict[str, Plugin]:
+        """The plug-in planners by name (:mod:`planners.plugins`), without loading them."""
+        from planners import plugins
+
+        return plugins.plugins(self._entries)
+
+    def plugin_problems(self) -> list[str]:
+        """One line per declared plug-in left out (a built-in's name) or refused (declared twice)."""
+        from planners import plugins
+
+        return plugins.problems(self._entries)
 
     def __len__(self) -> int:
-        return len(self._entries)
+        return sum(1 for _ in self)
 
 
-PLANNERS: Mapping[str, type[Planner]] = _Registry(REGISTRY)
+PLANNERS = _Registry(REGISTRY)
 
 
 def make_planner(name: str, config, seed: int = 0, **params) -> Planner:  # type: ignore[no-untyped-def]

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import sys
 import textwrap
 
 from bench.cli.common import UsageError
@@ -24,11 +25,22 @@ def cmd_planners(args: argparse.Namespace) -> int:
             raise UsageError(f"unknown planner {args.name!r} (known: {', '.join(PLANNERS)})")
         print(settings_text(args.name))
         return 0
+    from planners.plugins import PluginError
+
+    declared = PLANNERS.plugins()
+    for why in PLANNERS.plugin_problems():  # a plug-in left out never hides the built-ins: a warning, then the list
+        print(f"uavbench: warning: {why}", file=sys.stderr)
     for name in PLANNERS:
-        cls = PLANNERS[name]
+        try:
+            cls = PLANNERS[name]
+        except PluginError as exc:
+            print(f"uavbench: warning: {exc}", file=sys.stderr)
+            continue
         flags = [f for f in ("learns", "recurrent", "offline") if getattr(cls, f)]
         if "radius" in cls.sensing_modes:
             flags.append("unknown-maps")
+        if name in declared:
+            flags.append(f"plug-in:{declared[name].dist}")
         print(f"{name}\t{cls.label}\t{','.join(flags) or '-'}")
     return 0
 

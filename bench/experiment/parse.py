@@ -23,6 +23,7 @@ from bench.experiment.model import (
     PlannerSpec,
 )
 from bench.experiment.recipe_ref import resolve_recipe
+from planners.plugins import PluginError
 from planners.settings import defaults_of
 
 _TOP: dict[str, type] = {
@@ -86,6 +87,7 @@ def parse_experiment(data: dict[str, Any], source: str = "<experiment>") -> Expe
     def fail(msg: str) -> ExperimentError:
         return ExperimentError(f"{source}: {msg}")
 
+    data = _planner_list(data, fail)
     _check_keys(data, _TOP, "the top level", fail)
     for key in ("name", "test_maps", "planners"):
         if key not in data:
@@ -171,6 +173,17 @@ def _maps(data: dict[str, Any], lists: dict[str, tuple[Any, ...]], fail: Any) ->
                 raise fail(f"{key}: map {ref!r}: {exc.strerror or exc}") from None
 
 
+def _planner_list(data: dict[str, Any], fail: Any) -> dict[str, Any]:
+    """``planners = ["greedy", "nearest"]``: the short form of a ``[planners.NAME]`` table each, with defaults."""
+    names = data.get("planners")
+    if not isinstance(names, list):
+        return data
+    if not all(isinstance(n, str) for n in names):
+        raise fail("planners must be a list of planner names or [planners.NAME] tables")
+    _check_unique(tuple(names), "planners", fail)
+    return {**data, "planners": {n: {} for n in names}}
+
+
 def _planner_specs(data: dict[str, Any], source: str, fail: Any) -> tuple[list[PlannerSpec], list[str]]:
     """The ``[planners.NAME]`` tables, checked (budgets and settings against the planner's typed settings),
     and the planners skipped (``skip_unregistered``)."""
@@ -219,6 +232,10 @@ def _planner_spec(pname: str, table: Any, skip: bool, fail: Any, source: str) ->
         if skip:
             return f"{pname} (import failed: {exc})"
         raise fail(f"planner {pname!r} is registered but does not import: {exc}") from None
+    except PluginError as exc:  # a broken plug-in: its line names the distribution
+        if skip:
+            return f"{pname} ({exc})"
+        raise fail(str(exc)) from None
     budgets: tuple[int | None, ...] = (None,)
     if "budgets" in table:
         budgets = _check_list(table["budgets"], int, f"{where} budgets", fail)

@@ -100,8 +100,12 @@ def _experiment_cells(experiment: str | None) -> tuple[dict[str, Any], dict[tupl
 
 def _cell(row: dict[str, str], known: Any) -> RunCell:
     from planners import PLANNERS
+    from planners.plugins import PluginError
 
-    cls = PLANNERS[row["planner"]] if row["planner"] in PLANNERS else None
+    try:
+        cls = PLANNERS[row["planner"]] if row["planner"] in PLANNERS else None
+    except PluginError:  # a broken plug-in: runs.csv says what the report needs
+        cls = None
     train_map = row["train_map"] or None
     key = known.key() if known is not None else {}
     learns = bool(cls.learns) if cls is not None else train_map is not None

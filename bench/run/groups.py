@@ -20,7 +20,9 @@ from bench.experiment import Cell, Experiment
 from bench.results.metrics import EPISODE_KEYS
 from bench.results.record import SCHEMA, Manifest, Record, RunCell, budget_unit
 from bench.run.models import jsonable, try_load, try_save
+from planners.plugins import Plugin, adopt
 from planners.provenance import git_commit, machine, package_versions
+from planners.registry import REGISTRY
 from planners.settings import defaults_of
 
 
@@ -31,6 +33,8 @@ class Group:
     cells: list[Cell]
     experiment: str
     learns: bool
+    #: the plug-in that provides the planner (None: built in): a worker adopts it before resolving the name
+    plugin: Plugin | None = None
 
     @property
     def head(self) -> Cell:
@@ -47,11 +51,13 @@ class Group:
 def make_groups(exp: Experiment, cells: Iterable[Cell]) -> list[Group]:
     from planners import PLANNERS
 
+    cells = list(cells)
     groups: dict[str, Group] = {}
+    declared = PLANNERS.plugins() if any(c.planner not in REGISTRY for c in cells) else {}
     for c in cells:
         learns = PLANNERS[c.planner].learns
         key = c.train_hash if learns else c.config_hash
-        groups.setdefault(key, Group([], exp.name, learns)).cells.append(c)
+        groups.setdefault(key, Group([], exp.name, learns, declared.get(c.planner))).cells.append(c)
     return list(groups.values())
 
 
@@ -95,6 +101,8 @@ def run_group(group: Group, models_dir: str | None = None, threads: int = 1) -> 
     """
     from planners import PLANNERS
 
+    if group.plugin is not None:  # a worker whose own path may not declare it (Ray, a changed sys.path)
+        adopt(group.plugin)
     set_threads(threads)
     cls = PLANNERS[group.head.planner]
     t_wall, t_cpu = time.perf_counter(), time.process_time()
