@@ -7,6 +7,7 @@ import hashlib
 import json
 import os
 from dataclasses import asdict, dataclass, field
+from functools import cached_property
 from pathlib import Path
 from typing import Any
 
@@ -184,6 +185,13 @@ class Cell:
     label: str = ""
 
     def key(self) -> dict[str, Any]:
+        """What defines the run, the maps' and a pretrained model's content included."""
+        return dict(self._key)
+
+    @cached_property
+    def _key(self) -> dict[str, Any]:
+        # computed once, where the cell is made: a copy sent to another machine (pickled with it) keeps the
+        # digests of files that machine may not have
         k = asdict(self)
         del k["budget_unit"], k["label"]  # documentation only: not part of what defines the run
         if not self.variant:
@@ -202,10 +210,10 @@ class Cell:
             k["train_maps_sha"] = [_map_sha(m, missing_ok=True) for m in extra]
         return k
 
-    @property
+    @cached_property
     def config_hash(self) -> str:
         """Hash of everything that defines the run: a finished record with this hash is not rerun."""
-        return _hash(self.key())
+        return _hash(self._key)
 
     @property
     def train_key(self) -> dict[str, Any]:
@@ -214,7 +222,7 @@ class Cell:
         del k["test_map"], k["episodes"], k["test_map_sha"]
         return k
 
-    @property
+    @cached_property
     def train_hash(self) -> str:
         return _hash(self.train_key)
 

@@ -96,6 +96,7 @@ class Manifest(_JsonObject):
     group_cpu_s: float | None = None
     wall_s: float | None = None
     model: str | None = None  #: where a learner's model was saved to or loaded from
+    node: str | None = None  #: the Ray node that ran it (``--backend ray``; none for a local run)
     extra: dict[str, Any] = field(default_factory=dict)
 
     NULLABLE: ClassVar[frozenset[str]] = frozenset({"budget"})

@@ -18,6 +18,7 @@ class Progress:
     done: int = 0
     jobs: int = 1
     stream: TextIO = field(default_factory=lambda: sys.stderr)
+    where: str = ""  #: where the groups run (a cluster's nodes and CPUs in use), set by the backend loop
     t0: float = field(default_factory=time.perf_counter)
     _cell_s: dict[str, list[float]] = field(default_factory=dict)
     _pending: dict[str, int] = field(default_factory=dict)
@@ -52,7 +53,8 @@ class Progress:
         eta = f"~{hms(left)} left" if self._cell_s else "time left unknown"
         if untimed and self._cell_s:
             eta += f" + {untimed} untimed cells"
-        print(f"[{self.done}/{self.total} cells, {hms(time.perf_counter() - self.t0)} elapsed, {eta}] {msg}",
+        where = f"; {self.where}" if self.where else ""
+        print(f"[{self.done}/{self.total} cells, {hms(time.perf_counter() - self.t0)} elapsed, {eta}{where}] {msg}",
               file=self.stream, flush=True)
 
 

@@ -3,6 +3,8 @@
 
 from __future__ import annotations
 
+from collections.abc import Iterator, Mapping
+from contextlib import contextmanager
 from pathlib import Path
 
 from envs.maps.files import FileRefused, read_regular_file
@@ -26,6 +28,41 @@ Moving AI ``.map`` file: ``N`` corner starts; a generated map: ``N`` cells on th
 
 BUILTIN_DIR = Path(__file__).parent
 """The built-in maps (E1-E3): the ``.txt`` files of this package."""
+
+_PROVIDED: dict[str, bytes] = {}
+"""Map files given by content (:func:`provided_maps`), by the reference a task names them with."""
+
+
+@contextmanager
+def provided_maps(files: Mapping[str, bytes]) -> Iterator[None]:
+    """Within the block, the map files named in ``files`` (by the reference a task uses, as
+    :func:`map_file_of` gives it) are read from these bytes, not from disk: a task run on another machine
+    carries its maps' content, since the paths it names need not exist there (:func:`map_file_bytes`)."""
+    saved = dict(_PROVIDED)
+    _PROVIDED.update(files)
+    try:
+        yield
+    finally:
+        _PROVIDED.clear()
+        _PROVIDED.update(saved)
+
+
+def map_file_bytes(map_ref: str) -> tuple[str, bytes] | None:
+    """The file a map reference reads and its bytes, what a task carries for :func:`provided_maps`; None
+    for a built-in map or a generator reference (every machine has those)."""
+    ref = map_file_of(map_ref)
+    if not ref or ref.split(":", 1)[0] in GENERATORS or _builtin(ref) is not None:
+        return None
+    data = _PROVIDED.get(ref)
+    return ref, read_map_file(ref) if data is None else data
+
+
+def _builtin(ref: str) -> Path | None:
+    """The file of the built-in map ``ref`` (None: ``ref`` is not a built-in name)."""
+    builtin = BUILTIN_DIR / f"{ref}.txt"
+    if "/" not in ref and "\\" not in ref and not ref.endswith(".txt") and _exists(builtin):
+        return builtin
+    return None
 
 
 def parse_map(data: bytes | str, source: str = "<string>", name: str | None = None,
@@ -98,10 +135,12 @@ def load_map(map_ref: str | Path | GridMap, pockets: str = "error") -> GridMap:
         raise MapError(repr(ref), "not a map name or path")
     if ref.split(":", 1)[0] in GENERATORS:
         return generated_map(ref) if n_starts is None else generated_map(ref, n_starts)
-    builtin = BUILTIN_DIR / f"{ref}.txt"
-    if "/" not in ref and "\\" not in ref and not ref.endswith(".txt") and _exists(builtin):
+    builtin = _builtin(ref)
+    if builtin is not None:
         return parse_map(read_map_file(builtin), source=f"builtin:{ref}", name=ref, n_starts=n_starts)
-    return parse_map(read_map_file(ref), source=ref, name=Path(ref).stem, pockets=pockets, n_starts=n_starts)
+    data = _PROVIDED.get(ref)
+    data = read_map_file(ref) if data is None else data
+    return parse_map(data, source=ref, name=Path(ref).stem, pockets=pockets, n_starts=n_starts)
 
 
 def with_unreachable(map_ref: str, rule: str) -> str:
