@@ -26,9 +26,10 @@ class Observations:
     _off_self: np.ndarray
     _off_other: np.ndarray
     _pair_u: np.ndarray
+    _pair_v: np.ndarray
     _ego_templates: dict[tuple[int, int, np.dtype, bool], np.ndarray]
 
-    def observe(self, view: str | None = None) -> np.ndarray:
+    def observe(self, view: str | None = None, copies: np.ndarray | None = None) -> np.ndarray:
         """A new (B, U, C, h, w) uint8 array, one image per UAV, channels:
 
         0. obstacles and no-fly zones (2 obstacle or off-map, 1 no-fly zone, 0 free; with ``sensing``, from
@@ -40,35 +41,54 @@ class Observations:
 
         ``full`` (default from the config): the whole H x W map. ``ego``: a (2r+1) x (2r+1) window
         centred on the UAV, so one policy runs on maps of any size with any number of UAVs.
+
+        ``copies``: the indices of the copies to observe (default all), e.g. the few just reset; the result is
+        then (len(copies), U, C, h, w), equal to those rows of the whole observation.
         """
         view = view or self.sc.config.view
         if view == "ego":
-            return self._observe_ego(self.sc.config.ego_radius)
-        sc, B, U, C = self.sc, self.B, self.U, self.sc.n_channels
+            return self._observe_ego(self.sc.config.ego_radius, copies)
+        sc, U, C = self.sc, self.U, self.sc.n_channels
+        B, pos, covered, belief, _ = self._state(copies)
         obs = np.zeros((B, U, C, sc.HW), np.uint8)
-        obs[:, :, 0] = self._base if self.belief is None else self.belief[:, None]
-        obs[:, :, 3] = self.covered[:, None, : sc.HW]
+        obs[:, :, 0] = self._base if belief is None else belief[:, None]
+        obs[:, :, 3] = covered[:, None, : sc.HW]
         if C > 4:
-            obs[:, :, 4] = self.frontier_distance()[:, None]
+            obs[:, :, 4] = self.frontier_distance(copies)[:, None]
         flat = obs.reshape(-1)
-        flat[(self._off_self + self.pos).ravel()] = 1
+        if copies is None:
+            off_self, off_other = self._off_self, self._off_other
+        else:  # the offsets of a (len(copies), U, C, HW) array, as the constructor's for B copies
+            rows = np.arange(B)[:, None] * U
+            off_self = ((rows + np.arange(U)[None]) * C + 1) * sc.HW
+            off_other = ((rows + self._pair_v[None]) * C + 2) * sc.HW
+        flat[(off_self + pos).ravel()] = 1
         if U > 1:
-            flat[(self._off_other + self.pos[:, self._pair_u]).ravel()] = 1
+            flat[(off_other + pos[:, self._pair_u]).ravel()] = 1
         return obs.reshape(B, U, C, sc.H, sc.W)
 
-    def frontier_distance(self) -> np.ndarray:
+    def _state(self, copies: np.ndarray | None) -> tuple[int, np.ndarray, np.ndarray, np.ndarray | None, np.ndarray]:
+        """(n, pos, covered, belief, copy index column) of all copies, or of the ``copies`` given."""
+        if copies is None:
+            return self.B, self.pos, self.covered, self.belief, self._bidx
+        idx = np.asarray(copies, np.int64).reshape(-1)
+        belief = None if self.belief is None else self.belief[idx]
+        return len(idx), self.pos[idx], self.covered[idx], belief, np.arange(len(idx))[:, None]
+
+    def frontier_distance(self, copies: np.ndarray | None = None) -> np.ndarray:
         """(B, HW) uint8: every cell's distance in moves, through coverable cells (and no-fly cells, with
         ``frontier_nfz``), to the nearest uncovered coverable cell of its copy, capped at ``FRONTIER_CAP``
         (also for obstacles, no-fly cells without ``frontier_nfz``, and all cells once everything is
-        covered). The ``frontier`` observation channel."""
+        covered). The ``frontier`` observation channel (``copies``: of those copies only)."""
         sc = self.sc
-        if self.belief is not None:
+        _, _, covered, belief, _ = self._state(copies)
+        if belief is not None:
             # on the belief: distances through cells not known to be blocked (free or unknown; no-fly too with
             # frontier_nfz) to the nearest cell that may still need covering: unknown cells count as free and
             # to be covered
-            return belief_frontier_distance(self.covered, self.belief, sc.grid_nbrs, FRONTIER_CAP,
+            return belief_frontier_distance(covered, belief, sc.grid_nbrs, FRONTIER_CAP,
                                             bool(sc.config.frontier_nfz), UNKNOWN, self.backend == "numba")
-        return frontier_distance(self.covered, sc.coverable, sc.frontier_cells, sc.frontier_nbrs, FRONTIER_CAP,
+        return frontier_distance(covered, sc.coverable, sc.frontier_cells, sc.frontier_nbrs, FRONTIER_CAP,
                                  self.backend == "numba")
 
     def belief_codes(self) -> np.ndarray:
@@ -90,14 +110,16 @@ class Observations:
         ch, Hp, Wp = canvas.shape[1:]
         return canvas, self._bidx * (ch * Hp * Wp) + py * Wp + px
 
-    def _canvas(self, r: int, dtype: Any, ones: bool) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    def _canvas(self, r: int, dtype: Any, ones: bool,
+                copies: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         # the observation channels of the ego canvas (and the ones channel), and the window origins (py, px)
-        sc, B, C = self.sc, self.B, self.sc.n_channels
+        sc, C = self.sc, self.sc.n_channels
+        B, pos, covered, belief, bidx = self._state(copies)
         H, W = sc.H, sc.W
-        key = (B, r, np.dtype(dtype), ones)
+        key = (self.B, r, np.dtype(dtype), ones)  # a few copies' canvas is the first rows of all copies'
         tmpl = self._ego_templates.get(key)
         if tmpl is None:
-            tmpl = np.zeros((B, C + ones, H + 2 * r, W + 2 * r), dtype)
+            tmpl = np.zeros((self.B, C + ones, H + 2 * r, W + 2 * r), dtype)
             tmpl[:, 0] = 2
             tmpl[:, 0, r:r + H, r:r + W] = self._base.reshape(H, W)
             if C > 4:
@@ -105,31 +127,32 @@ class Observations:
             if ones:
                 tmpl[:, C] = 1
             self._ego_templates[key] = tmpl
-        canvas = tmpl.copy()
+        canvas = tmpl.copy() if copies is None else tmpl[:B].copy()
         inner = canvas[:, :, r:r + H, r:r + W]
-        if self.belief is not None:
-            inner[:, 0] = self.belief.reshape(B, H, W)
-        inner[:, 3] = self.covered[:, : sc.HW].reshape(B, H, W)
+        if belief is not None:
+            inner[:, 0] = belief.reshape(B, H, W)
+        inner[:, 3] = covered[:, : sc.HW].reshape(B, H, W)
         if C > 4:
-            inner[:, 4] = self.frontier_distance().reshape(B, H, W)
-        py, px = np.divmod(self.pos, W)  # window top-left in padded coords equals the UAV cell
-        inner[:, 2][self._bidx, py, px] = 1
+            inner[:, 4] = self.frontier_distance(copies).reshape(B, H, W)
+        py, px = np.divmod(pos, W)  # window top-left in padded coords equals the UAV cell
+        inner[:, 2][bidx, py, px] = 1
         return canvas, py, px
 
-    def _observe_ego(self, r: int) -> np.ndarray:
+    def _observe_ego(self, r: int, copies: np.ndarray | None = None) -> np.ndarray:
         # every UAV's window is one gather from a sliding-window view of its copy's canvas (or one slice)
-        canvas, py, px = self._canvas(r, np.uint8, False)
+        canvas, py, px = self._canvas(r, np.uint8, False, copies)
         side = 2 * r + 1
-        if self.B * self.U <= 8:
+        B = canvas.shape[0]
+        if B * self.U <= 8:
             # few windows (one-copy sims, e.g. a new map every episode): slicing is half the cost of the view
-            obs = np.empty((self.B, self.U, canvas.shape[1], side, side), np.uint8)
-            for b in range(self.B):
+            obs = np.empty((B, self.U, canvas.shape[1], side, side), np.uint8)
+            for b in range(B):
                 for u in range(self.U):
                     y, x = py[b, u], px[b, u]
                     obs[b, u] = canvas[b, :, y:y + side, x:x + side]
         else:
             win = np.lib.stride_tricks.sliding_window_view(canvas, (side, side), axis=(2, 3))
-            obs = win[self._bidx, :, py, px]  # (B, U, C, side, side), a copy
+            obs = win[np.arange(B)[:, None] if copies is not None else self._bidx, :, py, px]  # a copy
         obs[:, :, 2, r, r] = 0
         obs[:, :, 1, r, r] = 1
         return obs

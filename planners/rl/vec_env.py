@@ -25,6 +25,7 @@ from stable_baselines3.common.vec_env import VecEnv
 from stable_baselines3.common.vec_env.base_vec_env import VecEnvIndices, VecEnvObs, VecEnvStepReturn
 
 from envs.config import EnvConfig
+from envs.episode_maps import EpisodeMapSampler, parse_episode_maps  # noqa: F401 (their home before, still read from here)
 from envs.sim import CoverageSim, Scenario, joint_move_rule
 
 
@@ -217,44 +218,6 @@ class MultiMapVecEnv(ConcatVecEnv):
 
 
 # ---- a new generated map every episode ---------------------------------------------------------------------
-def parse_episode_maps(specs: Sequence[str]) -> list[tuple[str, int, int]]:
-    """``KIND:A-B`` (sides drawn from A..B, height and width each) or ``KIND:N`` (N x N), ``KIND`` one of
-    :data:`envs.maps.GENERATORS`, as ``(kind, A, B)``; a one-line ``ValueError`` for anything else."""
-    from envs.maps import GENERATORS, MAX_SIDE, MIN_SIDE
-
-    out = []
-    for spec in specs:
-        kind, _, sides = str(spec).partition(":")
-        lo, _, hi = sides.partition("-")
-        try:
-            a, b = int(lo), int(hi or lo)
-        except ValueError:
-            a = b = -1
-        if kind not in GENERATORS or not MIN_SIDE <= a <= b <= MAX_SIDE:
-            raise ValueError(f"episode map {spec!r}: expected KIND:MIN-MAX or KIND:SIDE with KIND one of "
-                             f"{', '.join(GENERATORS)} and sides in {MIN_SIDE}..{MAX_SIDE}, MIN <= MAX")
-        out.append((kind, a, b))
-    return out
-
-
-class EpisodeMapSampler:
-    """Draws the maps of one copy, one per episode, from its own generator: a spec uniformly, then height
-    and width uniformly in its side range, then the generator's map seed (so a map is also reproducible by
-    its reference ``KIND:H:W:SEED``, its ``name``), and the simulator seed of the episode's starts."""
-
-    def __init__(self, specs: Sequence[tuple[str, int, int]], n_starts: int, rng: np.random.Generator):
-        self.specs, self.n_starts, self.rng = list(specs), int(n_starts), rng
-
-    def draw(self) -> tuple[Any, int]:
-        from envs.maps import GENERATORS
-
-        kind, a, b = self.specs[int(self.rng.integers(len(self.specs)))]
-        h, w = (int(v) for v in self.rng.integers(a, b + 1, size=2))
-        seed = int(self.rng.integers(2**31))
-        grid = GENERATORS[kind](h, w, seed, n_starts=self.n_starts, name=f"{kind}:{h}:{w}:{seed}")
-        return grid, int(self.rng.integers(2**63))
-
-
 class EpisodeMapsVecEnv(ConcatVecEnv):
     """``n_copies`` copies, each flying a new generated map every episode (unlimited map diversity; jumanji's
     Cleaner draws a new maze per episode). Each copy is its own one-copy :class:`CoverageVecEnv`, rebuilt on a

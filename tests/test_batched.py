@@ -1,0 +1,181 @@
+"""The batched multi-agent API (envs.batched): same seed, same flights as single envs; auto-reset; shapes."""
+
+import numpy as np
+import pytest
+
+from envs import BatchedCoverageEnv, EnvConfig, batched_env, parallel_env
+from envs.batched import metric_arrays
+from envs.pz import flat_metrics
+from envs.sim import CoverageSim
+
+#: a small map that random flights cover fully now and then, so episodes end at different steps
+SMALL = dict(map="random:6:7:3", n_uavs=3, starts="random")
+
+
+def _pz_step(env, a):
+    return env.step({f"uav_{u}": int(a[u]) for u in range(len(a))})
+
+
+def _check_against_pz(kw, seeds, steps, batch_seed, rng_seed=0):
+    """Fly B copies and B PettingZoo envs with the same random actions; every output must agree."""
+    B = len(seeds)
+    env = batched_env(n_copies=B, **kw)
+    obs, info = env.reset(seed=batch_seed)
+    pzs = [parallel_env(**kw) for _ in range(B)]
+    first = [p.reset(seed=s)[0] for p, s in zip(pzs, seeds, strict=True)]
+    U = env.U
+    for i in range(B):
+        assert all((first[i][f"uav_{u}"] == obs[i, u]).all() for u in range(U))
+    rng = np.random.default_rng(rng_seed)
+    ends = 0
+    for _ in range(steps):
+        a = rng.integers(0, env.n_actions, (B, U))
+        obs, rew, term, trunc, info = env.step(a)
+        for i, p in enumerate(pzs):
+            o, r, te, tr, inf = _pz_step(p, a[i])
+            done = te["uav_0"] or tr["uav_0"]
+            assert info["_final_obs"][i] == done and term[i] == te["uav_0"] and trunc[i] == tr["uav_0"]
+            for u in range(U):
+                ag = f"uav_{u}"
+                assert r[ag] == rew[i, u]
+                assert (o[ag] == (info["final_obs"] if done else obs)[i, u]).all()
+                for k, v in inf[ag].items():
+                    assert v == (info[k][i, u] if info[k].ndim == 2 else info[k][i]), k
+            if done:  # the batch reset this copy in the same step: its next episode is the env's next reset
+                ends += 1
+                o, _ = p.reset()
+                assert all((o[f"uav_{u}"] == obs[i, u]).all() for u in range(U))
+    return ends
+
+
+def test_same_seed_same_flights_as_pettingzoo_envs():
+    ends = _check_against_pz(SMALL, [5, 6, 7, 8], 120, batch_seed=5)
+    assert ends > 8  # episodes ended, some by full coverage, at different steps
+
+
+def test_list_of_seeds_per_copy():
+    _check_against_pz(SMALL, [11, 3, 11], 40, batch_seed=[11, 3, 11])
+
+
+@pytest.mark.parametrize("kw", [dict(map="E2", n_uavs=4, view="ego", ego_radius=3, frontier=True, i_max=30),
+                                dict(map="E3", n_uavs=2, sensing=1, actions=8, i_max=25, starts="mixed"),
+                                dict(map="E1", n_uavs=3, actions=5, reward="T2", i_max=20)])
+def test_same_flights_other_settings(kw):
+    assert _check_against_pz(kw, [0, 1], 45, batch_seed=0) >= 2
+
+
+def test_copy_does_not_depend_on_the_others():
+    a = BatchedCoverageEnv(EnvConfig(**SMALL), 3)
+    b = BatchedCoverageEnv(EnvConfig(**SMALL), 1)
+    oa, _ = a.reset(seed=[1, 2, 3])
+    ob, _ = b.reset(seed=2)
+    rng = np.random.default_rng(4)
+    for _ in range(60):
+        act = rng.integers(0, 4, (3, 3))
+        oa, ra, *_ = a.step(act)
+        ob, rb, *_ = b.step(act[1:2])
+        assert (oa[1] == ob[0]).all() and (ra[1] == rb[0]).all()
+
+
+def test_episode_maps_copies_equal_one_copy_envs():
+    cfg = EnvConfig(n_uavs=3, view="ego", ego_radius=3)
+    specs = ["random:5-7", "maze:7"]
+    env = BatchedCoverageEnv(cfg, 3, episode_maps=specs)
+    singles = [BatchedCoverageEnv(cfg, 1, episode_maps=specs) for _ in range(3)]
+    obs, _ = env.reset(seed=20)
+    one = [s.reset(seed=20 + i)[0] for i, s in enumerate(singles)]
+    assert all((obs[i] == one[i][0]).all() for i in range(3))
+    maps0 = env.maps()
+    rng = np.random.default_rng(1)
+    for _ in range(80):
+        a = rng.integers(0, 4, (3, 3))
+        obs, rew, term, trunc, info = env.step(a)
+        for i, s in enumerate(singles):
+            o1, r1, t1, tr1, i1 = s.step(a[i:i + 1])
+            assert (o1[0] == obs[i]).all() and (r1[0] == rew[i]).all() and t1[0] == term[i] and tr1[0] == trunc[i]
+            assert (i1["final_obs"][0] == info["final_obs"][i]).all()
+            assert all(np.array_equal(i1[k][0], info[k][i]) for k in i1)
+    assert env.maps() != maps0 and len(set(env.maps())) == 3  # new maps after the episodes ended
+
+
+def test_autoreset_final_obs_and_metrics():
+    env = BatchedCoverageEnv(EnvConfig(map="E1", n_uavs=3, i_max=4), 2)
+    obs0, info = env.reset(seed=0)
+    assert not info["_final_obs"].any() and (info["metric_steps"] == 0).all()
+    for _t in range(4):
+        obs, rew, term, trunc, info = env.step(np.full((2, 3), 2))  # south
+    assert trunc.all() and not term.any() and info["_final_obs"].all()
+    assert (obs == obs0).all()  # map starts: the new episode starts where the first did
+    assert not (info["final_obs"] == obs).all()  # the ended episode's last observation
+    assert (info["metric_steps"] == 4).all() and (info["metric_full_coverage_step"] == -1).all()
+    assert (info["metric_coverage"] == info["coverage"]).all() and (info["coverage"] > 0).all()
+    _, _, _, _, info = env.step(np.full((2, 3), 2))
+    assert (info["metric_steps"] == 0).all() and not info["_final_obs"].any()
+    assert info["collisions"].sum() == 0  # the new episode's counts (south again is free from row 1)
+
+
+@pytest.mark.parametrize("backend", ["numba", "numpy"])
+def test_metric_arrays_equal_episode_metrics(backend):
+    sim = CoverageSim(EnvConfig(map="E2", n_uavs=8, actions=8, starts="random", i_max=50), 6, seed=3,
+                      backend=backend)
+    rng = np.random.default_rng(0)
+    for _ in range(30):
+        sim.step(rng.integers(0, 8, (6, 8)))
+    idx = np.array([0, 2, 5])
+    got = metric_arrays(sim, idx)
+    for j, b in enumerate(idx):
+        want = flat_metrics(sim.episode_metrics(int(b)))
+        assert {k: got[k][j] for k in want} == want
+
+
+@pytest.mark.parametrize("kw", [dict(view="full"), dict(view="ego", ego_radius=4), dict(frontier=True),
+                                dict(view="ego", frontier=True, sensing=2), dict(sensing=1)])
+@pytest.mark.parametrize("backend", ["numba", "numpy"])
+def test_observe_some_copies_equals_their_rows(kw, backend):
+    sim = CoverageSim(EnvConfig(map="E3", n_uavs=3, starts="random", **kw), 5, seed=1, backend=backend)
+    rng = np.random.default_rng(2)
+    for _ in range(7):
+        sim.step(rng.integers(0, 4, (5, 3)))
+    for idx in (np.array([3]), np.array([0, 4]), np.arange(5)):
+        assert np.array_equal(sim.observe(copies=idx), sim.observe()[idx])
+    assert np.array_equal(sim.frontier_distance(copies=np.array([1, 2])), sim.frontier_distance()[[1, 2]])
+
+
+def test_shapes_dtypes_spaces_and_masks():
+    env = BatchedCoverageEnv(EnvConfig(map="E3", n_uavs=3, view="ego", ego_radius=2, i_max=40), 4, action_mask=True)
+    obs, info = env.reset(seed=0)
+    assert obs.shape == (4, 3, 4, 5, 5) and obs.dtype == np.uint8 and env.observation_space.contains(obs)
+    assert env.single_observation_space.shape == (4, 5, 5) and env.action_space.shape == (4, 3)
+    keys = set(info)
+    rng = np.random.default_rng(0)
+    n_ended = 0
+    for _ in range(200):
+        mask = info["action_mask"]
+        assert mask.shape == (4, 3, 4) and mask.dtype == bool and mask.any(-1).all()
+        a = np.array([[rng.choice(np.flatnonzero(mask[b, u])) for u in range(3)] for b in range(4)])
+        obs, rew, term, trunc, info = env.step(a)
+        assert set(info) == keys and rew.shape == (4, 3) and rew.dtype == np.float32
+        assert term.shape == trunc.shape == (4,) and term.dtype == bool
+        assert info["coverage"].dtype == np.float64 and info["collisions"].dtype == np.int64
+        # a move the mask allows is never blocked: no obstacle collision in any ended episode
+        ended = term | trunc
+        assert (info["metric_collisions_obstacle"][ended] == 0).all()
+        n_ended += ended.sum()
+    assert n_ended >= 16
+
+
+def test_bad_input_one_line():
+    env = BatchedCoverageEnv(EnvConfig(map="E1", n_uavs=3), 2)
+    with pytest.raises(RuntimeError, match="reset"):
+        env.step(np.zeros((2, 3), np.int64))
+    env.reset(seed=0)
+    with pytest.raises(ValueError, match=r"\(2, 3\)"):
+        env.step(np.zeros((3, 2), np.int64))
+    with pytest.raises(ValueError, match="0..3"):
+        env.step(np.full((2, 3), 4))
+    with pytest.raises(ValueError, match="3 seeds for 2 copies"):
+        env.reset(seed=[1, 2, 3])
+    with pytest.raises(ValueError, match="ego view"):
+        BatchedCoverageEnv(EnvConfig(map="E1"), 2, episode_maps=["random:6-8"])
+    with pytest.raises(ValueError, match="n_copies"):
+        BatchedCoverageEnv(EnvConfig(map="E1"), 0)
