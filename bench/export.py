@@ -159,12 +159,15 @@ def cmd_export(args: argparse.Namespace) -> int:
     return 0
 
 
-def add_export(e: argparse.ArgumentParser) -> None:
-    """``uavbench export``'s options (``e`` is its parser)."""
+def add_export(e: argparse.ArgumentParser, formats: tuple[str, ...] = FORMATS) -> None:
+    """``uavbench export``'s options (``e`` is its parser; ``formats``: those the command writes)."""
     e.add_argument("experiment", nargs="?", default="paper", help="experiment name (default paper)")
-    e.add_argument("--format", choices=FORMATS, default="marl-eval")
+    e.add_argument("--format", choices=formats, default="marl-eval",
+                   help="marl-eval (JSON) or bundle (one archive: experiment, maps, records, tables, figures, "
+                        "versions; uavbench report rebuilds the tables from it)")
     e.add_argument("--results", default="results", help="folder holding runs/ or tables/runs.csv (default results)")
     e.add_argument("--records", help="a folder of records or a runs.csv, instead of RESULTS/runs/NAME/records/")
-    e.add_argument("--out", help="the JSON file (default RESULTS/export/NAME.FORMAT.json)")
+    e.add_argument("--out", help="the file written (default RESULTS/export/NAME.FORMAT.json; a bundle: "
+                   "RESULTS/export/NAME.tar.gz, or a .zip)")
     e.add_argument("--env-name", default=ENV_NAME, help=f"marl-eval environment name (default {ENV_NAME})")
     e.set_defaults(func=cmd_export)

@@ -55,7 +55,7 @@ run       bench.run.cli:add_run            run an experiment (resumable: finishe
 report    bench.report.cli:add_report      tables, figures and REPORT.md from an experiment's records
 check     bench.check:add_check            run quick.toml and compare with a baseline (non-zero exit on regression)
 optimum   bench.optimum:add_optimum        the exact minimum makespans of small tasks (results/optimum.json)
-export    bench.export:add_export          an experiment's raw results in another tool's layout (marl-eval JSON)
+export    bench.report.bundle:add_export   an experiment's results in marl-eval's JSON layout, or one archive (bundle)
 tune      bench.tune:add_tune              search a learner's hyper-parameters with Optuna (resumable)
 studies   bench.studies.cli:add_studies    the paper's studies (Figs 5-20): list, run, figures, maps
 genmap    bench.studies.cli:add_genmap     write a random connected map (same seed, same map)

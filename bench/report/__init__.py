@@ -54,12 +54,13 @@ from planners.atomic import write_text
 
 
 def write_report(experiment: str = "paper", out: str | Path = "results", records: str | Path | None = None,
-                 stats: str = "t") -> list[Path]:
-    """Read the records (:func:`read_inputs`) and write the tables, the aggregates, the figures and REPORT.md."""
+                 stats: str = "t", current: bool = True) -> list[Path]:
+    """Read the records (:func:`read_inputs`; ``current``: only those of the experiment file's cells) and
+    write the tables, the aggregates, the figures and REPORT.md."""
     if stats not in STATS:
         raise ValueError(f"--stats must be one of {', '.join(STATS)}, got {stats!r}")
     out = Path(out)
-    inp = read_inputs(experiment, out, records)
+    inp = read_inputs(experiment, out, records, current)
     recs = inp.records
     declared = declared_planners(experiment)
     rows = order(aggregate(recs), declared)

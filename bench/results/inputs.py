@@ -38,9 +38,11 @@ def current_hashes(experiment: str) -> set[str] | None:
         return None
 
 
-def read_inputs(experiment: str, out: str | Path = "results", records: str | Path | None = None) -> Inputs:
+def read_inputs(experiment: str, out: str | Path = "results", records: str | Path | None = None,
+                current: bool = True) -> Inputs:
     """``OUT/runs/EXPERIMENT/records`` (or ``records``: a folder of records or a ``runs.csv``; without either,
-    ``OUT/tables/runs.csv``), less the records of cells the experiment file no longer has."""
+    ``OUT/tables/runs.csv``), less the records of cells the experiment file no longer has (unless
+    ``current`` is false: a bundle's records are those that were current when it was written)."""
     out = Path(out)
     src = Path(records) if records else records_path(out, experiment)
     from_csv = src.is_file() and src.suffix == ".csv"
@@ -52,8 +54,8 @@ def read_inputs(experiment: str, out: str | Path = "results", records: str | Pat
         recs = load_records(src)
     else:
         raise ValueError(f"{src}: no records (run `uavbench run {experiment} --out {out}` first)")
-    current = current_hashes(experiment)
-    stale = [r for r in recs if current is not None and r.config_hash not in current and not r.matched_by_fields]
+    hashes = current_hashes(experiment) if current else None
+    stale = [r for r in recs if hashes is not None and r.config_hash not in hashes and not r.matched_by_fields]
     gone = {id(r) for r in stale}
     recs = [r for r in recs if id(r) not in gone]
     if not any(r.ok for r in recs):
