@@ -13,6 +13,9 @@ means differ by at most ``floor``. Timings are not checked (they depend on the m
 
 A failure names the metric, the planner and the map with both intervals, and the exit code is 1.
 ``--write-baseline`` runs the experiment and writes the baseline instead.
+
+``--speed F --speed-baseline B`` checks speed instead: the ratios of ``uavbench bench env|rl --out F`` against
+``B`` (a warning line for a ratio that fell by more than the tolerance; :mod:`bench.speed.guard`).
 """
 
 from __future__ import annotations
@@ -156,18 +159,41 @@ def run_check(baseline: str | Path, experiment: str = "quick", out: str | Path |
 
 
 def cmd_check(args: argparse.Namespace) -> int:
+    from bench.cli.common import UsageError
+
+    if args.speed:
+        from bench.speed.guard import run_speed_check
+
+        if not args.speed_baseline:
+            raise UsageError("uavbench check --speed needs --speed-baseline (results/baseline/speed.json)")
+        if args.write_baseline:
+            from bench.cli.common import check_out
+
+            check_out(args.speed_baseline, "file", "--speed-baseline")
+        try:
+            return run_speed_check(args.speed, args.speed_baseline, args.speed_tolerance, args.strict,
+                                   args.write_baseline)
+        except ValueError as exc:
+            raise UsageError(str(exc)) from None
+    if not args.baseline:
+        raise UsageError("uavbench check needs --baseline (results/baseline/quick.json) or --speed")
     return run_check(baseline=args.baseline, experiment=args.experiment, out=args.out, jobs=args.jobs,
                      write_baseline=args.write_baseline)
 
 
 def add_check(c: argparse.ArgumentParser) -> None:
     """``uavbench check``'s options (``c`` is its parser)."""
-    from bench.cli.common import int_in
+    from bench.cli.common import float_in, int_in
 
-    c.add_argument("--baseline", required=True, help="baseline JSON (results/baseline/quick.json)")
+    c.add_argument("--baseline", help="baseline JSON (results/baseline/quick.json)")
     c.add_argument("--experiment", default="quick", help="experiment to run (default quick)")
     c.add_argument("--out", help="where the check's records go (default: a temporary folder)")
     c.add_argument("--jobs", type=int_in(1, 256), default=min(2, os.cpu_count() or 1))
     c.add_argument("--write-baseline", action="store_true",
-                   help="write the baseline from this run instead of checking against it")
+                   help="write the baseline from this run (or, with --speed, from F) instead of checking against it")
+    c.add_argument("--speed", metavar="F", help="check the speed ratios of F (`uavbench bench env|rl --out F`) instead")
+    c.add_argument("--speed-baseline", metavar="B", help="the speed baseline (results/baseline/speed.json)")
+    c.add_argument("--speed-tolerance", type=float_in(0, 1), default=None,
+                   help="warn when a ratio fell by more than this fraction (default: the baseline's, 0.3)")
+    c.add_argument("--strict", action="store_true", help="with --speed: exit 1 on a warning")
     c.set_defaults(func=cmd_check)

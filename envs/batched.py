@@ -49,6 +49,8 @@ from envs.episode_maps import EpisodeMapSampler, parse_episode_maps
 from envs.pz import METRIC_KEYS, flat_metrics
 from envs.sim import CoverageSim, Scenario, joint_move_rule
 
+_MIN, _MAX = np.minimum.reduce, np.maximum.reduce
+
 
 def per_copy_seeds(seed: int | Sequence[int] | None, n: int) -> list[int | None]:
     """The seed of each of ``n`` copies: ``s + i`` for an int ``s``, the list as given, or None for each."""
@@ -142,7 +144,7 @@ class BatchedCoverageEnv:
         a = np.asarray(actions)
         if a.shape != (self.B, self.U) or a.dtype.kind not in "iu":
             raise ValueError(f"actions must be ({self.B}, {self.U}) integers, got {a.shape} {a.dtype}")
-        if a.size and (a.min() < 0 or a.max() >= self.n_actions):
+        if _MIN(a, None) < 0 or _MAX(a, None) >= self.n_actions:  # the ufuncs: a third of min()'s cost at B = 1
             raise ValueError(f"actions must lie in 0..{self.n_actions - 1}")
         if len(self.sims) == 1:
             sim = self.sims[0]
@@ -152,7 +154,7 @@ class BatchedCoverageEnv:
             reward, term, trunc = self._step_each(a)
         done = term | trunc
         obs = self._observe()
-        if not done.any():
+        if not np.count_nonzero(done):
             return obs, reward, term, trunc, self._infos(done, obs, None)
         final = self._final_metrics(done)
         infos = self._infos(done, obs, final)
@@ -190,9 +192,8 @@ class BatchedCoverageEnv:
 
     def _infos(self, done: np.ndarray, obs: np.ndarray, final: dict[str, np.ndarray] | None) -> dict[str, Any]:
         cov, col, nfz = self._counters()
-        infos: dict[str, Any] = {"coverage": cov, "collisions": col, "nfz_entries": nfz}
-        infos.update(self._no_metrics if final is None else final)
-        infos["final_obs"], infos["_final_obs"] = obs, done
+        infos: dict[str, Any] = {"coverage": cov, "collisions": col, "nfz_entries": nfz,
+                                 **(self._no_metrics if final is None else final), "final_obs": obs, "_final_obs": done}
         if self.action_mask and final is None:
             infos["action_mask"] = self.action_masks()
         return infos

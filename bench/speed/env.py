@@ -4,7 +4,10 @@ Two layers are timed, with uniformly random actions drawn every step:
 
 - ``sim``: :meth:`CoverageSim.step` + :meth:`CoverageSim.observe` (the simulator itself);
 - ``vecenv``: the SB3 ``VecEnv`` bridge (``step_async``/``step_wait``: infos, auto-reset, terminal obs),
-  which is what training sees and what the reference sketch implements.
+  which is what training sees and what the reference sketch implements;
+- ``batched`` (its own table, ``--batched-copies``): :class:`envs.batched.BatchedCoverageEnv` (arrays of infos,
+  auto-reset, final observations, seeding per copy) against the simulator's ``step`` + ``observe`` on the same
+  task, 3 UAVs with ego observations, in interleaved rounds (best round of each), as a ratio.
 
 With ``--reference`` (default: ``../shared/reference/sketch_env.py`` when it exists) the plain sketch is
 timed in the same process, on the same core, with the same loop, so the ratio is like for like.
@@ -12,6 +15,9 @@ timed in the same process, on the same core, with the same loop, so the ratio is
 With ``--sensing R`` the simulator is timed a second time on the unknown map (``EnvConfig.sensing = R``:
 the belief updated every step, observations from it), in the same process, and the cost is reported as the
 fraction of agent-steps/s lost.
+
+``--out F`` writes the JSON (atomically); ``uavbench check --speed F`` compares its ratios with a baseline
+(:mod:`bench.speed.guard`).
 """
 
 from __future__ import annotations
@@ -26,10 +32,10 @@ from typing import Any
 
 import numpy as np
 
-from bench.cli.common import UsageError, add_unreachable_arg, float_in, int_in, sensing_arg, task_map
+from bench.cli.common import UsageError, add_unreachable_arg, check_out, float_in, int_in, sensing_arg, task_map
 from envs.config import EnvConfig
 from envs.sim import CoverageSim
-from planners.atomic import dumps
+from planners.atomic import dumps, write_text
 from planners.provenance import machine
 
 DEFAULT_REFERENCE = Path(__file__).resolve().parents[2].parent / "shared" / "reference" / "sketch_env.py"
@@ -89,6 +95,48 @@ def bench_vecenv(map_name: str, copies: int, uavs: int, seconds: float, seed: in
     return _rate(step, env.num_envs, seconds)
 
 
+def bench_batched(map_name: str, copies: int, uavs: int, seconds: float, ego_radius: int = 7,
+                  rounds: int | None = None) -> tuple[float, float]:
+    """The batched env and the simulator (``step`` + ``observe``, resets) on the ego view, timed in interleaved
+    rounds (default one per 0.2 s of ``seconds``, at least 3); the best round of each, as (sim, batched)
+    agent-steps/s."""
+    from envs.batched import BatchedCoverageEnv
+
+    cfg = EnvConfig(map=map_name, n_uavs=uavs, view="ego", ego_radius=ego_radius)
+    rounds = rounds or max(3, int(seconds / 0.2))
+    sim = CoverageSim(cfg, copies, seed=0)
+    env = BatchedCoverageEnv(cfg, copies)
+    env.reset(seed=0)
+    rng = np.random.default_rng(0)
+    n_a = sim.sc.n_actions
+
+    def sim_step() -> None:
+        res = sim.step(rng.integers(0, n_a, (copies, uavs)))
+        sim.observe()
+        if res.done.any():
+            sim.reset(mask=res.done)
+
+    def env_step() -> None:
+        env.step(rng.integers(0, n_a, (copies, uavs)))
+
+    best = [0.0, 0.0]
+    for _ in range(rounds):
+        best[0] = max(best[0], _rate(sim_step, copies * uavs, seconds / rounds))
+        best[1] = max(best[1], _rate(env_step, copies * uavs, seconds / rounds))
+    return best[0], best[1]
+
+
+def _measure_batched(copies: tuple[int, ...], seconds: float, map_name: str) -> list[dict[str, Any]]:
+    rows = []
+    for n in copies:
+        sim, batched = bench_batched(map_name, n, 3, seconds)
+        rows.append({"copies": n, "uavs": 3, "view": "ego", "ego_radius": 7, "sim_ego": sim, "batched": batched,
+                     "ratio_batched_sim": batched / sim})
+        print(f"copies={n:>4} uavs=3 ego  sim={sim:>12,.0f}  batched={batched:>12,.0f}  "
+              f"ratio batched/sim={batched / sim:.2f}  agent-steps/s", file=sys.stderr, flush=True)
+    return rows
+
+
 def bench_reference(path: Path, copies: int, seconds: float, seed: int = 0) -> float:
     spec = importlib.util.spec_from_file_location("uavbench_reference_sketch_env", path)
     assert spec and spec.loader
@@ -106,18 +154,22 @@ def bench_reference(path: Path, copies: int, seconds: float, seed: int = 0) -> f
 
 def run_env_bench(copies: tuple[int, ...] = (1, 16, 64, 256), uavs: tuple[int, ...] = (3, 8),
                   seconds: float = 2.0, map_name: str = "E1", reference: Path | None = None,
-                  one_core: bool = True, sensing: str | int = "known") -> dict[str, Any]:
-    """Measure every (copies, uavs) cell; returns a JSON-able dict with the machine described."""
+                  one_core: bool = True, sensing: str | int = "known",
+                  batched: tuple[int, ...] = ()) -> dict[str, Any]:
+    """Measure every (copies, uavs) cell (and the batched env at ``batched`` copies); returns a JSON-able dict
+    with the machine described."""
     saved = os.sched_getaffinity(0) if hasattr(os, "sched_getaffinity") else None
     if one_core and saved:
         os.sched_setaffinity(0, {min(saved)})
     try:
         rows = _measure(copies, uavs, seconds, map_name, reference, sensing)
+        batched_rows = _measure_batched(batched, seconds, map_name)
     finally:
         if one_core and saved:
             os.sched_setaffinity(0, saved)
     return {"map": map_name, "seconds_per_cell": seconds, "one_core": one_core, "sensing": sensing,
-            "machine": machine(), "rows": rows}
+            "reference": str(reference) if reference is not None else None, "machine": machine(), "rows": rows,
+            "batched": batched_rows}
 
 
 def _measure(copies: tuple[int, ...], uavs: tuple[int, ...], seconds: float, map_name: str,
@@ -166,6 +218,11 @@ def to_markdown(res: dict[str, Any]) -> str:
                 if "sim_sensing" in r else "")
         lines.append(f"| {r['copies']} | {r['uavs']} | {r['sim']:,.0f} | {r['vecenv']:,.0f} | {ref} | {rs} | {rv} |"
                      + tail)
+    if res.get("batched"):
+        lines += ["", "| copies | UAVs | simulator, ego view | batched env | batched / simulator |",
+                  "| ---: | ---: | ---: | ---: | ---: |"]
+        lines += [f"| {r['copies']} | {r['uavs']} | {r['sim_ego']:,.0f} | {r['batched']:,.0f} | "
+                  f"{r['ratio_batched_sim']:.2f}x |" for r in res["batched"]]
     m = res["machine"]
     lines.append("")
     lines.append(f"agent-steps/s, {res['seconds_per_cell']:g} s per cell, one core pinned; {m['cpu']}, "
@@ -184,6 +241,9 @@ def add_env(b: argparse.ArgumentParser) -> None:
     add_unreachable_arg(b)
     b.add_argument("--sensing", type=sensing_arg, default="known", metavar="R|known",
                    help="also time the simulator on the unknown map with sensor radius R (the cost of sensing)")
+    b.add_argument("--batched-copies", type=int_in(0, 4096), nargs="+", default=[1, 16, 64, 256, 1024],
+                   help="copies of the batched env's table (3 UAVs, ego view; 0: none)")
+    b.add_argument("--out", help="also write the JSON here (what `uavbench check --speed` reads)")
     b.add_argument("--reference", help="path to the reference sketch_env.py")
     b.add_argument("--no-reference", action="store_true", help="skip the reference sketch")
     b.set_defaults(func=cmd_env)
@@ -195,8 +255,13 @@ def cmd_env(args: argparse.Namespace) -> int:
         raise UsageError(f"{ref}: no such reference sketch (not a regular file)")
     if args.no_reference:
         ref = None
+    if args.out:
+        check_out(args.out, "file")
     res = run_env_bench(copies=tuple(args.copies), uavs=tuple(args.uavs), seconds=args.seconds,
-                        map_name=task_map(args), reference=ref, sensing=args.sensing)
+                        map_name=task_map(args), reference=ref, sensing=args.sensing,
+                        batched=tuple(n for n in args.batched_copies if n > 0))
+    if args.out:
+        write_text(args.out, dumps(res, indent=1) + "\n")
     if args.json:
         print(dumps(res, indent=1))
     if args.markdown:
