@@ -3,7 +3,9 @@ PY      ?= python3.11
 VENV    := .venv
 BIN     := $(VENV)/bin
 STAMP   := $(VENV)/.installed-stamp
-EXTRAS  ?= dev,ray
+EXTRAS  ?= dev,ray,marl-eval
+#: marl-eval itself, without its requirements (pandas==1.4.4, neptune, jax: pyproject.toml's marl-eval extra says why)
+MARL_EVAL := id-marl-eval==0.0.4
 comma   := ,
 
 .PHONY: venv venv-exact bench bench-full bench-env bench-plan test test-exact test-slow lint typecheck figures clean
@@ -21,6 +23,7 @@ venv: $(STAMP)
 
 $(STAMP): pyproject.toml
 	$(call make_venv,$(VENV),$(EXTRAS))
+	$(BIN)/pip install -q --no-deps $(MARL_EVAL) || { rm -f $(STAMP); exit 1; }
 
 # the paper's Tables 3-5 (bench/experiments/paper.toml): <= 45 min on 2 cores; resumable (rerun after a kill)
 JOBS       ?= 2

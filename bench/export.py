@@ -81,6 +81,7 @@ def _names(records: list[Record]) -> tuple[dict[str, str], dict[str, str]]:
     for r in ok:  # a variant by its own name (``[planners.ppo_paper]``), else the planner's
         per_planner.setdefault(r.cell.name, set()).add((r.cell.name, r.cell.train_map, r.cell.budget))
     vary = len({(r.cell.actions, r.cell.reward) for r in ok}) > 1
+    stems = _map_names(sorted({r.cell.test_map for r in ok}))
     algs, tasks = {}, {}
     for r in ok:
         c = r.cell
@@ -90,11 +91,19 @@ def _names(records: list[Record]) -> tuple[dict[str, str], dict[str, str]]:
             name += f"_b{c.budget if c.budget is not None else 'default'}"
         if len({x[1] for x in same}) > 1:
             name += f"_on_{c.train_map}"
-        task = f"{Path(c.test_map).stem}_{c.uavs}uav"
+        task = f"{stems[c.test_map]}_{c.uavs}uav"
         if vary:
             task += f"_a{c.actions}_{c.reward}"
-        algs[r.id], tasks[r.id] = name.lower(), task.lower()
+        algs[r.id], tasks[r.id] = name.lower().replace(",", "_"), task.lower()  # marl-eval refuses commas
     return algs, tasks
+
+
+def _map_names(refs: list[str]) -> dict[str, str]:
+    """Map reference -> its name in a task: the file's stem (``e2``), the whole reference where two maps share
+    a stem (``a/m.txt``, ``b/m.txt``), so their runs never land in one task."""
+    stems = {ref: Path(ref).stem for ref in refs}
+    shared = {s for s in stems.values() if list(stems.values()).count(s) > 1}
+    return {ref: ref.replace("/", "_").replace("\\", "_") if s in shared else s for ref, s in stems.items()}
 
 
 def marl_eval(records: list[Record], env_name: str = ENV_NAME) -> dict[str, Any]:
@@ -114,7 +123,8 @@ def marl_eval(records: list[Record], env_name: str = ENV_NAME) -> dict[str, Any]
 
 
 def layout_problems(data: dict[str, Any]) -> list[str]:
-    """What marl-eval's readers would trip on: algorithms of one task (or tasks) with other runs."""
+    """What marl-eval's readers would trip on: algorithms of one task (or tasks) with other runs (none once
+    :func:`rectangular` made it whole)."""
     problems = []
     for env, env_tasks in data.items():
         all_algs = {a for t in env_tasks.values() for a in t}
@@ -130,6 +140,43 @@ def layout_problems(data: dict[str, Any]) -> list[str]:
     return problems
 
 
+def rectangular(data: dict[str, Any]) -> list[str]:
+    """Make ``data`` (in place) what marl-eval's ``DiagnoseData`` and ``create_matrices_for_rliable`` take: every
+    algorithm on every task, the same runs everywhere, the same metrics in every entry and no empty (non-finite)
+    value; one note per thing left out (a planner refused on a map, a failed seed, a metric without a value)."""
+    notes = []
+    for env, tasks in data.items():
+        if not tasks:
+            continue
+        for alg in sorted({a for t in tasks.values() for a in t}):
+            missing = [t for t, algs in tasks.items() if alg not in algs]
+            if missing:
+                notes.append(f"{env}: left out {alg}: no runs on {', '.join(missing)}")
+                for algs in tasks.values():
+                    algs.pop(alg, None)
+        cells = [(t, a, runs) for t, algs in tasks.items() for a, runs in algs.items()]
+        for run in sorted({r for *_, runs in cells for r in runs}, key=_run_order):
+            lacking = [f"{a} on {t}" for t, a, runs in cells if run not in runs]
+            if lacking:
+                notes.append(f"{env}: left out {run} of every algorithm: {'; '.join(lacking[:3])} has no such run"
+                             + (f" (and {len(lacking) - 3} more)" if len(lacking) > 3 else ""))
+                for *_, runs in cells:
+                    runs.pop(run, None)
+        entries = [e for *_, runs in cells for steps in runs.values() for e in steps.values()]
+        names = {m for e in entries for m in e if m != "step_count"}
+        for m in sorted(names):
+            if any(m not in e or any(v is None for v in e[m]) for e in entries):
+                notes.append(f"{env}: left out metric {m}: not a number in every run")
+                for e in entries:
+                    e.pop(m, None)
+    return notes
+
+
+def _run_order(run: str) -> tuple[int, str]:
+    tail = run.rpartition("_")[2]
+    return (int(tail), run) if tail.isdigit() else (-1, run)
+
+
 def export(experiment: str, out: str | Path, results: str | Path = "results", records: str | Path | None = None,
            fmt: str = "marl-eval", env_name: str = ENV_NAME) -> tuple[Path, dict[str, Any], list[str]]:
     """Write the export; return its path, the object written and notes (layout problems, absolute metrics)."""
@@ -141,7 +188,7 @@ def export(experiment: str, out: str | Path, results: str | Path = "results", re
     data = marl_eval(inp.records, env_name)
     ok = [r for r in inp.records if r.ok]
     with_abs = sum(1 for r in ok if (r.absolute or {}).get("episodes"))
-    notes = layout_problems(data)
+    notes = rectangular(data)
     notes.append(f"absolute_metrics: {with_abs} of {len(ok)} runs re-evaluated with more episodes; the others "
                  "repeat their own evaluation" + (" (per-run means from runs.csv)" if inp.from_csv else ""))
     path = write_text(Path(out), json.dumps(data, indent=1, allow_nan=False) + "\n")
