@@ -165,3 +165,20 @@ def test_import_planners_reads_no_entry_points() -> None:
             "assert p._declared_among.cache_info().currsize == 0\nprint('ok')\n")
     r = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, cwd=ROOT, timeout=120)
     assert r.stdout.strip() == "ok", r.stderr
+
+
+@pytest.mark.slow
+def test_ray_workers_resolve_a_plugin_found_on_the_drivers_path(site: Path, tmp_path: Path) -> None:
+    """The driver found the plug-in on a sys.path entry of its own (no PYTHONPATH): Ray tasks still run it."""
+    pytest.importorskip("ray")
+    exp = _experiment(tmp_path / "plug.toml", 'planners = ["nearest", "greedy"]')
+    out = tmp_path / "out"
+    argv = ["run", str(exp), "--out", str(out), "--backend", "ray", "--jobs", "1"]
+    code = (f"import sys\nsys.path.insert(0, {str(site / 'site')!r})\nfrom bench.cli import main\n"
+            f"raise SystemExit(main({argv!r}))\n")
+    env = {k: v for k, v in os.environ.items() if k != "PYTHONPATH"}
+    r = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, env=env, cwd=ROOT, timeout=600)
+    assert r.returncode == 0, r.stderr[-2000:]
+    records = [json.loads(p.read_text()) for p in (out / "runs" / "plug" / "records").glob("*.json")]
+    assert len(records) == 8 and all(r["status"] == "ok" for r in records)
+    assert {r["manifest"]["backend"] for r in records} == {"ray"}
