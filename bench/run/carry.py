@@ -35,6 +35,7 @@ class Outcome:
     records: list[Record]
     model: CarriedModel | None = None
     train_hash: str | None = None  #: the training the model is of (a learner's group)
+    folder: str = ""  #: the worker's temporary model cache, which records name when they loaded from it
 
 
 def make_task(group: Group, models_dir: str | None) -> Task:
@@ -79,7 +80,7 @@ def run_task(task: Task, threads: int = 1) -> Outcome:
     node = _ray_node()
     for r in records:
         r.manifest.node = node
-    return Outcome(records, trained, train_hash if task.group.learns else None)
+    return Outcome(records, trained, train_hash if task.group.learns else None, tmp)
 
 
 def settle(outcome: Outcome, models_dir: str | None) -> list[Record]:
@@ -87,9 +88,12 @@ def settle(outcome: Outcome, models_dir: str | None) -> list[Record]:
     saved = None
     if outcome.model is not None and outcome.train_hash and models_dir:
         saved = write_cache(Path(models_dir) / outcome.train_hash, outcome.model)
-    for r in outcome.records:
-        if (r.manifest.model or "").startswith("saved to "):  # the worker's temporary folder: say where it is now
+    for r in outcome.records:  # the worker's temporary folder, named where the model is now
+        if (r.manifest.model or "").startswith("saved to "):
             r.manifest.model = f"saved to {saved}" if saved else None
+        loaded = (r.info or {}).get("model")
+        if outcome.folder and isinstance(loaded, str) and loaded.startswith(outcome.folder):
+            r.info["model"] = str(Path(models_dir or "") / Path(loaded).name)
     return outcome.records
 
 

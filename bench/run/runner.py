@@ -25,7 +25,7 @@ from typing import Any, TextIO
 from bench.experiment import Experiment
 from bench.results.record import Record
 from bench.results.store import finished_hashes, records_path, run_lock, write_record
-from bench.run.backends import Backend, InProcess, ProcessPool, RayCluster, drive
+from bench.run.backends import Backend, InProcess, ProcessPool, RayCluster, cluster_address, drive
 from bench.run.groups import Group, make_groups
 from bench.run.progress import Progress, hms
 
@@ -54,6 +54,8 @@ def run_experiment(exp: Experiment, out: str | Path = "results", jobs: int = 1, 
         raise ValueError(f"--backend must be local or ray, got {backend!r}")
     if threads is not None and not 1 <= threads <= 1024:
         raise ValueError(f"--threads must be in 1..1024, got {threads}")
+    if backend == "ray" and address is not None:
+        cluster_address(address)  # a cluster that is not there: one line before anything is written
     stream = stream or sys.stderr
     out = Path(out)
     if out.exists() and not out.is_dir():
