@@ -147,3 +147,27 @@ def test_the_onnx_planner_pickles_and_transfers():
     assert evaluate(q, episodes=1).episodes[0].to_dict() == evaluate(p, episodes=1).episodes[0].to_dict()
     t = p.transfer(EnvConfig(map="E3", n_uavs=5))
     assert t.acting == p.acting and evaluate(t, episodes=1).episodes[0].coverage > 0.5
+
+
+def test_the_cleanrl_example_trains_exports_and_evaluates(tmp_path, capsys):
+    """examples/cleanrl_ppo_onnx.py end to end on a tiny budget: its ONNX file passes the contract."""
+    import subprocess
+    import sys
+    from pathlib import Path
+
+    root = Path(__file__).resolve().parents[1]
+    out = tmp_path / "policy.onnx"
+    subprocess.run([sys.executable, str(root / "examples" / "cleanrl_ppo_onnx.py"), "--timesteps", "96", "--envs", "2",
+                    "--steps", "16", "--out", str(out)], check=True, capture_output=True, timeout=300)
+    assert main(["evaluate", "--planner", "onnx", "--set", f"model={out}", "--set", "shield=true", "--map", "E3",
+                 "--episodes", "1", "--json"]) == 0
+    assert '"model_source": "examples/cleanrl_ppo_onnx.py"' in capsys.readouterr().out
+
+
+def test_the_committed_cleanrl_policy_covers_e1_to_e3_through_the_joint_move_rule():
+    """docs/policies.md's figures: full coverage, no collision, on the training map and the two others."""
+    for map_name in ("E1", "E2", "E3"):
+        p = make_planner("onnx", EnvConfig(map=map_name), model=str(MODEL_DIR / "cleanrl_ppo_E1_3uav.onnx"),
+                         shield=True)
+        m = evaluate(p, episodes=2).episodes
+        assert all(e.full_coverage and e.collisions_uav == 0 and e.collisions_obstacle == 0 for e in m)
