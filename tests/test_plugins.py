@@ -107,6 +107,8 @@ def test_experiment_on_workers_and_its_report(site: Path, tmp_path: Path) -> Non
     mine = [r for r in records if r["cell"]["planner"] == "nearest"]
     assert len(records) == 8 and len(mine) == 4 and all(r["status"] == "ok" for r in records)
     assert all(r["cell"]["label"] == "Nearest cell (plug-in)" for r in mine)
+    assert all(r["manifest"]["packages"]["uavbench-nearest"] == "0.1.0" for r in mine)
+    assert all("uavbench-nearest" not in r["manifest"]["packages"] for r in records if r not in mine)
     rep = _cli(site, "report", str(exp), "--out", str(out))
     assert rep.returncode == 0, rep.stderr
     for table in ("table3.md", "aggregate.md", "planners.md"):

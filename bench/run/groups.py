@@ -244,6 +244,14 @@ def _metric_keys(summary: dict[str, Any]) -> list[str]:
     return [k for k in SUMMARY_KEYS if k in summary]
 
 
+def _packages(group: Group) -> dict[str, str | None]:
+    """The versions a record states: uavbench's packages, and the plug-in's distribution that made it."""
+    out = dict(package_versions())
+    if group.plugin is not None:
+        out[group.plugin.dist] = group.plugin.version
+    return out
+
+
 def _base_record(c: Cell, group: Group, status: str, started: str) -> Record:
     from planners import PLANNERS
 
@@ -251,7 +259,7 @@ def _base_record(c: Cell, group: Group, status: str, started: str) -> Record:
     cell = RunCell.from_json({**c.key(), "label": c.label or cls.label or c.planner, "learns": cls.learns,
                               "offline": cls.offline, "recurrent": cls.recurrent, "budget_unit": budget_unit(cls, c)})
     manifest = Manifest(config_hash=c.config_hash, seed=c.seed, budget=c.budget, started=started,
-                        git=dict(git_commit()), packages=dict(package_versions()), machine=dict(machine()),
+                        git=dict(git_commit()), packages=_packages(group), machine=dict(machine()),
                         pid=os.getpid())
     return Record(schema=SCHEMA, id=c.run_id, experiment=group.experiment, status=status,
                   config_hash=c.config_hash, train_hash=c.train_hash if group.learns else None, cell=cell,
