@@ -29,8 +29,7 @@ def batched_env(map: str = "E1", n_uavs: int = 3, n_copies: int = 1, **kwargs): 
 
 
 def __getattr__(name: str):  # type: ignore[no-untyped-def]
-    # the batched API on first use: it imports the PettingZoo env (its infos' metric keys), which ``envs`` alone
-    # does not need
+    # the batched API on first use: it imports gymnasium (its spaces), which ``envs`` alone does not need
     if name == "BatchedCoverageEnv":
         from envs.batched import BatchedCoverageEnv
 

@@ -27,6 +27,9 @@ equal ``obs``, and the array may be ``obs`` itself when no copy ended), and its 
 ``collisions``, ``nfz_entries`` and ``metric_*`` entries are the ended episode's. The next action of that
 copy is the new episode's first.
 
+``autoreset=False``: an ended copy stays as it ended (``final_obs`` is ``obs``) and :meth:`step` refuses to run
+until :meth:`reset` starts every copy again (what a one-copy view such as the PettingZoo env needs).
+
 **Seeding per copy**: every copy draws its start cells (and, with ``episode_maps``, its maps) from its own
 generator, so copy ``i`` reset with seed ``s`` flies exactly what a one-copy env (or the PettingZoo env) reset
 with seed ``s`` flies, whatever the other copies do.
@@ -46,7 +49,7 @@ import numpy as np
 
 from envs.config import EnvConfig
 from envs.episode_maps import EpisodeMapSampler, parse_episode_maps
-from envs.pz import METRIC_KEYS, flat_metrics
+from envs.metrics import METRIC_KEYS, flat_metrics
 from envs.sim import CoverageSim, Scenario, joint_move_rule
 
 _MIN, _MAX = np.minimum.reduce, np.maximum.reduce
@@ -72,19 +75,20 @@ class BatchedCoverageEnv:
     :param episode_maps: ``KIND:MIN-MAX`` specs: every copy flies a new generated map every episode (ego view)
     :param action_mask: add ``infos["action_mask"]``
     :param shield: actions pass through :func:`envs.sim.joint_move_rule` (no UAV-UAV collision)
+    :param autoreset: reset an ended copy in the step it ends (default), or leave it ended until :meth:`reset`
     :param backend: the simulator's (``numba`` or ``numpy``; default as :class:`CoverageSim`)
     """
 
     def __init__(self, config: EnvConfig | Scenario, n_copies: int = 1, *,
                  episode_maps: Sequence[str] | None = None, action_mask: bool = False, shield: bool = False,
-                 backend: str | None = None):
+                 autoreset: bool = True, backend: str | None = None):
         if not isinstance(n_copies, (int, np.integer)) or isinstance(n_copies, bool) or n_copies < 1:
             raise ValueError(f"n_copies must be an integer >= 1, got {n_copies!r}")
         self.scenario = config if isinstance(config, Scenario) else Scenario(config)
         self.config = self.scenario.config
         self.B, self.U = int(n_copies), self.scenario.U
         self.n_actions = self.scenario.n_actions
-        self.action_mask, self.shield, self.backend = action_mask, shield, backend
+        self.action_mask, self.shield, self.autoreset, self.backend = action_mask, shield, autoreset, backend
         self._specs = parse_episode_maps(list(episode_maps)) if episode_maps else None
         if self._specs and self.config.view != "ego":
             raise ValueError("a new map every episode needs the ego view (the full view's shape is the map's)")
@@ -101,6 +105,8 @@ class BatchedCoverageEnv:
         z = np.zeros(self.B)
         z.flags.writeable = False
         self._no_metrics = {f"metric_{k}": z for k in METRIC_KEYS}  # shared, read-only: no copy ended
+        #: the one simulator of B copies (None with episode maps)
+        self._one: CoverageSim | None = None if self._specs else self.sims[0]
         self._ready = False
 
     # ---- episodes -------------------------------------------------------------------------------------
@@ -140,24 +146,34 @@ class BatchedCoverageEnv:
     def step(self, actions: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, dict[str, Any]]:
         """Advance every copy by one step with ``actions`` (B, U); see the module docstring."""
         if not self._ready:
-            raise RuntimeError("step() before reset(): call reset() first")
+            raise RuntimeError("step() before reset(), or after an episode ended without autoreset: call reset()")
         a = np.asarray(actions)
         if a.shape != (self.B, self.U) or a.dtype.kind not in "iu":
             raise ValueError(f"actions must be ({self.B}, {self.U}) integers, got {a.shape} {a.dtype}")
         if _MIN(a, None) < 0 or _MAX(a, None) >= self.n_actions:  # the ufuncs: a third of min()'s cost at B = 1
             raise ValueError(f"actions must lie in 0..{self.n_actions - 1}")
-        if len(self.sims) == 1:
-            sim = self.sims[0]
+        return self._step(a)
+
+    def _step(self, a: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, dict[str, Any]]:
+        # the step of actions already checked (a view that checked them its own way calls this)
+        sim = self._one
+        if sim is not None:
             res = sim.step(joint_move_rule(self.scenario, sim.pos, a) if self.shield else a)
             reward, term, trunc = res.reward, res.terminated, res.truncated
+            obs = sim.observe()
         else:
             reward, term, trunc = self._step_each(a)
+            obs = self._observe()
         done = term | trunc
-        obs = self._observe()
         if not np.count_nonzero(done):
             return obs, reward, term, trunc, self._infos(done, obs, None)
         final = self._final_metrics(done)
         infos = self._infos(done, obs, final)
+        if not self.autoreset:
+            self._ready = False
+            if self.action_mask:
+                infos["action_mask"] = self.action_masks()
+            return obs, reward, term, trunc, infos
         idx = np.flatnonzero(done)
         obs = obs.copy()
         if self._specs is not None:
@@ -183,8 +199,8 @@ class BatchedCoverageEnv:
     # ---- infos ----------------------------------------------------------------------------------------
     def _counters(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """(coverage (B,), collisions (B, U), nfz entries (B, U)) of the episodes as they stand."""
-        if len(self.sims) == 1:
-            s = self.sims[0]
+        s = self._one
+        if s is not None:
             return s.n_covered / s.sc.n_coverable, s.c_obstacle + s.c_uav, s.c_nfz.copy()
         cov = np.array([s.n_covered[0] / s.sc.n_coverable for s in self.sims])
         col = np.concatenate([s.c_obstacle + s.c_uav for s in self.sims])
@@ -192,8 +208,9 @@ class BatchedCoverageEnv:
 
     def _infos(self, done: np.ndarray, obs: np.ndarray, final: dict[str, np.ndarray] | None) -> dict[str, Any]:
         cov, col, nfz = self._counters()
-        infos: dict[str, Any] = {"coverage": cov, "collisions": col, "nfz_entries": nfz,
-                                 **(self._no_metrics if final is None else final), "final_obs": obs, "_final_obs": done}
+        infos: dict[str, Any] = dict(self._no_metrics) if final is None else final
+        infos["coverage"], infos["collisions"], infos["nfz_entries"] = cov, col, nfz
+        infos["final_obs"], infos["_final_obs"] = obs, done
         if self.action_mask and final is None:
             infos["action_mask"] = self.action_masks()
         return infos
@@ -234,7 +251,7 @@ class BatchedCoverageEnv:
 
 def metric_arrays(sim: CoverageSim, idx: np.ndarray) -> dict[str, np.ndarray]:
     """``metric_<name>`` -> (len(idx),) float64 of copies ``idx``'s episodes so far: what
-    :func:`envs.pz.flat_metrics` of :meth:`CoverageSim.episode_metrics` gives for each, in one pass."""
+    :func:`envs.metrics.flat_metrics` of :meth:`CoverageSim.episode_metrics` gives for each, in one pass."""
     sc = sim.sc
     lb = np.array([sc.lower_bound(sim.starts[b]) for b in idx], np.int64)
     full_step, steps = sim.full_step[idx], sim.t[idx]

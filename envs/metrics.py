@@ -66,3 +66,22 @@ def summarize(episodes: list[EpisodeMetrics]) -> dict[str, float]:
             vals = [float(getattr(e, key)) for e in episodes]
         out[key] = float(np.mean(vals))
     return out
+
+
+#: the episode metrics flattened into every step's infos as ``metric_<name>`` (the scalars of EpisodeMetrics)
+METRIC_KEYS = ("coverage", "full_coverage", "full_coverage_step", "steps", "lower_bound", "makespan_ratio",
+               "collisions_obstacle", "collisions_uav", "waits", "nfz_entries", "revisits", "turns", "energy",
+               "episode_return")
+#: their keys in infos
+METRIC_NAMES = tuple(f"metric_{k}" for k in METRIC_KEYS)
+
+
+def flat_metrics(m: EpisodeMetrics | None) -> dict[str, float]:
+    """``metric_<name>`` -> float for :data:`METRIC_KEYS` (all 0 for ``None``: an episode still running;
+    ``full_coverage_step`` -1 when full coverage was not reached)."""
+    if m is None:
+        return {f"metric_{k}": 0.0 for k in METRIC_KEYS}
+    d = m.to_dict()
+    if d["full_coverage_step"] is None:
+        d["full_coverage_step"] = -1
+    return {f"metric_{k}": float(d[k]) for k in METRIC_KEYS}

@@ -1,4 +1,5 @@
-"""Multi-UAV coverage as a PettingZoo ``ParallelEnv``.
+"""Multi-UAV coverage as a PettingZoo ``ParallelEnv``: a view of one copy of the batched env
+(:class:`envs.batched.BatchedCoverageEnv`, without auto-reset), its arrays as dicts per agent.
 
 =================  ====================================================================================
 agents             ``uav_0`` ... ``uav_{n-1}`` (fixed; all leave together when the episode ends)
@@ -35,26 +36,12 @@ import gymnasium
 import numpy as np
 from pettingzoo import ParallelEnv
 
+from envs.batched import BatchedCoverageEnv
 from envs.config import EnvConfig
-from envs.metrics import EpisodeMetrics
-from envs.sim import ACTION_NAMES, CoverageSim, Scenario
+from envs.metrics import METRIC_KEYS, METRIC_NAMES, flat_metrics  # noqa: F401 (read from here too)
+from envs.sim import ACTION_NAMES, Scenario
 
 OBS_DTYPES: dict[str, Any] = {"uint8": np.uint8, "float32": np.float32}
-#: the episode metrics flattened into every step's infos as ``metric_<name>`` (the scalars of EpisodeMetrics)
-METRIC_KEYS = ("coverage", "full_coverage", "full_coverage_step", "steps", "lower_bound", "makespan_ratio",
-               "collisions_obstacle", "collisions_uav", "waits", "nfz_entries", "revisits", "turns", "energy",
-               "episode_return")
-
-
-def flat_metrics(m: EpisodeMetrics | None) -> dict[str, float]:
-    """``metric_<name>`` -> float for :data:`METRIC_KEYS` (all 0 for ``None``: an episode still running;
-    ``full_coverage_step`` -1 when full coverage was not reached)."""
-    if m is None:
-        return {f"metric_{k}": 0.0 for k in METRIC_KEYS}
-    d = m.to_dict()
-    if d["full_coverage_step"] is None:
-        d["full_coverage_step"] = -1
-    return {f"metric_{k}": float(d[k]) for k in METRIC_KEYS}
 
 
 class CoverageParallelEnv(ParallelEnv):
@@ -75,7 +62,11 @@ class CoverageParallelEnv(ParallelEnv):
             cfg = EnvConfig(map=map, n_uavs=n_uavs, **kwargs)
         self.config = cfg
         self.scenario = Scenario(cfg)
-        self.sim = CoverageSim(self.scenario, 1, seed=None)
+        #: one copy of the batched env, without auto-reset: this env is a view of it (dicts per agent)
+        self.batched = BatchedCoverageEnv(self.scenario, 1, autoreset=False)
+        self.sim = self.batched.sims[0]
+        self._n_actions = cfg.actions
+        self._no_metrics = flat_metrics(None)  # the infos' metrics while an episode runs
         self.render_mode = render_mode
         self.obs_dtype = OBS_DTYPES[obs_dtype]
         self.channels_last = channels_last
@@ -104,44 +95,47 @@ class CoverageParallelEnv(ParallelEnv):
     def action_space(self, agent: str) -> gymnasium.spaces.Discrete:
         return self._act_space
 
-    def _obs_dict(self) -> dict[str, np.ndarray]:
-        obs = self._convert(self.sim.observe()[0])
+    def _obs_dict(self, obs: np.ndarray) -> dict[str, np.ndarray]:
+        obs = self._convert(obs[0])
         return {a: obs[i] for i, a in enumerate(self.possible_agents)}
 
-    def _infos(self, final: EpisodeMetrics | None = None) -> dict[str, dict[str, Any]]:
-        """Flat numbers, the same keys and types every step from reset on (``final``: the ended episode's)."""
-        sim = self.sim
-        coverage = float(sim.n_covered[0] / self.scenario.n_coverable)
-        flat = flat_metrics(final)
-        return {ag: {"coverage": coverage, "collisions": int(sim.c_obstacle[0, i] + sim.c_uav[0, i]),
-                     "nfz_entries": int(sim.c_nfz[0, i]), **flat} for i, ag in enumerate(self.possible_agents)}
+    def _infos(self, info: dict[str, np.ndarray]) -> dict[str, dict[str, Any]]:
+        """The batched env's infos of the copy as flat numbers per agent, the same keys and types every step
+        from reset on (the episode's metrics: 0 until its last step)."""
+        coverage = float(info["coverage"][0])
+        flat = {k: float(info[k][0]) for k in METRIC_NAMES} if info["_final_obs"][0] else self._no_metrics
+        col, nfz = info["collisions"][0].tolist(), info["nfz_entries"][0].tolist()  # Python ints
+        return {ag: {"coverage": coverage, "collisions": col[i], "nfz_entries": nfz[i], **flat}
+                for i, ag in enumerate(self.possible_agents)}
 
     def reset(self, seed: int | None = None, options: dict | None = None):  # type: ignore[override]
         if seed is not None:
             self._obs_space.seed(seed)
             self._act_space.seed(seed)
-        self.sim.reset(seed=seed)
+        obs, info = self.batched.reset(seed=seed)
         self.agents = list(self.possible_agents)
-        return self._obs_dict(), self._infos()
+        return self._obs_dict(obs), self._infos(info)
 
     def step(self, actions: dict[str, int]):  # type: ignore[override]
         if not self.agents:
             raise RuntimeError("step() called on a finished episode; call reset()")
-        a = np.array([[int(actions[ag]) for ag in self.possible_agents]])
-        res = self.sim.step(a)
-        obs = self._obs_dict()
-        rew = {ag: float(res.reward[0, i]) for i, ag in enumerate(self.possible_agents)}
-        term = {ag: bool(res.terminated[0]) for ag in self.possible_agents}
-        trunc = {ag: bool(res.truncated[0]) for ag in self.possible_agents}
-        final = self.sim.episode_metrics(0) if res.done[0] else None
-        infos = self._infos(final)
-        if final is not None and self.metrics_info:
-            m = final.to_dict()
-            for ag in self.possible_agents:
-                infos[ag]["metrics"] = m
-        if final is not None:
+        a = [int(actions[ag]) for ag in self.possible_agents]
+        if not all(0 <= x < self._n_actions for x in a):
+            raise ValueError(f"actions must lie in 0..{self._n_actions - 1}, got {a}")
+        obs, reward, terminated, truncated, info = self.batched._step(np.array([a]))
+        obs_d = self._obs_dict(obs)
+        rew = dict(zip(self.possible_agents, reward[0].tolist(), strict=True))  # Python floats
+        te, tr = bool(terminated[0]), bool(truncated[0])
+        term = {ag: te for ag in self.possible_agents}
+        trunc = {ag: tr for ag in self.possible_agents}
+        infos = self._infos(info)
+        if info["_final_obs"][0]:
+            if self.metrics_info:
+                m = self.sim.episode_metrics(0).to_dict()
+                for ag in self.possible_agents:
+                    infos[ag]["metrics"] = m
             self.agents = []
-        return obs, rew, term, trunc, infos
+        return obs_d, rew, term, trunc, infos
 
     def state(self) -> np.ndarray:
         """The global state: the first UAV's full image with all UAVs in channel 1."""

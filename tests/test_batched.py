@@ -1,4 +1,5 @@
-"""The batched multi-agent API (envs.batched): same seed, same flights as single envs; auto-reset; shapes."""
+"""The batched multi-agent API (envs.batched): same seed, same flights as one-copy simulators and the PettingZoo
+env (a view of it); auto-reset; shapes."""
 
 import numpy as np
 import pytest
@@ -6,62 +7,77 @@ import pytest
 from envs import BatchedCoverageEnv, EnvConfig, batched_env, parallel_env
 from envs.batched import metric_arrays
 from envs.pz import flat_metrics
-from envs.sim import CoverageSim
+from envs.sim import CoverageSim, Scenario
 
 #: a small map that random flights cover fully now and then, so episodes end at different steps
 SMALL = dict(map="random:6:7:3", n_uavs=3, starts="random")
 
 
-def _pz_step(env, a):
-    return env.step({f"uav_{u}": int(a[u]) for u in range(len(a))})
+def _config(kw):
+    kw = dict(kw)
+    kind = kw.pop("reward", None)
+    cfg = EnvConfig(**kw)
+    return cfg.replace(reward=kind) if kind else cfg
 
 
-def _check_against_pz(kw, seeds, steps, batch_seed, rng_seed=0):
-    """Fly B copies and B PettingZoo envs with the same random actions; every output must agree."""
+class OneCopy:
+    """The task flown on a one-copy simulator directly, reset and read by hand: what every copy of the batched
+    env must equal (the batched env's own code is not used)."""
+
+    def __init__(self, cfg):
+        self.sim = CoverageSim(Scenario(cfg), 1)
+
+    def reset(self, seed=None):
+        self.sim.reset(seed=seed)
+        return self.sim.observe()[0]
+
+    def step(self, a):
+        s = self.sim
+        res = s.step(a[None])
+        info = {"coverage": s.n_covered[0] / s.sc.n_coverable, "collisions": s.c_obstacle[0] + s.c_uav[0],
+                "nfz_entries": s.c_nfz[0].copy(), **flat_metrics(s.episode_metrics(0) if res.done[0] else None)}
+        return s.observe()[0], res.reward[0], bool(res.terminated[0]), bool(res.truncated[0]), info
+
+
+def _check_against_single(kw, seeds, steps, batch_seed, rng_seed=0):
+    """Fly B copies and B one-copy references with the same random actions; every output must agree."""
     B = len(seeds)
     env = batched_env(n_copies=B, **kw)
     obs, info = env.reset(seed=batch_seed)
-    pzs = [parallel_env(**kw) for _ in range(B)]
-    first = [p.reset(seed=s)[0] for p, s in zip(pzs, seeds, strict=True)]
-    U = env.U
-    for i in range(B):
-        assert all((first[i][f"uav_{u}"] == obs[i, u]).all() for u in range(U))
+    refs = [OneCopy(_config(kw)) for _ in range(B)]
+    assert all((r.reset(seed=s) == obs[i]).all() for i, (r, s) in enumerate(zip(refs, seeds, strict=True)))
     rng = np.random.default_rng(rng_seed)
     ends = 0
     for _ in range(steps):
-        a = rng.integers(0, env.n_actions, (B, U))
+        a = rng.integers(0, env.n_actions, (B, env.U))
         obs, rew, term, trunc, info = env.step(a)
-        for i, p in enumerate(pzs):
-            o, r, te, tr, inf = _pz_step(p, a[i])
-            done = te["uav_0"] or tr["uav_0"]
-            assert info["_final_obs"][i] == done and term[i] == te["uav_0"] and trunc[i] == tr["uav_0"]
-            for u in range(U):
-                ag = f"uav_{u}"
-                assert r[ag] == rew[i, u]
-                assert (o[ag] == (info["final_obs"] if done else obs)[i, u]).all()
-                for k, v in inf[ag].items():
-                    assert v == (info[k][i, u] if info[k].ndim == 2 else info[k][i]), k
-            if done:  # the batch reset this copy in the same step: its next episode is the env's next reset
+        for i, ref in enumerate(refs):
+            o, r, te, tr, inf = ref.step(a[i])
+            done = te or tr
+            assert info["_final_obs"][i] == done and term[i] == te and trunc[i] == tr
+            assert (r == rew[i]).all() and (o == (info["final_obs"] if done else obs)[i]).all()
+            for k, v in inf.items():
+                assert np.array_equal(v, info[k][i]), k
+            if done:  # the batch reset this copy in the same step: its next episode is the reference's next reset
                 ends += 1
-                o, _ = p.reset()
-                assert all((o[f"uav_{u}"] == obs[i, u]).all() for u in range(U))
+                assert (ref.reset() == obs[i]).all()
     return ends
 
 
-def test_same_seed_same_flights_as_pettingzoo_envs():
-    ends = _check_against_pz(SMALL, [5, 6, 7, 8], 120, batch_seed=5)
+def test_same_seed_same_flights_as_one_copy_sims():
+    ends = _check_against_single(SMALL, [5, 6, 7, 8], 120, batch_seed=5)
     assert ends > 8  # episodes ended, some by full coverage, at different steps
 
 
 def test_list_of_seeds_per_copy():
-    _check_against_pz(SMALL, [11, 3, 11], 40, batch_seed=[11, 3, 11])
+    _check_against_single(SMALL, [11, 3, 11], 40, batch_seed=[11, 3, 11])
 
 
 @pytest.mark.parametrize("kw", [dict(map="E2", n_uavs=4, view="ego", ego_radius=3, frontier=True, i_max=30),
                                 dict(map="E3", n_uavs=2, sensing=1, actions=8, i_max=25, starts="mixed"),
                                 dict(map="E1", n_uavs=3, actions=5, reward="T2", i_max=20)])
 def test_same_flights_other_settings(kw):
-    assert _check_against_pz(kw, [0, 1], 45, batch_seed=0) >= 2
+    assert _check_against_single(kw, [0, 1], 45, batch_seed=0) >= 2
 
 
 def test_copy_does_not_depend_on_the_others():
@@ -179,3 +195,40 @@ def test_bad_input_one_line():
         BatchedCoverageEnv(EnvConfig(map="E1"), 2, episode_maps=["random:6-8"])
     with pytest.raises(ValueError, match="n_copies"):
         BatchedCoverageEnv(EnvConfig(map="E1"), 0)
+
+
+def test_pettingzoo_env_is_a_view_with_the_same_flights():
+    kw = dict(SMALL, actions=5)
+    pz = parallel_env(**kw)
+    ref = OneCopy(_config(kw))
+    rng = np.random.default_rng(3)
+    for ep in range(4):
+        obs, infos = pz.reset(seed=ep if ep % 2 == 0 else None)
+        assert (np.stack([obs[f"uav_{u}"] for u in range(3)]) == ref.reset(seed=ep if ep % 2 == 0 else None)).all()
+        while pz.agents:
+            a = rng.integers(0, 5, 3)
+            obs, rew, term, trunc, infos = pz.step({f"uav_{u}": int(a[u]) for u in range(3)})
+            o, r, te, tr, inf = ref.step(a)
+            assert (np.stack([obs[f"uav_{u}"] for u in range(3)]) == o).all() and list(rew.values()) == r.tolist()
+            assert term["uav_1"] == te and trunc["uav_2"] == tr
+            for u in range(3):
+                assert infos[f"uav_{u}"] == {"coverage": inf["coverage"], "collisions": int(inf["collisions"][u]),
+                                            "nfz_entries": int(inf["nfz_entries"][u]),
+                                            **{k: v for k, v in inf.items() if k.startswith("metric_")}}
+    with pytest.raises(RuntimeError, match="finished episode"):
+        pz.step({f"uav_{u}": 0 for u in range(3)})
+    pz.reset(seed=0)
+    with pytest.raises(ValueError, match="0..4"):
+        pz.step({f"uav_{u}": 7 for u in range(3)})
+
+
+def test_without_autoreset_an_ended_copy_waits_for_reset():
+    env = BatchedCoverageEnv(EnvConfig(map="E1", n_uavs=3, i_max=3), 2, autoreset=False)
+    env.reset(seed=0)
+    for _ in range(3):
+        obs, rew, term, trunc, info = env.step(np.zeros((2, 3), np.int64))
+    assert trunc.all() and info["final_obs"] is obs and (info["metric_steps"] == 3).all()
+    with pytest.raises(RuntimeError, match="call reset"):
+        env.step(np.zeros((2, 3), np.int64))
+    env.reset()
+    env.step(np.zeros((2, 3), np.int64))
