@@ -171,3 +171,11 @@ def test_the_committed_cleanrl_policy_covers_e1_to_e3_through_the_joint_move_rul
                          shield=True)
         m = evaluate(p, episodes=2).episodes
         assert all(e.full_coverage and e.collisions_uav == 0 and e.collisions_obstacle == 0 for e in m)
+
+
+def test_model_option_names_the_onnx_file(capsys):
+    model = str(MODEL_DIR / "cleanrl_ppo_E1_3uav.onnx")
+    assert main(["evaluate", "--planner", "onnx", "--model", model, "--episodes", "1", "--json"]) == 0
+    assert f'"model": "{model}"' in capsys.readouterr().out
+    assert main(["evaluate", "--planner", "onnx", "--model", model, "--set", f"model={model}"]) == 2
+    assert "name the model twice" in capsys.readouterr().err

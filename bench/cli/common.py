@@ -202,14 +202,19 @@ def build_planner(args: argparse.Namespace):  # type: ignore[no-untyped-def]
     """The planner the options name, with its ``--set`` settings: a learner with its model loaded (``--model``
     or the shipped one), any other planner fitted with ``--budget``."""
     from planners import PLANNERS
+    from planners.settings import defaults_of
 
     if args.planner not in PLANNERS:
         raise UsageError(f"unknown planner {args.planner!r} (known: {', '.join(PLANNERS)})")
     cls = PLANNERS[args.planner]
     cfg = env_config(args)
     params = parse_settings(getattr(args, "set", None))
-    planner = cls(cfg, seed=args.seed, **params)
     model = getattr(args, "model", None)
+    if model and not cls.learns and "model" in defaults_of(cls.Settings):  # a policy file setting (onnx)
+        if "model" in params:
+            raise UsageError("--model and --set model= name the model twice")
+        params["model"], model = model, None
+    planner = cls(cfg, seed=args.seed, **params)
     if cls.learns:  # evaluate a trained model: the one given, or the one shipped under results/models/
         planner.load(model) if model else planner.load_default()  # type: ignore[attr-defined]
     elif model:
@@ -238,7 +243,7 @@ def add_task_args(p: argparse.ArgumentParser, planner: bool = True) -> None:
                    help="start cells of a Moving AI .map (N corner starts, default 8) or a generated map (N on the "
                         "first free cells): the map reference starts:N:MAP")
     if planner:
-        p.add_argument("--model", help="trained model to load (learning planners)")
+        p.add_argument("--model", help="trained model to load (learning planners; onnx: the .onnx policy)")
         p.add_argument("--set", action="append", metavar="KEY=VALUE", help="planner setting (repeatable)")
 
 def error(msg: str) -> int:
