@@ -60,16 +60,16 @@ def _write_maps(exp: Any, root: Path) -> list[dict[str, str]]:
     index = []
     for i, ref in enumerate(_map_refs(exp)):
         base = map_file_of(ref)
+        stem = Path(base).name.replace(":", "_") or "map"
         try:
             given = map_file_bytes(ref)
+            if given is not None:
+                name, data, kind = f"{i:02d}-{stem}", given[1], "file"
+            else:
+                name, kind = f"{i:02d}-{stem}.txt", "builtin" if ":" not in base else "generated"
+                data = load_map(base).to_text().encode()
         except MapError:  # a generator range of extra train maps: named by its reference alone
             continue
-        stem = Path(base).name.replace(":", "_") or "map"
-        if given is not None:
-            name, data, kind = f"{i:02d}-{stem}", given[1], "file"
-        else:
-            name, kind = f"{i:02d}-{stem}.txt", "builtin" if ":" not in base else "generated"
-            data = load_map(base).to_text().encode()
         (root / "maps").mkdir(exist_ok=True)
         (root / "maps" / name).write_bytes(data)
         index.append({"ref": base, "file": f"maps/{name}", "kind": kind})
