@@ -15,7 +15,7 @@ from __future__ import annotations
 import io
 import warnings
 from pathlib import Path
-from typing import Any
+from typing import Any, cast
 
 import numpy as np
 import torch
@@ -66,7 +66,7 @@ class _CentralizedActor(nn.Module):
         self.n_uavs = n_uavs
 
     def forward(self, obs: torch.Tensor) -> torch.Tensor:
-        return torch.stack([policy_logits(a, obs[:, u]) for u, a in enumerate(self.agents)], 1)
+        return torch.stack([policy_logits(cast(Any, a), obs[:, u]) for u, a in enumerate(self.agents)], 1)
 
 
 def _load(path: str | Path) -> Any:
@@ -131,8 +131,8 @@ def export_onnx(model_path: str | Path, out: str | Path) -> dict[str, Any]:
     buf = io.BytesIO()
     with torch.no_grad(), warnings.catch_warnings():
         warnings.simplefilter("ignore")  # the tracer's notes on constants (the mask's fixed move offsets)
-        torch.onnx.export(module, inputs, buf, input_names=in_names, output_names=out_names, dynamic_axes=axes,
-                          opset_version=OPSET, dynamo=False)
+        torch.onnx.export(module, inputs, cast(Any, buf), input_names=in_names, output_names=out_names,
+                          dynamic_axes=axes, opset_version=OPSET, dynamo=False)
     proto = onnx.load_from_string(buf.getvalue())
     for k, v in metadata(planner, form).items():
         proto.metadata_props.add(key=k, value=v)
