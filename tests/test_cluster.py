@@ -17,7 +17,9 @@ from pathlib import Path
 from typing import Any
 
 import pytest
-from cluster import LocalCluster, free_port
+
+from bench.run.local_cluster import LocalCluster, free_port
+from bench.run.scaling import same_part
 
 pytest.importorskip("ray")
 pytestmark = pytest.mark.timeout(240)
@@ -43,7 +45,6 @@ episodes = 1
 [planners.ga]
 budgets = [700]
 """
-TIMED_METRICS = ("decision_ms", "plan_s", "fit_s")
 
 
 @pytest.fixture(scope="module")
@@ -89,14 +90,6 @@ def _records(folder: Path) -> dict[str, dict[str, Any]]:
     return {p.stem: json.loads(p.read_text()) for p in sorted(folder.glob("*.json"))}
 
 
-def _same_part(rec: dict[str, Any]) -> dict[str, Any]:
-    """A record less what the clock, the machine, the backend and the output folder decide."""
-    d = {k: v for k, v in rec.items() if k != "timings"}
-    d["manifest"] = {k: rec["manifest"].get(k) for k in ("config_hash", "seed", "budget")}
-    d["metrics"] = {k: v for k, v in rec.get("metrics", {}).items() if k not in TIMED_METRICS}
-    return d
-
-
 def test_a_two_node_cluster_writes_the_records_of_an_in_process_run(cluster: LocalCluster, tmp_path: Path,
                                                                     monkeypatch: pytest.MonkeyPatch) -> None:
     user = _user(tmp_path)
@@ -107,7 +100,7 @@ def test_a_two_node_cluster_writes_the_records_of_an_in_process_run(cluster: Loc
     got = _records(user / "out" / "runs" / "tiny" / "records")
     want = _in_process(user, "tiny", monkeypatch)
     assert len(got) == 12 and got.keys() == want.keys()
-    assert {k: _same_part(v) for k, v in got.items()} == {k: _same_part(v) for k, v in want.items()}
+    assert {k: same_part(v) for k, v in got.items()} == {k: same_part(v) for k, v in want.items()}
     assert len({r["manifest"]["node"] for r in got.values()}) == 2  # both nodes ran groups
     assert all("node" not in r["manifest"] for r in want.values())
     # the driver wrote the trained models where the records say; no node wrote into its own folder
@@ -128,7 +121,7 @@ def test_a_two_node_cluster_writes_the_records_of_an_in_process_run(cluster: Loc
         assert r["manifest"]["model"] == "loaded from cache"
         assert r["info"].pop("model") == f"out/runs/tiny/models/{r['train_hash']}.zip"
         assert r["info"].pop("model_timesteps") == r["info"]["trained_steps"]
-    assert {k: _same_part(v) for k, v in rerun.items()} == {k: _same_part(v) for k, v in want.items()}
+    assert {k: same_part(v) for k, v in rerun.items()} == {k: same_part(v) for k, v in want.items()}
 
 
 def test_a_node_lost_while_its_group_runs_costs_no_record(cluster: LocalCluster, tmp_path: Path,
@@ -156,7 +149,7 @@ def test_a_node_lost_while_its_group_runs_costs_no_record(cluster: LocalCluster,
     assert len(got) == 6
     # three groups ran at once, one on each node; node2's was lost with it and ran again on another node
     assert "ray: 3 nodes" in text and len({r["manifest"]["node"] for r in got.values()}) == 2
-    assert {k: _same_part(v) for k, v in got.items()} == {k: _same_part(v) for k, v in want.items()}
+    assert {k: same_part(v) for k, v in got.items()} == {k: same_part(v) for k, v in want.items()}
 
 
 def test_no_cluster_at_the_address_is_one_line_and_exit_2(tmp_path: Path) -> None:

@@ -1,13 +1,14 @@
-"""A Ray cluster of several nodes on this machine, each node a `ray start` of its own in a folder of its own
-(what a user does on each machine of a cluster), for tests/test_cluster.py.
+"""A Ray cluster of several nodes on this machine, each node a ``ray start --block`` of its own in a folder of
+its own (what a user runs on each machine of a cluster): for ``uavbench bench cluster`` and the tests.
 
 Every process it starts lives in a session of its own, killed on :meth:`LocalCluster.close`; its Ray files go
-under a private ``RAY_TMPDIR``, so no other Ray user of the machine sees this cluster (``auto``) or it theirs.
+under a private ``RAY_TMPDIR``, so no other Ray user of the machine finds this cluster (``auto``) or it theirs.
 """
 
 from __future__ import annotations
 
 import os
+import shutil
 import signal
 import socket
 import subprocess
@@ -21,6 +22,7 @@ RAY = Path(sys.executable).with_name("ray")
 
 
 def free_port() -> int:
+    """A TCP port of 127.0.0.1 free now."""
     with socket.socket() as s:
         s.bind(("127.0.0.1", 0))
         return int(s.getsockname()[1])
@@ -52,15 +54,22 @@ def _name(pid: int) -> str:
 
 
 class LocalCluster:
-    """A head and worker nodes, each ``ray start --block`` with 1 CPU in its own working folder."""
+    """A head and worker nodes, each ``ray start --block`` with ``cpus`` CPUs in its own working folder."""
 
-    def __init__(self, root: Path) -> None:
+    def __init__(self, root: Path, cpus: int = 1) -> None:
         self.root = root
         self.tmp = tempfile.mkdtemp(prefix="uvbray-", dir="/tmp")  # short: Ray's socket paths must fit 107 bytes
         self.env = {**os.environ, "RAY_TMPDIR": self.tmp, "RAY_USAGE_STATS_ENABLED": "0"}
         self.nodes: list[subprocess.Popen[bytes]] = []
         self._logs: list[Any] = []
         self.address = f"127.0.0.1:{free_port()}"
+        self.cpus = cpus
+
+    def __enter__(self) -> LocalCluster:
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.close()
 
     def start(self, name: str, head: bool = False, timeout: float = 90) -> subprocess.Popen[bytes]:
         """Start a node in ``root/name`` and wait until the cluster counts it."""
@@ -68,7 +77,7 @@ class LocalCluster:
         cwd.mkdir(parents=True, exist_ok=True)
         where = (["--head", "--port", self.address.rsplit(":", 1)[1], "--node-ip-address", "127.0.0.1",
                   "--include-dashboard=false"] if head else ["--address", self.address])
-        cmd = [str(RAY), "start", *where, "--num-cpus", "1", "--object-store-memory", str(80 << 20),
+        cmd = [str(RAY), "start", *where, "--num-cpus", str(self.cpus), "--object-store-memory", str(80 << 20),
                "--disable-usage-stats", "--block"]
         log = open(cwd / "ray-start.log", "wb")
         self._logs.append(log)
@@ -120,4 +129,4 @@ class LocalCluster:
             proc.wait(timeout=10)
         for log in self._logs:
             log.close()
-        subprocess.run(["rm", "-rf", self.tmp], check=False)
+        shutil.rmtree(self.tmp, ignore_errors=True)
