@@ -173,7 +173,7 @@ class ONNXPlanner(Planner):
 
     def __init__(self, config: EnvConfig, seed: int = 0, **params: Any):
         super().__init__(config, seed, **params)
-        self.path = Path(self.settings.model) if self.settings.model else SHIPPED_ONNX
+        self.path = policy_path(self.settings.model)
         self._sess: Any = None
         self.contract = read_contract(self.session, Scenario(config), str(self.path))
         ct = self.contract
@@ -232,6 +232,11 @@ class ONNXPlanner(Planner):
         if self.acting["shield"]:
             actions = joint_move_rule(sim.sc, sim.pos, actions, preference=lg.reshape(B, U, -1))
         return actions, state
+
+
+def policy_path(model: str) -> Path:
+    """The file a ``model`` setting names (empty: :data:`SHIPPED_ONNX`)."""
+    return Path(model) if model else SHIPPED_ONNX
 
 
 def _session(path: Path, threads: int) -> Any:

@@ -179,3 +179,21 @@ def test_model_option_names_the_onnx_file(capsys):
     assert f'"model": "{model}"' in capsys.readouterr().out
     assert main(["evaluate", "--planner", "onnx", "--model", model, "--set", f"model={model}"]) == 2
     assert "name the model twice" in capsys.readouterr().err
+
+
+def test_a_replaced_policy_file_is_another_run(tmp_path):
+    import shutil
+
+    from bench.experiment.model import Cell
+
+    path = tmp_path / "p.onnx"
+    shutil.copy(MODEL_DIR / "cleanrl_ppo_E1_3uav.onnx", path)
+
+    def cell():
+        return Cell("onnx", None, "E1", 3, 4, "shaped", 0, None, 2, settings={"model": str(path)})
+
+    before = cell().config_hash
+    assert cell().config_hash == before
+    shutil.copy(SHIPPED_ONNX, path)
+    assert cell().config_hash != before
+    assert Cell("onnx", None, "E1", 3, 4, "shaped", 0, None, 2).key()["model_sha"] is not None  # the default

@@ -205,6 +205,11 @@ class Cell:
 
             path = pretrained_path(model)
             k["pretrained_sha"] = hashlib.sha256(path.read_bytes()).hexdigest()[:16] if path.is_file() else None
+        if self.planner == "onnx":  # the policy file's content, as a pretrained model's (a replaced file reruns)
+            from planners.onnx_policy import policy_path
+
+            onnx = policy_path(str(self.settings.get("model") or ""))
+            k["model_sha"] = hashlib.sha256(onnx.read_bytes()).hexdigest()[:16] if onnx.is_file() else None
         extra = self.settings.get("train_maps")
         if isinstance(extra, list) and extra:
             k["train_maps_sha"] = [_map_sha(m, missing_ok=True) for m in extra]
