@@ -52,14 +52,16 @@ from envs.episode_maps import EpisodeMapSampler, parse_episode_maps
 from envs.metrics import METRIC_KEYS, flat_metrics
 from envs.sim import CoverageSim, Scenario, joint_move_rule
 
-_MIN, _MAX = np.minimum.reduce, np.maximum.reduce
+_MAX = np.maximum.reduce  # the ufunc's reduce: a third of ndarray.max()'s cost at B = 1
 
 
 def per_copy_seeds(seed: int | Sequence[int] | None, n: int) -> list[int | None]:
     """The seed of each of ``n`` copies: ``s + i`` for an int ``s``, the list as given, or None for each."""
     if seed is None:
         return [None] * n
-    if isinstance(seed, (int, np.integer)) and not isinstance(seed, bool):
+    if isinstance(seed, bool):
+        raise ValueError(f"reset: seed must be an integer or a list of {n}, got {seed!r}")
+    if isinstance(seed, (int, np.integer)):
         return [int(seed) + i for i in range(n)]
     seeds = [int(s) for s in seed]
     if len(seeds) != n:
@@ -150,7 +152,9 @@ class BatchedCoverageEnv:
         a = np.asarray(actions)
         if a.shape != (self.B, self.U) or a.dtype.kind not in "iu":
             raise ValueError(f"actions must be ({self.B}, {self.U}) integers, got {a.shape} {a.dtype}")
-        if _MIN(a, None) < 0 or _MAX(a, None) >= self.n_actions:  # the ufuncs: a third of min()'s cost at B = 1
+        if a.dtype != np.int64:
+            a = a.astype(np.int64)
+        if _MAX(a.view(np.uint64), None) >= self.n_actions:  # one reduction: a negative action reads as huge
             raise ValueError(f"actions must lie in 0..{self.n_actions - 1}")
         return self._step(a)
 

@@ -187,10 +187,14 @@ def test_bad_input_one_line():
     env.reset(seed=0)
     with pytest.raises(ValueError, match=r"\(2, 3\)"):
         env.step(np.zeros((3, 2), np.int64))
-    with pytest.raises(ValueError, match="0..3"):
-        env.step(np.full((2, 3), 4))
+    for bad in (np.full((2, 3), 4), np.full((2, 3), -1), np.full((2, 3), 200, np.uint8)):
+        with pytest.raises(ValueError, match="0..3"):
+            env.step(bad)
+    env.step(np.ones((2, 3), np.int32))  # any integer type
     with pytest.raises(ValueError, match="3 seeds for 2 copies"):
         env.reset(seed=[1, 2, 3])
+    with pytest.raises(ValueError, match="an integer or a list"):
+        env.reset(seed=True)
     with pytest.raises(ValueError, match="ego view"):
         BatchedCoverageEnv(EnvConfig(map="E1"), 2, episode_maps=["random:6-8"])
     with pytest.raises(ValueError, match="n_copies"):

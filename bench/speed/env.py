@@ -1,4 +1,4 @@
-"""``uavbench bench env``: simulator throughput in agent-steps per second (observations included).
+"""``uavbench bench env``: simulator throughput in agent-steps per second of CPU time (observations included).
 
 Two layers are timed, with uniformly random actions drawn every step:
 
@@ -10,7 +10,9 @@ Two layers are timed, with uniformly random actions drawn every step:
   task, 3 UAVs with ego observations, in interleaved rounds (best round of each), as a ratio.
 
 With ``--reference`` (default: ``../shared/reference/sketch_env.py`` when it exists) the plain sketch is
-timed in the same process, on the same core, with the same loop, so the ratio is like for like.
+timed in the same process, on the same core, with the same loop, so the ratio is like for like. The layers
+of a cell are timed in interleaved rounds (one per 0.25 s of ``--seconds``, at least 3) and each keeps its
+best round: load from other work only ever slows a round down, and it then falls on all layers alike.
 
 With ``--sensing R`` the simulator is timed a second time on the unknown map (``EnvConfig.sensing = R``:
 the belief updated every step, observations from it), in the same process, and the cost is reported as the
@@ -42,19 +44,22 @@ DEFAULT_REFERENCE = Path(__file__).resolve().parents[2].parent / "shared" / "ref
 
 
 def _rate(step: Any, n_agents: int, seconds: float) -> float:
+    # the process's CPU time: the wall time on an idle core, and on a shared one it leaves out the time other
+    # work held the core (the loop is single-threaded: numpy and the compiled kernels run on this thread)
     for _ in range(10):  # warm up: numba's cache load, allocator, branch predictors
         step()
-    steps, t0 = 0, time.perf_counter()
+    steps, t0 = 0, time.process_time()
     while True:
         step()
         steps += 1
-        el = time.perf_counter() - t0
+        el = time.process_time() - t0
         if el >= seconds:
             return steps * n_agents / el
 
 
-def bench_sim(map_name: str, copies: int, uavs: int, seconds: float, seed: int = 0,
-              sensing: str | int = "known") -> float:
+def sim_stepper(map_name: str, copies: int, uavs: int, seed: int = 0,
+                sensing: str | int = "known") -> tuple[Any, int]:
+    """One step of the simulator (``step`` + ``observe``, the ended copies reset) and its agent count."""
     sim = CoverageSim(EnvConfig(map=map_name, n_uavs=uavs, sensing=sensing), copies, seed=seed)
     rng = np.random.default_rng(seed)
     n_a = sim.sc.n_actions
@@ -65,7 +70,22 @@ def bench_sim(map_name: str, copies: int, uavs: int, seconds: float, seed: int =
         if res.done.any():
             sim.reset(mask=res.done)
 
-    return _rate(step, copies * uavs, seconds)
+    return step, copies * uavs
+
+
+def bench_sim(map_name: str, copies: int, uavs: int, seconds: float, seed: int = 0,
+              sensing: str | int = "known") -> float:
+    return _rate(*sim_stepper(map_name, copies, uavs, seed, sensing), seconds)
+
+
+def best_of_rounds(steppers: dict[str, tuple[Any, int]], seconds: float, rounds: int) -> dict[str, float]:
+    """Every stepper timed ``seconds`` in all, in ``rounds`` interleaved rounds; the best round of each (other
+    load only ever slows a round down, so the best is the least disturbed), in agent-steps/s."""
+    best = dict.fromkeys(steppers, 0.0)
+    for _ in range(rounds):
+        for name, (step, n) in steppers.items():
+            best[name] = max(best[name], _rate(step, n, seconds / rounds))
+    return best
 
 
 def bench_sensing(map_name: str, copies: int, uavs: int, seconds: float, sensing: str | int,
@@ -81,7 +101,8 @@ def bench_sensing(map_name: str, copies: int, uavs: int, seconds: float, sensing
     return best[0], best[1]
 
 
-def bench_vecenv(map_name: str, copies: int, uavs: int, seconds: float, seed: int = 0) -> float:
+def vecenv_stepper(map_name: str, copies: int, uavs: int, seed: int = 0) -> tuple[Any, int]:
+    """One step of the SB3 bridge (``step_async`` + ``step_wait``) and its sub-env count."""
     from planners.rl.vec_env import CoverageVecEnv
 
     env = CoverageVecEnv(EnvConfig(map=map_name, n_uavs=uavs), copies, seed=seed)
@@ -92,18 +113,17 @@ def bench_vecenv(map_name: str, copies: int, uavs: int, seconds: float, seed: in
         env.step_async(rng.integers(0, 4, env.num_envs))
         env.step_wait()
 
-    return _rate(step, env.num_envs, seconds)
+    return step, env.num_envs
 
 
 def bench_batched(map_name: str, copies: int, uavs: int, seconds: float, ego_radius: int = 7,
                   rounds: int | None = None) -> tuple[float, float]:
     """The batched env and the simulator (``step`` + ``observe``, resets) on the ego view, timed in interleaved
-    rounds (default one per 0.2 s of ``seconds``, at least 3); the best round of each, as (sim, batched)
+    rounds (default one per 0.25 s of ``seconds``, at least 3); the best round of each, as (sim, batched)
     agent-steps/s."""
     from envs.batched import BatchedCoverageEnv
 
     cfg = EnvConfig(map=map_name, n_uavs=uavs, view="ego", ego_radius=ego_radius)
-    rounds = rounds or max(3, int(seconds / 0.2))
     sim = CoverageSim(cfg, copies, seed=0)
     env = BatchedCoverageEnv(cfg, copies)
     env.reset(seed=0)
@@ -119,11 +139,9 @@ def bench_batched(map_name: str, copies: int, uavs: int, seconds: float, ego_rad
     def env_step() -> None:
         env.step(rng.integers(0, n_a, (copies, uavs)))
 
-    best = [0.0, 0.0]
-    for _ in range(rounds):
-        best[0] = max(best[0], _rate(sim_step, copies * uavs, seconds / rounds))
-        best[1] = max(best[1], _rate(env_step, copies * uavs, seconds / rounds))
-    return best[0], best[1]
+    best = best_of_rounds({"sim": (sim_step, copies * uavs), "batched": (env_step, copies * uavs)}, seconds,
+                          rounds or _rounds(seconds))
+    return best["sim"], best["batched"]
 
 
 def _measure_batched(copies: tuple[int, ...], seconds: float, map_name: str) -> list[dict[str, Any]]:
@@ -137,7 +155,8 @@ def _measure_batched(copies: tuple[int, ...], seconds: float, map_name: str) -> 
     return rows
 
 
-def bench_reference(path: Path, copies: int, seconds: float, seed: int = 0) -> float:
+def reference_stepper(path: Path, copies: int, seed: int = 0) -> tuple[Any, int]:
+    """One step of the reference sketch (loaded from ``path``, never copied) and its sub-env count."""
     spec = importlib.util.spec_from_file_location("uavbench_reference_sketch_env", path)
     assert spec and spec.loader
     mod = importlib.util.module_from_spec(spec)
@@ -149,7 +168,11 @@ def bench_reference(path: Path, copies: int, seconds: float, seed: int = 0) -> f
         env.step_async(rng.integers(0, 4, env.num_envs))
         env.step_wait()
 
-    return _rate(step, env.num_envs, seconds)
+    return step, env.num_envs
+
+
+def _rounds(seconds: float) -> int:
+    return max(3, int(seconds / 0.25))
 
 
 def run_env_bench(copies: tuple[int, ...] = (1, 16, 64, 256), uavs: tuple[int, ...] = (3, 8),
@@ -177,15 +200,15 @@ def _measure(copies: tuple[int, ...], uavs: tuple[int, ...], seconds: float, map
     rows = []
     for n in copies:
         for u in uavs:
-            row: dict[str, Any] = {"copies": n, "uavs": u,
-                                   "sim": bench_sim(map_name, n, u, seconds),
-                                   "vecenv": bench_vecenv(map_name, n, u, seconds)}
+            steppers = {"sim": sim_stepper(map_name, n, u), "vecenv": vecenv_stepper(map_name, n, u)}
+            if reference is not None and u == 3:
+                steppers["reference"] = reference_stepper(reference, n)
+            row: dict[str, Any] = {"copies": n, "uavs": u, **best_of_rounds(steppers, seconds, _rounds(seconds))}
             if sensing != "known":
                 known, sensed = bench_sensing(map_name, n, u, seconds, sensing)
                 row["sim_known_best"], row["sim_sensing"] = known, sensed
                 row["sensing_cost"] = 1.0 - sensed / known
-            if reference is not None and u == 3:
-                row["reference"] = bench_reference(reference, n, seconds)
+            if "reference" in row:
                 row["ratio_sim"] = row["sim"] / row["reference"]
                 row["ratio_vecenv"] = row["vecenv"] / row["reference"]
             rows.append(row)
@@ -225,7 +248,8 @@ def to_markdown(res: dict[str, Any]) -> str:
                   f"{r['ratio_batched_sim']:.2f}x |" for r in res["batched"]]
     m = res["machine"]
     lines.append("")
-    lines.append(f"agent-steps/s, {res['seconds_per_cell']:g} s per cell, one core pinned; {m['cpu']}, "
+    lines.append(f"agent-steps per second of CPU time, {res['seconds_per_cell']:g} s per cell in interleaved rounds "
+                 f"(best round of each), one core pinned; {m['cpu']}, "
                  f"{m['cores']} cores, Python {m['python']}, numpy {m['numpy']}.")
     return "\n".join(lines)
 
