@@ -97,12 +97,13 @@ def run_speed_check(result: str | Path, baseline: str | Path, tolerance: float |
     ratios = base["ratios"]
     if not sketch:
         print(f"uavbench check --speed: skipped the ratios to the reference sketch: {result} was measured "
-              "without it (../shared/reference/sketch_env.py absent)", file=stream)
+              "without it (no ../shared/reference/sketch_env.py, or --no-reference)", file=stream)
     run = {**sketch, **ours}
     warnings = compare_speed(run, ratios, tol)
     for w in warnings:
         print(w, file=stream)
     compared = len(set(run) & set(ratios))
     if compared and not warnings:
-        print(f"uavbench check --speed: {compared} ratios within {100 * tol:.0f}% of {baseline}", file=stream)
+        print(f"uavbench check --speed: {compared} ratio{'s' * (compared != 1)} within {100 * tol:.0f}% of {baseline}",
+              file=stream)
     return 1 if warnings and strict else 0
