@@ -92,6 +92,9 @@ def same_part(rec: dict[str, Any]) -> dict[str, Any]:
     d = {k: v for k, v in rec.items() if k != "timings"}
     d["manifest"] = {k: rec["manifest"].get(k) for k in ("config_hash", "seed", "budget")}
     d["metrics"] = {k: v for k, v in rec.get("metrics", {}).items() if k not in TIMED_METRICS}
+    curve = (rec.get("info") or {}).get("curve")
+    if isinstance(curve, dict) and "wall_s" in curve:  # a training curve's clock
+        d["info"] = {**rec["info"], "curve": {k: v for k, v in curve.items() if k != "wall_s"}}
     return d
 
 
