@@ -64,3 +64,64 @@ def test_in_process_backend_runs_the_groups_in_turn(tmp_path: Any) -> None:
           lambda g, recs, s, err: got.__setitem__(g.head.seed, recs or []))
     assert sorted(got) == [0, 1, 2]
     assert all(len(recs) == 1 and recs[0].ok and recs[0].cell.planner == "random" for recs in got.values())
+
+
+MINE = "S.....\nS.#...\nS.#.N.\n......\n..##..\n......\n"
+
+
+def test_a_task_carries_its_maps_and_model_and_the_driver_writes_the_model(tmp_path: Any, monkeypatch: Any) -> None:
+    """A worker on another machine: the user's map file gone, another working folder; the model it trains
+    comes back as bytes and the driver caches it; the rerun's task carries it back and nothing trains."""
+    from bench.run.carry import make_task, run_task, settle
+
+    user, elsewhere, models = tmp_path / "user", tmp_path / "elsewhere", tmp_path / "models"
+    user.mkdir()
+    elsewhere.mkdir()
+    (user / "mine.txt").write_text(MINE)
+    monkeypatch.chdir(user)
+    exp = parse_experiment({"name": "carry", "train_maps": ["mine.txt"], "test_maps": ["mine.txt", "E2"],
+                            "seeds": [0], "episodes": 1, "planners": {
+                                "greedy": {}, "ppo": {"budgets": [64], "settings": {"n_copies": 1, "n_steps": 22,
+                                                                                    "batch_size": 66}}}})
+    tasks = [make_task(g, str(models)) for g in make_groups(exp, exp.cells())]
+    for t in tasks:  # the user's file by content; built-in maps by name
+        names = {m for c in t.group.cells for m in (c.test_map, c.train_map)}
+        assert t.maps == ({"mine.txt": MINE.encode()} if "mine.txt" in names else {}) and t.model is None
+    (user / "mine.txt").unlink()
+    (elsewhere / "mine.txt").write_text("S..\nS..\nS..\n")  # another file under the same name: not read
+    monkeypatch.chdir(elsewhere)
+    records = [r for t in tasks for r in settle(run_task(t), str(models))]
+    assert len(records) == 4 and all(r.ok and r.manifest.node is None for r in records)
+    learner = [r for r in records if r.cell.planner == "ppo"]
+    saved = models / f"{learner[0].train_hash}.zip"
+    assert saved.is_file() and {r.manifest.model for r in learner} == {f"saved to {saved}"}
+    assert not list(elsewhere.rglob("*.zip")) and not (elsewhere / "models").exists()
+
+    (user / "mine.txt").write_text(MINE)  # the driver, in the user's folder again
+    monkeypatch.chdir(user)
+    again = make_task(next(g for g in make_groups(exp, exp.cells()) if g.learns), str(models))
+    monkeypatch.chdir(elsewhere)
+    assert again.model is not None and again.model.data == saved.read_bytes()
+    out = run_task(again)
+    assert out.model is None  # loaded, not trained: nothing new to cache
+    rerun = settle(out, str(models))
+    assert {r.manifest.model for r in rerun} == {"loaded from cache"}
+    assert {r.info["model"] for r in rerun} == {str(saved)}
+    assert [r.metrics["coverage"] for r in rerun] == [r.metrics["coverage"] for r in learner]
+
+
+def test_an_address_where_no_cluster_answers_is_one_line() -> None:
+    import socket
+
+    from bench.run.backends import cluster_address
+
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        port = s.getsockname()[1]  # bound, not listening: refused
+        try:
+            cluster_address(f"127.0.0.1:{port}", timeout=2)
+        except ValueError as exc:
+            msg = str(exc)
+        else:
+            raise AssertionError("no error")
+    assert "\n" not in msg and "no Ray cluster answers at" in msg and "ray start --head" in msg
