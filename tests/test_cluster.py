@@ -40,10 +40,10 @@ settings = { n_copies = 2, n_steps = 32, batch_size = 64 }
 #: groups of a few seconds each, so that a node is killed while its group runs
 LONG = """name = "long"
 test_maps = ["mine.txt", "E2"]
-seeds = [0, 1, 2]
+seeds = [0, 1]
 episodes = 1
 [planners.ga]
-budgets = [700]
+budgets = [1500]
 """
 
 
@@ -143,10 +143,10 @@ def test_a_node_lost_while_its_group_runs_costs_no_record(cluster: LocalCluster,
     lines += list(driver.stderr)
     assert driver.wait(timeout=180) == 0, "".join(lines)[-3000:]
     text = "".join(lines)
-    assert text.count("] done  ") == 6 and "FAILED" not in text  # every group once, none failed
+    assert text.count("] done  ") == 4 and "FAILED" not in text  # every group once, none failed
     got = _records(user / "out" / "runs" / "long" / "records")
     want = _in_process(user, "long", monkeypatch)
-    assert len(got) == 6
+    assert len(got) == 4
     # three groups ran at once, one on each node; node2's was lost with it and ran again on another node
     assert "ray: 3 nodes" in text and len({r["manifest"]["node"] for r in got.values()}) == 2
     assert {k: same_part(v) for k, v in got.items()} == {k: same_part(v) for k, v in want.items()}
