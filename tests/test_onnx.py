@@ -75,7 +75,10 @@ def test_the_shipped_onnx_policy_is_the_shipped_ppo_model(exported):
 
     shipped = {p.key: p.value for p in onnx.load(str(SHIPPED_ONNX)).metadata_props}
     fresh = {p.key: p.value for p in onnx.load(str(exported["ppo"])).metadata_props}
-    assert shipped == fresh and shipped[META_PREFIX + "agent_steps"] == "3004416"
+    import json
+
+    trained = json.loads((MODEL_DIR / "ppo_E1_3uav.validation.json").read_text())["best"]["timesteps"]
+    assert shipped == fresh and shipped[META_PREFIX + "agent_steps"] == str(trained)
     cfg = EnvConfig(map="E3", n_uavs=3)
     _same_flights(make_planner("ppo", cfg, seed=0, deterministic=True).load_default(),
                   make_planner("onnx", cfg, seed=0, deterministic=True))  # given settings win over the model's
