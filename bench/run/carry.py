@@ -92,7 +92,7 @@ def settle(outcome: Outcome, models_dir: str | None) -> list[Record]:
         if (r.manifest.model or "").startswith("saved to "):
             r.manifest.model = f"saved to {saved}" if saved else None
         loaded = (r.info or {}).get("model")
-        if outcome.folder and isinstance(loaded, str) and loaded.startswith(outcome.folder):
+        if r.info and outcome.folder and isinstance(loaded, str) and loaded.startswith(outcome.folder):
             r.info["model"] = str(Path(models_dir or "") / Path(loaded).name)
     return outcome.records
 

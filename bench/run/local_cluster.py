@@ -75,8 +75,10 @@ class LocalCluster:
         """Start a node in ``root/name`` and wait until the cluster counts it."""
         cwd = self.root / name
         cwd.mkdir(parents=True, exist_ok=True)
-        where = (["--head", "--port", self.address.rsplit(":", 1)[1], "--node-ip-address", "127.0.0.1",
-                  "--include-dashboard=false"] if head else ["--address", self.address])
+        # every node on 127.0.0.1: the address the driver reaches them by, with or without a network
+        where = (["--head", "--port", self.address.rsplit(":", 1)[1], "--include-dashboard=false"] if head
+                 else ["--address", self.address])
+        where += ["--node-ip-address", "127.0.0.1"]
         cmd = [str(RAY), "start", *where, "--num-cpus", str(self.cpus), "--object-store-memory", str(80 << 20),
                "--disable-usage-stats", "--block"]
         log = open(cwd / "ray-start.log", "wb")
