@@ -89,9 +89,14 @@ def test_cli_check_speed_bad_input_one_line(tmp_path, baseline, capsys):
     no_ref = _write(tmp_path / "noref.json", _env_result(reference=False))
     assert main(["check", "--speed", str(no_ref), "--speed-baseline", str(tmp_path / "b.json"),
                  "--write-baseline"]) == 2
+    bad_row = _write(tmp_path / "bad.json", {"rows": [{"uavs": 3, "ratio_sim": 2.0}]})
+    assert main(["check", "--speed", str(bad_row), "--speed-baseline", str(baseline)]) == 2
+    bad_base = _write(tmp_path / "badbase.json", {"ratios": {"a": "fast"}})
+    assert main(["check", "--speed", str(run), "--speed-baseline", str(bad_base)]) == 2
     assert main(["check"]) == 2
     err = capsys.readouterr().err
     assert "no such benchmark result" in err and "needs --speed-baseline" in err and "not a speed baseline" in err
+    assert "is malformed (KeyError" in err and "'a' is not a number" in err
     assert not (tmp_path / "b.json").exists()
 
 

@@ -82,7 +82,10 @@ def run_speed_check(result: str | Path, baseline: str | Path, tolerance: float |
     res = _load(result, "benchmark result")
     if not is_speed_result(res):
         raise ValueError(f"{result}: not the JSON of `uavbench bench env` or `bench rl` (no rows, no throughput)")
-    sketch, ours = speed_ratios(res)
+    try:
+        sketch, ours = speed_ratios(res)
+    except (KeyError, TypeError, ValueError, AttributeError) as exc:
+        raise ValueError(f"{result}: a row of the result is malformed ({type(exc).__name__}: {exc})") from None
     if write_baseline:
         if not sketch:
             raise ValueError(f"{result}: measured without the reference sketch; a baseline needs its ratios")
@@ -93,6 +96,9 @@ def run_speed_check(result: str | Path, baseline: str | Path, tolerance: float |
     base = _load(baseline, "speed baseline")
     if not isinstance(base, dict) or not isinstance(base.get("ratios"), dict):
         raise ValueError(f"{baseline}: not a speed baseline (no ratios; write one with --write-baseline)")
+    bad = [k for k, v in base["ratios"].items() if isinstance(v, bool) or not isinstance(v, (int, float))]
+    if bad:
+        raise ValueError(f"{baseline}: ratio {bad[0]!r} is not a number")
     tol = float(base.get("tolerance", DEFAULT_TOLERANCE)) if tolerance is None else tolerance
     ratios = base["ratios"]
     if not sketch:
