@@ -125,3 +125,28 @@ def test_an_address_where_no_cluster_answers_is_one_line() -> None:
         else:
             raise AssertionError("no error")
     assert "\n" not in msg and "no Ray cluster answers at" in msg and "ray start --head" in msg
+
+
+def test_a_task_carries_its_pretrained_model_file(tmp_path: Any, monkeypatch: Any) -> None:
+    """A ``pretrained`` model named by a path of the user's: the worker flies the driver's file, and the
+    record names that file, as an in-process run's does."""
+    import shutil
+
+    from bench.run.carry import make_task, run_task, settle
+    from planners.rl.paths import MODEL_DIR
+
+    user, elsewhere = tmp_path / "user", tmp_path / "elsewhere"
+    user.mkdir()
+    elsewhere.mkdir()
+    shutil.copy(MODEL_DIR / "ppo_E1_3uav.zip", user / "mymodel.zip")
+    monkeypatch.chdir(user)
+    exp = parse_experiment({"name": "pre", "train_maps": ["E1"], "test_maps": ["E1"], "seeds": [0], "episodes": 1,
+                            "planners": {"ppo": {"settings": {"pretrained": "mymodel.zip"}}}})
+    (task,) = [make_task(g, None) for g in make_groups(exp, exp.cells())]
+    assert task.pretrained == {"mymodel.zip": ("mymodel.zip", (user / "mymodel.zip").read_bytes())}
+    local = settle(run_task(task), None)
+    (user / "mymodel.zip").unlink()
+    monkeypatch.chdir(elsewhere)
+    away = settle(run_task(task), None)
+    assert [r.status for r in away] == ["ok"] and away[0].info["model"] == "mymodel.zip" == local[0].info["model"]
+    assert away[0].metrics["coverage"] == local[0].metrics["coverage"] and away[0].config_hash == local[0].config_hash

@@ -2,13 +2,32 @@
 
 from __future__ import annotations
 
+from collections.abc import Iterator, Mapping
+from contextlib import contextmanager
 from pathlib import Path
 
 MODEL_DIR = Path(__file__).resolve().parents[2] / "results" / "models"
 
+_PROVIDED: dict[str, Path] = {}
+
+
+@contextmanager
+def provided_models(files: Mapping[str, Path]) -> Iterator[None]:
+    """Within the block, a ``pretrained`` reference in ``files`` names the file it maps to: the copy a task
+    carried to a machine where the reference's own path need not exist."""
+    saved = dict(_PROVIDED)
+    _PROVIDED.update(files)
+    try:
+        yield
+    finally:
+        _PROVIDED.clear()
+        _PROVIDED.update(saved)
+
 
 def pretrained_path(ref: str) -> Path:
     """A ``pretrained`` model: the path as given, else relative to the repository (``results/models/...``)."""
+    if ref in _PROVIDED:
+        return _PROVIDED[ref]
     path = Path(ref)
     if not path.is_absolute() and not path.exists() and (MODEL_DIR.parents[1] / path).exists():
         return MODEL_DIR.parents[1] / path
