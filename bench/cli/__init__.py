@@ -48,7 +48,7 @@ models    bench.cli.models:add_models      show or inspect model files, or rewri
 planners  bench.cli.planners:add_planners  list the registered planners (with NAME: its settings)
 evaluate  bench.cli.evaluate:add_evaluate  run a planner and print its metrics
 render    bench.cli.evaluate:add_render    draw a rollout as a GIF animation or a PNG picture
-bench     bench.speed:add_bench            speed benchmarks: env (simulator), rl (learners), plan (offline planners), cluster
+bench     bench.speed:add_bench            speed benchmarks: env (simulator), rl (learners), plan (planners), cluster
 recipes   bench.cli.train:add_recipes      list the training recipes (uavbench train --recipe NAME)
 train     bench.cli.train:add_train        train an RL planner (progress bar, TensorBoard, checkpoints, --resume)
 run       bench.run.cli:add_run            run an experiment (resumable: finished cells are skipped)
