@@ -6,8 +6,7 @@ from __future__ import annotations
 import hashlib
 import json
 import os
-from dataclasses import asdict, dataclass, field
-from functools import cached_property
+from dataclasses import asdict, dataclass, field, replace
 from pathlib import Path
 from typing import Any
 
@@ -185,13 +184,19 @@ class Cell:
     label: str = ""
 
     def key(self) -> dict[str, Any]:
-        """What defines the run, the maps' and a pretrained model's content included."""
-        return dict(self._key)
+        """What defines the run, the maps' and a pretrained model's content included (read now, so an edited
+        file is seen; a :meth:`frozen` copy keeps what was read when it was made)."""
+        kept = self.__dict__.get("_frozen_key")
+        return dict(kept) if kept is not None else self._read_key()
 
-    @cached_property
-    def _key(self) -> dict[str, Any]:
-        # computed once, where the cell is made: a copy sent to another machine (pickled with it) keeps the
-        # digests of files that machine may not have
+    def frozen(self) -> Cell:
+        """A copy whose key (and so its hashes) is this cell's now: sent to another machine, pickled with it,
+        it keeps the digests of files that machine need not have."""
+        c = replace(self)
+        object.__setattr__(c, "_frozen_key", self.key())
+        return c
+
+    def _read_key(self) -> dict[str, Any]:
         k = asdict(self)
         del k["budget_unit"], k["label"]  # documentation only: not part of what defines the run
         if not self.variant:
@@ -215,10 +220,10 @@ class Cell:
             k["train_maps_sha"] = [_map_sha(m, missing_ok=True) for m in extra]
         return k
 
-    @cached_property
+    @property
     def config_hash(self) -> str:
         """Hash of everything that defines the run: a finished record with this hash is not rerun."""
-        return _hash(self._key)
+        return _hash(self.key())
 
     @property
     def train_key(self) -> dict[str, Any]:
@@ -227,7 +232,7 @@ class Cell:
         del k["test_map"], k["episodes"], k["test_map_sha"]
         return k
 
-    @cached_property
+    @property
     def train_hash(self) -> str:
         return _hash(self.train_key)
 

@@ -10,6 +10,7 @@ this way, so the records are the same whichever ran them.
 
 from __future__ import annotations
 
+import dataclasses
 import sys
 import tempfile
 from dataclasses import dataclass, field
@@ -64,7 +65,9 @@ def make_task(group: Group, models_dir: str | None) -> Task:
     model = None
     if group.learns and models_dir:
         model = read_cache(Path(models_dir) / group.head.train_hash)
-    return Task(group, maps, model, _pretrained(group))
+    # the cells' keys read here, where the files are: the worker's records keep the driver's hashes
+    sent = dataclasses.replace(group, cells=[c.frozen() for c in group.cells])
+    return Task(sent, maps, model, _pretrained(group))
 
 
 def _pretrained(group: Group) -> dict[str, tuple[str, bytes]]:
