@@ -235,8 +235,10 @@ class ONNXPlanner(Planner):
 
 
 def policy_path(model: str) -> Path:
-    """The file a ``model`` setting names (empty: :data:`SHIPPED_ONNX`)."""
-    return Path(model) if model else SHIPPED_ONNX
+    """The file a ``model`` setting names (empty: :data:`SHIPPED_ONNX`); on a worker, the copy its task carried."""
+    from planners.rl.paths import pretrained_path
+
+    return pretrained_path(model) if model else SHIPPED_ONNX
 
 
 def _session(path: Path, threads: int) -> Any:

@@ -6,6 +6,8 @@ import io
 from collections.abc import Iterable
 from typing import Any
 
+import pytest
+
 from bench.experiment import parse_experiment
 from bench.results.record import Record
 from bench.run.backends import Backend, InProcess, drive
@@ -149,4 +151,29 @@ def test_a_task_carries_its_pretrained_model_file(tmp_path: Any, monkeypatch: An
     monkeypatch.chdir(elsewhere)
     away = settle(run_task(task), None)
     assert [r.status for r in away] == ["ok"] and away[0].info["model"] == "mymodel.zip" == local[0].info["model"]
+    assert away[0].metrics["coverage"] == local[0].metrics["coverage"] and away[0].config_hash == local[0].config_hash
+
+
+def test_a_task_carries_the_onnx_policy_file(tmp_path: Any, monkeypatch: Any) -> None:
+    """The onnx planner's ``model`` file travels with its task like a ``pretrained`` model."""
+    import shutil
+
+    pytest.importorskip("onnxruntime")
+    from bench.run.carry import make_task, run_task, settle
+    from planners.rl.paths import MODEL_DIR
+
+    user, elsewhere = tmp_path / "user", tmp_path / "elsewhere"
+    user.mkdir()
+    elsewhere.mkdir()
+    shutil.copy(MODEL_DIR / "ppo_E1_3uav.onnx", user / "policy.onnx")
+    monkeypatch.chdir(user)
+    exp = parse_experiment({"name": "onnx", "test_maps": ["E1"], "seeds": [0], "episodes": 1,
+                            "planners": {"onnx": {"settings": {"model": "policy.onnx"}}}})
+    (task,) = [make_task(g, None) for g in make_groups(exp, exp.cells())]
+    assert set(task.pretrained) == {"policy.onnx"}
+    local = settle(run_task(task), None)
+    (user / "policy.onnx").unlink()
+    monkeypatch.chdir(elsewhere)
+    away = settle(run_task(task), None)
+    assert [r.status for r in away] == ["ok"] and away[0].info["model"] == "policy.onnx" == local[0].info["model"]
     assert away[0].metrics["coverage"] == local[0].metrics["coverage"] and away[0].config_hash == local[0].config_hash

@@ -70,23 +70,27 @@ def make_task(group: Group, models_dir: str | None) -> Task:
     return Task(sent, maps, model, _pretrained(group))
 
 
+#: the settings that name a model file a worker must read: the learners' ``pretrained``, the onnx planner's ``model``
+MODEL_SETTINGS = ("pretrained", "model")
+
+
 def _pretrained(group: Group) -> dict[str, tuple[str, bytes]]:
     """The model files the group's ``pretrained`` settings name, with their bytes (one the driver cannot read
     is left to the worker's own check, which says why)."""
     from envs.maps import FileRefused, read_regular_file
+    from planners.rl.paths import pretrained_path
 
     out: dict[str, tuple[str, bytes]] = {}
     for c in group.cells:
-        ref = c.settings.get("pretrained")
-        if not isinstance(ref, str) or not ref or ref in out:
-            continue
-        from planners.rl.paths import pretrained_path
-
-        path = pretrained_path(ref)
-        try:
-            out[ref] = (str(path), read_regular_file(path, MAX_MODEL_BYTES, "pretrained model"))
-        except (OSError, FileRefused):
-            continue
+        for key in MODEL_SETTINGS:
+            ref = c.settings.get(key)
+            if not isinstance(ref, str) or not ref or ref in out:
+                continue
+            path = pretrained_path(ref)
+            try:
+                out[ref] = (str(path), read_regular_file(path, MAX_MODEL_BYTES, "pretrained model"))
+            except (OSError, FileRefused):
+                continue
     return out
 
 
