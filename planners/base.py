@@ -65,6 +65,8 @@ class Planner(ABC):
     learns: ClassVar[bool] = False
     recurrent: ClassVar[bool] = False
     offline: ClassVar[bool] = False
+    #: acts with a learned policy it is given (a file trained elsewhere), not one it trains or a plan
+    policy: ClassVar[bool] = False
     #: the map knowledge it can play with (``EnvConfig.sensing``): ``known`` (the whole map) and/or
     #: ``radius`` (an unknown map revealed by the UAVs' sensors). A planner that reads the true map (offline
     #: tours, greedy on the truth) must not claim ``radius``; it is refused there with one line

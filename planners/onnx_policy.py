@@ -166,6 +166,7 @@ class ONNXPlanner(Planner):
 
     name = "onnx"
     label = "ONNX policy"
+    policy = True  # trained elsewhere: Table 4 shows its decision time beside the learners'
     #: like the SB3 planners: a policy acts on what it observes (the team's belief on an unknown map)
     sensing_modes = frozenset({"known", "radius"})
     Settings = ONNXSettings

@@ -200,3 +200,19 @@ def test_a_replaced_policy_file_is_another_run(tmp_path):
     shutil.copy(SHIPPED_ONNX, path)
     assert cell().config_hash != before
     assert Cell("onnx", None, "E1", 3, 4, "shaped", 0, None, 2).key()["model_sha"] is not None  # the default
+
+
+def test_an_onnx_row_in_tables_3_and_4(tmp_path):
+    """A policy file trained elsewhere: Table 4 shows its decision time and no training time; Table 3 says it
+    was given as a file, not planned per map."""
+    exp = tmp_path / "pol.toml"
+    exp.write_text('name = "pol"\ntrain_maps = ["E1"]\ntest_maps = ["E1", "E2"]\nseeds = [0]\nepisodes = 1\n'
+                   '[planners.onnx]\nsettings = { shield = true }\n')
+    out = tmp_path / "out"
+    assert main(["run", str(exp), "--out", str(out), "--jobs", "1"]) in (0, None)
+    assert main(["report", str(exp), "--out", str(out)]) in (0, None)
+    row = next(line for line in (out / "tables" / "table4.md").read_text().splitlines()
+               if line.startswith("| ONNX policy"))
+    cells = [c.strip() for c in row.strip("|").split("|")]
+    assert float(cells[2].split()[0]) > 0 and cells[4] == "—"  # decision time measured, no training here
+    assert "— (policy file)" in (out / "tables" / "table3.md").read_text()

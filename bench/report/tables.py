@@ -47,7 +47,8 @@ def table3(rows: list[Row], ctx: Context) -> Table:
     blank = ["", ""] if how == "t" else ["", "", ""]
     for (planner, _variant, _setting, _budget), per in keyed.items():
         first = next(iter(per.values()))
-        line = [first.label + setting_label(first, ctx.vary_setting), first.train_map or "— (plans per map)",
+        line = [first.label + setting_label(first, ctx.vary_setting),
+                first.train_map or ("— (policy file)" if _given_policy(first) else "— (plans per map)"),
                 first.budget_text()]
         crow: list[Any] = [planner, first.label, first.train_map or "", first.uavs, first.actions, first.reward,
                            "" if first.budget is None else first.budget, first.budget_unit, first.n]
@@ -77,6 +78,16 @@ def table3(rows: list[Row], ctx: Context) -> Table:
     return Table("table3", "Table 3 — coverage on maps not trained on", caption, header, md, csv_header, cs)
 
 
+def _given_policy(r: Row) -> bool:
+    """A row of a planner that acts with a policy file trained elsewhere (``onnx``): no training time here."""
+    from planners import PLANNERS
+
+    try:
+        return bool(PLANNERS[r.planner].policy)
+    except (KeyError, ValueError, ImportError):  # a plug-in not installed where the report is built
+        return False
+
+
 def table4(rows: list[Row], ctx: Context) -> Table:
     """RL decision time and training time, on the train map (the paper: PPO, 3 UAVs, E1)."""
     how = ctx.stats
@@ -87,7 +98,7 @@ def table4(rows: list[Row], ctx: Context) -> Table:
                   "paper_training_min", "train_steps_per_s_mean", *est_cols("coverage_pct", how)]
     md, cs = [], []
     for r in rows:
-        if not r.learns or r.test_map != r.train_map:
+        if not (r.learns and r.test_map == r.train_map or _given_policy(r) and r.test_map == ctx.train_maps[0]):
             continue
         dec, fit, cov = r.est("decision_ms", how), r.est("fit_s", how), r.est("coverage", how)
         done = r.values.get("trained_steps") or [float(r.budget or 0)] * r.n
@@ -96,15 +107,19 @@ def table4(rows: list[Row], ctx: Context) -> Table:
         is_paper = r.planner == PAPER_TABLE4["planner"]
         p_dec = PAPER_TABLE4["decision_s"] if is_paper else None
         p_fit = PAPER_TABLE4["training_min"] if is_paper else None
+        trained_here = r.learns
+        fit_cells = est_csv(fit, 1 / 60) if trained_here else [""] * len(est_cols("t", how))
         md.append([r.label + setting_label(r, ctx.vary_setting), r.budget_text(), fmt_est(dec, scale=1e-3),
-                   paper_text(p_dec), fmt_est(fit, scale=1 / 60), paper_text(p_fit), paper_num(sps_m),
+                   paper_text(p_dec), fmt_est(fit, scale=1 / 60) if trained_here else "—", paper_text(p_fit),
+                   paper_num(sps_m) if trained_here else "—",
                    fmt_est(cov, scale=100, fixed=1), str(r.n)])
         cs.append([r.planner, r.label, r.train_map, r.uavs, r.actions, r.reward,
                    "" if r.budget is None else r.budget, r.n, *est_csv(dec, 1e-3),
-                   "" if p_dec is None else p_dec, *est_csv(fit, 1 / 60), "" if p_fit is None else p_fit,
-                   num(sps_m), *est_csv(cov, 100)])
+                   "" if p_dec is None else p_dec, *fit_cells,
+                   "" if p_fit is None else p_fit, num(sps_m), *est_csv(cov, 100)])
     caption = ["Decision time: wall time of one joint decision of all UAVs during evaluation on the train map. "
-               f"Training time: wall time of `fit(budget)`. {ctx.interval_words[:1].upper()}{ctx.interval_words[1:]}. "
+               "Training time: wall time of `fit(budget)` (a policy file trained elsewhere, the `onnx` planner: "
+               f"none here). {ctx.interval_words[:1].upper()}{ctx.interval_words[1:]}. "
                "Paper: Table 4 (PPO, 3 UAVs, 12x12 E1; its training budget is not stated beyond 1020 min).",
                ctx.budget_line(learners=True), ctx.hardware_line()]
     return Table("table4", "Table 4 — RL time per decision and training time", caption, header, md, csv_header, cs)

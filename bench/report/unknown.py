@@ -51,7 +51,11 @@ def _family(planner: str, radius: str) -> str:
     # the offline planners are the reference rows: they only ever play the known map
     from planners import PLANNERS
 
-    return f"{planner} (offline)" if planner in PLANNERS and PLANNERS[planner].offline else planner
+    try:
+        offline = PLANNERS[planner].offline
+    except (KeyError, ValueError):  # a plug-in not installed (or broken) where the report is built
+        offline = False
+    return f"{planner} (offline)" if offline else planner
 
 
 def summarise(records: list[Record], experiment: str) -> list[dict[str, Any]]:
