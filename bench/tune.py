@@ -19,7 +19,7 @@ from typing import Any
 
 import numpy as np
 
-from envs.config import EnvConfig
+from envs.config import MAX_UAVS, EnvConfig
 from planners.atomic import write_text
 
 
@@ -167,7 +167,7 @@ def add_tune(t: argparse.ArgumentParser) -> None:
     t.add_argument("--study-name", help="default PLANNER_MAP_NuAV")
     t.add_argument("--map", default="E1")
     add_unreachable_arg(t)
-    t.add_argument("--uavs", type=int_in(1, 64), default=3)
+    t.add_argument("--uavs", type=int_in(1, MAX_UAVS), default=3)
     t.add_argument("--timesteps", type=int_in(1, 10**10), default=50_000, help="training agent-steps per trial")
     t.add_argument("--eval-maps", nargs="+", help="maps scored after training (default: the training map)")
     t.add_argument("--episodes", type=int_in(1, 100_000), default=3)

@@ -31,7 +31,8 @@ FRONTIER_CAP = 63
 """The largest value of the ``frontier`` channel (distances at or beyond it, and unreachable cells)."""
 I_MAX_LIMIT = 100_000
 """The largest step limit of an episode (a 64x64 map with one UAV needs about 12,000 steps)."""
-MAX_UAVS = 64
+MAX_UAVS = 128
+"""The largest team (``n_uavs``, ``--uavs``, ``starts:N:MAP``, a Moving AI map's ``n_starts``)."""
 SENSING_MAX = 64
 """The largest sensor radius (``sensing``): a (2r+1) x (2r+1) window round each UAV."""
 UNKNOWN = 3

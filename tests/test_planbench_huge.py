@@ -19,5 +19,5 @@ def test_huge_table_measures_each_planner_in_its_own_process(monkeypatch, tmp_pa
 
 
 def test_huge_options_are_checked():
-    assert main(["bench", "plan", "--huge", "--huge-uavs", "65"]) == 2
+    assert main(["bench", "plan", "--huge", "--huge-uavs", "129"]) == 2
     assert main(["bench", "plan", "--huge", "--huge-maps", "spiral"]) == 2

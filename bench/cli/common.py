@@ -14,7 +14,7 @@ from collections.abc import Callable, Sequence
 from pathlib import Path
 from typing import Any, NoReturn
 
-from envs.config import I_MAX_LIMIT, EnvConfig
+from envs.config import I_MAX_LIMIT, MAX_UAVS, EnvConfig
 from envs.maps import STARTS_PREFIX, UNREACHABLE_RULES, with_unreachable
 
 EXIT_USAGE = 2
@@ -229,7 +229,7 @@ def add_task_args(p: argparse.ArgumentParser, planner: bool = True) -> None:
     if planner:
         p.add_argument("--planner", required=True, help="registered planner name (see `uavbench planners`)")
     p.add_argument("--map", default="E1", help="built-in map name (E1, E2, E3) or path to a map file")
-    p.add_argument("--uavs", type=int_in(1, 64), default=3, help="number of UAVs (default 3)")
+    p.add_argument("--uavs", type=int_in(1, MAX_UAVS), default=3, help="number of UAVs (default 3)")
     p.add_argument("--actions", type=int, choices=(4, 5, 8), default=4, help="action set (default 4)")
     p.add_argument("--reward", choices=("T1", "T2", "T3", "shaped"), help="reward function (default shaped)")
     p.add_argument("--footprint", type=int_in(1, 64), nargs=2, metavar=("ROWS", "COLS"), help="camera footprint")
@@ -239,7 +239,7 @@ def add_task_args(p: argparse.ArgumentParser, planner: bool = True) -> None:
     p.add_argument("--sensing", type=sensing_arg, metavar="R|known",
                    help="known (default: the whole map is known) or a sensor radius R >= 1 (an unknown map)")
     add_unreachable_arg(p)
-    p.add_argument("--n-starts", type=int_in(1, 64), metavar="N",
+    p.add_argument("--n-starts", type=int_in(1, MAX_UAVS), metavar="N",
                    help="start cells of a Moving AI .map (N corner starts, default 8) or a generated map (N on the "
                         "first free cells): the map reference starts:N:MAP")
     if planner:

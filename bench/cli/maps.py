@@ -6,6 +6,7 @@ import argparse
 import sys
 
 from bench.cli.common import EXIT_USAGE, UsageError, check_out, error, int_in
+from envs.config import MAX_UAVS
 from envs.maps import (
     N_STARTS,
     POCKET_RULES,
@@ -35,7 +36,7 @@ def add_maps(m: argparse.ArgumentParser) -> None:
                    help="import: rows R0..R0+H-1 and columns C0..C0+W-1 (0-based)")
     m.add_argument("--starts", metavar="corner|random|SCEN",
                    help="import: start cells: corner (default), random (none: seeded random starts) or a .scen file")
-    m.add_argument("--n-starts", type=int_in(1, 64), help=f"import: start cells to place (default {N_STARTS})")
+    m.add_argument("--n-starts", type=int_in(1, MAX_UAVS), help=f"import: start cells to place (default {N_STARTS})")
     m.add_argument("--out", help="import: write the text map here (default: print it)")
     m.set_defaults(func=cmd_maps)
 

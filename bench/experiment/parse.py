@@ -23,6 +23,7 @@ from bench.experiment.model import (
     PlannerSpec,
 )
 from bench.experiment.recipe_ref import resolve_recipe
+from envs.config import MAX_UAVS
 from planners.plugins import PluginError
 from planners.settings import defaults_of
 
@@ -138,8 +139,8 @@ def _axes(data: dict[str, Any], fail: Any) -> dict[str, tuple[Any, ...]]:
 
 def _check_axis_values(lists: dict[str, tuple[Any, ...]], fail: Any) -> None:
     for u in lists.get("uavs", ()):
-        if not 1 <= u <= 64:
-            raise fail(f"uavs: {u} is not in 1..64")
+        if not 1 <= u <= MAX_UAVS:
+            raise fail(f"uavs: {u} is not in 1..{MAX_UAVS}")
     for a in lists.get("actions", ()):
         if a not in (4, 5, 8):
             raise fail(f"actions: {a} is not one of 4, 5, 8")

@@ -35,7 +35,7 @@ from typing import Any
 import numpy as np
 
 from bench.cli.common import UsageError, add_unreachable_arg, check_out, float_in, int_in, sensing_arg, task_map
-from envs.config import EnvConfig
+from envs.config import MAX_UAVS, EnvConfig
 from envs.sim import CoverageSim
 from planners.atomic import dumps, write_text
 from planners.provenance import machine
@@ -260,7 +260,7 @@ def add_env(b: argparse.ArgumentParser) -> None:
     b.add_argument("--markdown", action="store_true", help="print the result as a markdown table")
     b.add_argument("--seconds", type=float_in(0, 3600), default=2.0, help="seconds per measured cell")
     b.add_argument("--copies", type=int_in(1, 4096), nargs="+", default=[1, 16, 64, 256])
-    b.add_argument("--uavs", type=int_in(1, 64), nargs="+", default=[3, 8])
+    b.add_argument("--uavs", type=int_in(1, MAX_UAVS), nargs="+", default=[3, 8])
     b.add_argument("--map", default="E1")
     add_unreachable_arg(b)
     b.add_argument("--sensing", type=sensing_arg, default="known", metavar="R|known",

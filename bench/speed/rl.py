@@ -38,6 +38,7 @@ import time
 from pathlib import Path
 from typing import Any
 
+from envs.config import MAX_UAVS
 from planners.provenance import machine_load
 
 DEFAULT_SKETCH = Path(__file__).resolve().parents[2].parent / "shared" / "reference" / "sketch_ppo.py"
@@ -321,7 +322,7 @@ def add_arguments(b: argparse.ArgumentParser) -> None:
     b.add_argument("--episodes", type=int_in(1, 100_000), default=20, help="episodes per eval cell (default 20)")
     b.add_argument("--seed", type=int_in(0, 2**32 - 1), default=0)
     b.add_argument("--sizes", type=int_in(4, 64), nargs="+", default=[8, 12, 16, 20, 24], help="random map sides")
-    b.add_argument("--uav-counts", type=int_in(1, 64), nargs="+", default=[3, 4, 5, 6, 7, 8])
+    b.add_argument("--uav-counts", type=int_in(1, MAX_UAVS), nargs="+", default=[3, 4, 5, 6, 7, 8])
     b.add_argument("--timesteps", type=int_in(1, 10**10), default=100_000,
                    help="agent-steps per training run (default 1e5)")
     b.add_argument("--threads", type=int_in(1, 1024), default=1, help="torch threads for both (default 1)")
@@ -334,7 +335,7 @@ def add_arguments(b: argparse.ArgumentParser) -> None:
                    "(default: the shipped one)")
     b.add_argument("--map", default="E1")
     add_unreachable_arg(b)
-    b.add_argument("--uavs", type=int_in(1, 64), default=3)
+    b.add_argument("--uavs", type=int_in(1, MAX_UAVS), default=3)
     b.add_argument("--calls", type=int_in(1, 10**8), default=3000,
                    help="decisions timed per round (default 3000)")
     b.add_argument("--rounds", type=int_in(1, 1000), default=5,

@@ -7,6 +7,7 @@ from collections.abc import Iterator, Mapping
 from contextlib import contextmanager
 from pathlib import Path
 
+from envs.config import MAX_UAVS
 from envs.maps.files import FileRefused, read_regular_file
 from envs.maps.generators import GENERATORS, generated_map
 from envs.maps.grid import (
@@ -89,8 +90,8 @@ def _starts_prefix(ref: str) -> tuple[str, int | None]:
     if not ref.startswith(STARTS_PREFIX):
         return ref, None
     n, _, rest = ref[len(STARTS_PREFIX):].partition(":")
-    if not (n.isdigit() and 1 <= int(n) <= 64) or not rest:
-        raise MapError(ref, f"expected {STARTS_PREFIX}N:MAP with N in 1..64")
+    if not (n.isdigit() and 1 <= int(n) <= MAX_UAVS) or not rest:
+        raise MapError(ref, f"expected {STARTS_PREFIX}N:MAP with N in 1..{MAX_UAVS}")
     return rest, int(n)
 
 

@@ -7,6 +7,7 @@ from pathlib import Path
 
 import numpy as np
 
+from envs.config import MAX_UAVS
 from envs.maps.files import FileRefused, read_regular_file
 from envs.maps.grid import GridMap, MapError, _check_decodes, _check_pockets_rule, _check_side, _finish
 
@@ -147,8 +148,8 @@ def movingai_map(data: bytes | str, source: str = "<string>", name: str | None =
     :param pockets: ``error`` refuses cells no UAV reaches, ``obstacle`` makes them obstacles
     """
     _check_pockets_rule(pockets)
-    if not 1 <= n_starts <= 64:
-        raise ValueError(f"n_starts must be in 1..64, got {n_starts}")
+    if not 1 <= n_starts <= MAX_UAVS:
+        raise ValueError(f"n_starts must be in 1..{MAX_UAVS}, got {n_starts}")
     text = _check_decodes(data, source) if isinstance(data, bytes) else data
     blocked, first = _movingai_grid(text, source)
     full = (int(blocked.shape[0]), int(blocked.shape[1]))
