@@ -14,8 +14,10 @@ Two tables, each a product of axes with one record per cell (rendering is a sepa
    UAVs, one seed: plan time and steps of each planner beside ``greedy``'s (an online planner: its
    episode takes about a minute there).
 4. **huge** (``--huge``): 256x256 generated maps (seed 1, ``--huge-uavs`` start cells, 16 by
-   default) and ``--huge-maps``; every planner in a fresh process, so each record has the peak resident
-   memory of its own process (``resource.getrusage``) beside plan time, process wall time and steps.
+   default) or Moving AI ``.map`` files (``--huge-maps``); every planner in a fresh process, so each record
+   has the peak resident memory of its own process (``resource.getrusage``) beside plan time, process wall
+   time, steps and the lower bound; ``--huge-set PLANNER:KEY=VALUE`` sets a planner's settings (e.g. fewer
+   generations) and ``--huge-timeout`` stops a cell that runs past it (recorded as stopped).
 
 Every flown plan is executed in the shared simulator by :func:`bench.evaluate.evaluate`, so the metrics are
 the ones every planner gets. The machine (CPU count, load average before and after) is printed with the
@@ -26,6 +28,7 @@ tables because timings on a shared machine are noisy.
     uavbench bench plan --quick          # 2 seeds, 1 repeat, sizes 12/24, UAVs 3/8
     uavbench bench plan --large --skip main --skip scaling   # the 64x64 table only
     uavbench bench plan --huge --skip main --skip scaling    # the 256x256 table only (minutes)
+    uavbench bench plan --huge --skip main --skip scaling --huge-uavs 100 --huge-timeout 600
 
 The summaries and the markdown are in :mod:`bench.speed.plan_tables`.
 """
@@ -57,8 +60,8 @@ from bench.speed.plan_tables import (
     summarize_main,
     summarize_scaling,
 )
-from envs.config import EnvConfig
-from envs.maps import random_map
+from envs.config import MAX_UAVS, EnvConfig
+from envs.maps import STARTS_PREFIX, random_map
 from planners import PLANNERS
 from planners.atomic import write_text
 from planners.provenance import machine_load
@@ -77,15 +80,17 @@ def _timed_plan(planner: Any) -> tuple[float, float]:
     return planner.timings.plan_s, time.process_time() - c0
 
 
-def run_one(name: str, cfg: EnvConfig, seed: int, repeats: int) -> dict[str, Any]:
-    """One record: ``repeats`` fresh planners with the same seed each plan once (timed: wall and CPU, the
-    median is kept); the first one's plan is then flown by :func:`evaluate` for the metrics."""
+def run_one(name: str, cfg: EnvConfig, seed: int, repeats: int, params: dict[str, Any] | None = None
+            ) -> dict[str, Any]:
+    """One record: ``repeats`` fresh planners with the same seed (and settings ``params``) each plan once
+    (timed: wall and CPU, the median is kept); the first one's plan is then flown by :func:`evaluate`."""
     cls = PLANNERS[name]
-    planner = cls(cfg, seed=seed).fit()
+    params = params or {}
+    planner = cls(cfg, seed=seed, **params).fit()
     wall, cpu = [], []
     if cls.offline:
         for i in range(repeats):
-            w, c = _timed_plan(planner if i == 0 else cls(cfg, seed=seed).fit())
+            w, c = _timed_plan(planner if i == 0 else cls(cfg, seed=seed, **params).fit())
             wall.append(w)
             cpu.append(c)
     res = evaluate(planner, episodes=1, seed=seed)  # flies the plan made above (plans are cached)
@@ -148,38 +153,66 @@ def large_table(planners: tuple[str, ...], emit: Any) -> list[dict[str, Any]]:
     return out
 
 
-def huge_cell(name: str, path: str, uavs: int) -> dict[str, Any]:
+def huge_cell(name: str, ref: str, uavs: int, params: dict[str, Any] | None = None) -> dict[str, Any]:
     """One record of the huge table, measured in this process (run it in a fresh one: the peak resident
     memory ``ru_maxrss`` is the process's)."""
+    import os
     import resource
 
-    t0 = time.perf_counter()
-    rec = run_one(name, EnvConfig(map=path, n_uavs=uavs, actions=4), 0, 1)
+    t0, load0 = time.perf_counter(), os.getloadavg()
+    rec = run_one(name, EnvConfig(map=ref, n_uavs=uavs, actions=4), 0, 1, params)
     rec["process_wall_s"] = round(time.perf_counter() - t0, 2)
+    rec["load_avg"] = [round(x, 2) for x in (*load0, *os.getloadavg())]  # 1/5/15 min, before then after
     rec["peak_rss_mb"] = round(resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024, 1)  # KB on Linux
-    rec["map"] = Path(path).stem
+    rec["map"] = Path(ref.rpartition(":")[2]).stem
+    if params:
+        rec["settings"] = params
     return rec
 
 
-def huge_table(planners: tuple[str, ...], maps: tuple[str, ...], uavs: int, emit: Any) -> list[dict[str, Any]]:
-    """Each planner x 256x256 map in a fresh ``python -m bench.speed.plan --cell`` process."""
-    import subprocess
-
+def _huge_maps(maps: tuple[str, ...], uavs: int, tmp: str) -> list[tuple[str, str]]:
+    """(label, map reference) of each huge map: a generator name is written as a 256x256 text map with ``uavs``
+    start cells; a Moving AI ``.map`` file gets ``uavs`` start cells by ``starts:N:``."""
     from envs.maps import GENERATORS
 
     out = []
-    with tempfile.TemporaryDirectory() as tmp:
-        for kind in maps:
+    for kind in maps:
+        if kind in GENERATORS:
             path = Path(tmp) / f"{kind}{HUGE_SIDE}_s1.txt"
             path.write_text(GENERATORS[kind](HUGE_SIDE, HUGE_SIDE, 1, n_starts=uavs).to_text())
+            out.append((path.stem, str(path)))
+        else:
+            out.append((Path(kind).stem, f"{STARTS_PREFIX}{uavs}:{kind}"))
+    return out
+
+
+def _huge_run(name: str, ref: str, uavs: int, params: dict[str, Any], timeout: float) -> dict[str, Any]:
+    """One huge cell in a fresh process, stopped after ``timeout`` seconds (0: never)."""
+    import subprocess
+
+    cmd = [sys.executable, "-m", "bench.speed.plan", "--cell", name, ref, str(uavs)]
+    cmd += [f"--set={k}={json.dumps(v)}" for k, v in params.items()]
+    label = Path(ref.rpartition(":")[2]).stem
+    try:
+        run = subprocess.run(cmd, capture_output=True, text=True, check=False, timeout=timeout or None)
+    except subprocess.TimeoutExpired:
+        return {"planner": name, "map": label, "n_uavs": uavs, "error": f"stopped after {timeout:.0f} s",
+                "timeout_s": timeout}
+    if run.returncode != 0:
+        why = (run.stderr.strip().splitlines() or ["no output"])[-1]
+        return {"planner": name, "map": label, "n_uavs": uavs, "error": why}
+    return dict(json.loads(run.stdout.strip().splitlines()[-1]))
+
+
+def huge_table(planners: tuple[str, ...], maps: tuple[str, ...], uavs: int, emit: Any,
+               settings: dict[str, dict[str, Any]] | None = None, timeout: float = 0) -> list[dict[str, Any]]:
+    """Each planner x 256x256 map in a fresh ``python -m bench.speed.plan --cell`` process (``settings``:
+    planner -> its settings; ``timeout``: seconds a cell may take, 0 for no limit)."""
+    out = []
+    with tempfile.TemporaryDirectory() as tmp:
+        for _label, ref in _huge_maps(maps, uavs, tmp):
             for name in planners:
-                cmd = [sys.executable, "-m", "bench.speed.plan", "--cell", name, str(path), str(uavs)]
-                run = subprocess.run(cmd, capture_output=True, text=True, check=False)
-                if run.returncode != 0:
-                    why = (run.stderr.strip().splitlines() or ["no output"])[-1]
-                    rec: dict[str, Any] = {"planner": name, "map": path.stem, "n_uavs": uavs, "error": why}
-                else:
-                    rec = json.loads(run.stdout.strip().splitlines()[-1])
+                rec = _huge_run(name, ref, uavs, (settings or {}).get(name, {}), timeout)
                 emit({"table": "huge", **rec})
                 out.append(rec)
     return out
@@ -196,8 +229,14 @@ def add_plan(ap: argparse.ArgumentParser) -> None:
     ap.add_argument("--large", action="store_true", help="also the 64x64 table with 8 UAVs (greedy: minutes)")
     ap.add_argument("--huge", action="store_true",
                     help="also the 256x256 table (every planner in its own process, peak memory; minutes)")
-    ap.add_argument("--huge-uavs", type=int, default=16, help="UAVs of the huge table (default 16, at most 64)")
-    ap.add_argument("--huge-maps", default=",".join(HUGE_MAPS), help="generators of the huge table")
+    ap.add_argument("--huge-uavs", type=int, default=16,
+                    help=f"UAVs of the huge table (default 16, at most {MAX_UAVS})")
+    ap.add_argument("--huge-maps", default=",".join(HUGE_MAPS),
+                    help="generators (256x256, seed 1) or Moving AI .map files of the huge table, comma-separated")
+    ap.add_argument("--huge-set", action="append", default=[], metavar="PLANNER:KEY=VALUE",
+                    help="a planner setting of the huge table (repeatable), e.g. ga:generations=10")
+    ap.add_argument("--huge-timeout", type=float, default=0.0,
+                    help="seconds each huge cell may take before it is stopped and recorded so (default 0: no limit)")
     ap.add_argument("--quick", action="store_true", help="2 seeds, 1 repeat, sizes 12/24 and UAVs 3/8")
     ap.add_argument("--out", help="also write all records and summaries to this JSON file")
     ap.set_defaults(func=cmd_plan)
@@ -219,7 +258,8 @@ def cmd_plan(a: argparse.Namespace) -> int:
     scal_recs = ([] if "scaling" in a.skip else
                  scaling_table(sseeds, sizes, uavs, tuple(p for p in planners if p in SCALING_PLANNERS), emit))
     large_recs = large_table(planners, emit) if a.large else []
-    huge_recs = huge_table(planners, huge_maps, a.huge_uavs, emit) if a.huge else []
+    huge_recs = (huge_table(planners, huge_maps, a.huge_uavs, emit, _huge_settings(a.huge_set), a.huge_timeout)
+                 if a.huge else [])
     after = machine_load()
     summary = {"machine_before": before, "load_avg_after": after["load_avg"],
                "wall_s": round(time.perf_counter() - t0, 1),
@@ -241,8 +281,15 @@ def _checked(a: argparse.Namespace) -> tuple[tuple[str, ...], tuple[str, ...]]:
     from envs.maps import GENERATORS
 
     huge_maps = tuple(m for m in a.huge_maps.split(",") if m)
-    if not 1 <= a.huge_uavs <= 64 or any(m not in GENERATORS for m in huge_maps):
-        raise UsageError(f"--huge-uavs must be 1..64 and --huge-maps among {', '.join(GENERATORS)}")
+    if not 1 <= a.huge_uavs <= MAX_UAVS or any(m not in GENERATORS and not m.endswith(".map") for m in huge_maps):
+        raise UsageError(f"--huge-uavs must be 1..{MAX_UAVS} and --huge-maps among {', '.join(GENERATORS)} or "
+                         "Moving AI .map files")
+    for m in huge_maps:
+        if m not in GENERATORS and not Path(m).is_file():
+            raise UsageError(f"--huge-maps: {m}: no such file")
+    if a.huge_timeout < 0:
+        raise UsageError("--huge-timeout must be >= 0")
+    _huge_settings(a.huge_set)
     planners = tuple(p for p in a.planners.split(",") if p)
     for p in planners:
         if p not in PLANNERS:
@@ -250,6 +297,19 @@ def _checked(a: argparse.Namespace) -> tuple[tuple[str, ...], tuple[str, ...]]:
     if a.seeds < 1 or a.repeats < 1 or a.scaling_seeds < 1:
         raise UsageError("--seeds, --repeats and --scaling-seeds must be >= 1")
     return planners, huge_maps
+
+
+def _huge_settings(items: list[str]) -> dict[str, dict[str, Any]]:
+    """``--huge-set PLANNER:KEY=VALUE`` items as planner -> settings; a one-line refusal of a bad item."""
+    from bench.cli.common import parse_settings
+
+    out: dict[str, list[str]] = {}
+    for item in items:
+        name, sep, pair = item.partition(":")
+        if not sep or name not in PLANNERS:
+            raise UsageError(f"--huge-set {item!r}: expected PLANNER:KEY=VALUE with a known planner")
+        out.setdefault(name, []).append(pair)
+    return {name: parse_settings(pairs) for name, pairs in out.items()}
 
 
 def _print_tables(a: argparse.Namespace, summary: dict[str, Any], after: dict[str, Any],
@@ -281,10 +341,14 @@ def main(argv: list[str] | None = None) -> int:
     process for :func:`run_huge` (the benchmark itself is ``uavbench bench plan``)."""
     ap = argparse.ArgumentParser(prog="python -m bench.speed.plan")
     ap.add_argument("--cell", nargs=3, metavar=("PLANNER", "MAP", "UAVS"), required=True)
+    ap.add_argument("--set", action="append", default=[], metavar="KEY=VALUE", help="a planner setting")
     a = ap.parse_args(argv)
     try:
-        print(json.dumps(huge_cell(a.cell[0], a.cell[1], int(a.cell[2])), sort_keys=True))
-    except ValueError as e:
+        from bench.cli.common import parse_settings
+
+        params = parse_settings(a.set)
+        print(json.dumps(huge_cell(a.cell[0], a.cell[1], int(a.cell[2]), params), sort_keys=True))
+    except (ValueError, UsageError) as e:
         print(f"planbench: error: {e}", file=sys.stderr)
         return 2
     return 0

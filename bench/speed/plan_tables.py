@@ -37,16 +37,25 @@ def render_large(recs: list[dict[str, Any]]) -> str:
 
 
 def render_huge(recs: list[dict[str, Any]]) -> str:
-    lines = ["| planner | map | UAVs | plan s, wall (CPU) | process wall s | peak memory MB | steps | makespan / LB | "
-             "coverage | UAV coll. | obstacle coll. | waits |", "|" + "---|" * 12]
+    """The huge table: one row per record, steps beside the lower bound and beside the best of ``greedy``
+    and ``boustrophedon`` on the same map (``-`` where neither flew there)."""
+    refs: dict[str, int] = {}
+    for r in recs:
+        if "error" not in r and r["planner"] in ("greedy", "boustrophedon") and r["full_coverage"]:
+            refs[r["map"]] = min(refs.get(r["map"], r["steps"]), r["steps"])
+    lines = ["| planner | map | UAVs | plan s, wall (CPU) | process wall s | peak memory MB | steps | lower bound | "
+             "makespan / LB | best of greedy, boustrophedon | coverage | UAV coll. | obstacle coll. | waits |",
+             "|" + "---|" * 14]
     for r in recs:
         if "error" in r:
-            lines.append(f"| {r['planner']} | {r['map']} | {r['n_uavs']} | refused: {r['error']} |" + " |" * 8)
+            lines.append(f"| {r['planner']} | {r['map']} | {r['n_uavs']} | {r['error']} |" + " |" * 10)
             continue
         plan = (f"online, {r['decision_ms']:.1f} ms/step" if r["plan_s"] == 0
                 else f"{r['plan_s']:.1f} ({r['plan_cpu_s']:.1f})")
+        ref = refs.get(r["map"])
         lines.append(f"| {r['planner']} | {r['map']} | {r['n_uavs']} | {plan} | {r['process_wall_s']:.1f} | "
-                     f"{r['peak_rss_mb']:.0f} | {r['steps']} | {r['makespan_ratio']:.2f} | {r['coverage']:.3f} | "
+                     f"{r['peak_rss_mb']:.0f} | {r['steps']} | {r['lower_bound']} | {r['makespan_ratio']:.2f} | "
+                     f"{'-' if ref is None else ref} | {r['coverage']:.3f} | "
                      f"{r['collisions_uav']} | {r['collisions_obstacle']} | {r['waits']} |")
     return "\n".join(lines)
 
