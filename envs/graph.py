@@ -283,13 +283,32 @@ def belief_frontier_distance(covered: np.ndarray, belief: np.ndarray, nbrs: np.n
 def safe_move(u: int, n: int, pos: Sequence[int] | np.ndarray, nxt: Sequence[int] | np.ndarray, undecided: Any) -> bool:
     """May UAV ``u`` step into cell ``n``? Not into a cell a committed UAV (``nxt[v] >= 0``) will occupy, not
     as a swap with a committed UAV, not onto a UAV still ``undecided`` (it might stay): the simulator's
-    conflict rule (same cell, or a swap) turned into the rule moves are committed by, one UAV at a time."""
-    for v in range(len(pos)):
+    conflict rule (same cell, or a swap) turned into the rule moves are committed by, one UAV at a time.
+    Only the UAVs whose next cell or cell is ``n`` are looked at (found by C-level search), so a call costs
+    about O(U) machine work, not O(U) Python steps (O(U^2) with a list ``undecided``): 100 UAVs stay cheap."""
+    if n < 0:  # no cell: nobody is there or going there
+        return True
+    if any(v != u for v in _indices(nxt, n)):
+        return False
+    for v in _indices(pos, n):
         if v == u:
             continue
         if nxt[v] >= 0:
-            if nxt[v] == n or (nxt[v] == pos[u] and pos[v] == n):
+            if nxt[v] == pos[u]:  # a swap
                 return False
-        elif v in undecided and pos[v] == n:
+        elif v in undecided:
             return False
     return True
+
+
+def _indices(seq: Sequence[int] | np.ndarray, x: int) -> list[int]:
+    """The positions of ``x`` in ``seq`` (a list, tuple or 1-D array)."""
+    if isinstance(seq, np.ndarray):
+        return np.flatnonzero(seq == x).tolist()  # type: ignore[no-any-return]
+    out, i = [], -1
+    try:
+        while True:
+            i = seq.index(x, i + 1)
+            out.append(i)
+    except ValueError:
+        return out

@@ -5,6 +5,7 @@ import pytest
 
 from bench.cli import main
 from envs.config import MAX_UAVS, EnvConfig
+from envs.graph import safe_move
 from envs.maps import MapError, load_map, movingai_map
 from envs.sim import CoverageSim
 
@@ -57,3 +58,26 @@ def test_a_hundred_uav_plan_flies_collision_free(capsys):
     out = capsys.readouterr().out
     rows = dict(line.split(None, 1) for line in out.splitlines() if line.strip() and len(line.split()) == 2)
     assert rows["coverage"] == "1" and rows["collisions_uav"] == "0" and rows["collisions_obstacle"] == "0"
+
+
+def _safe_move_by_the_rule(u, n, pos, nxt, undecided):
+    """The commit rule spelled out over every other UAV."""
+    for v in range(len(pos)):
+        if v != u and nxt[v] >= 0 and (nxt[v] == n or (nxt[v] == pos[u] and pos[v] == n)):
+            return False
+        if v != u and nxt[v] < 0 and v in undecided and pos[v] == n:
+            return False
+    return True
+
+
+def test_safe_move_keeps_the_rule_on_lists_and_arrays():
+    rng = np.random.default_rng(0)
+    for _ in range(3000):
+        U = int(rng.integers(1, 12))
+        pos = rng.choice(30, U, replace=False)
+        nxt = np.where(rng.random(U) < 0.5, rng.integers(0, 30, U), -1)
+        undecided = [v for v in range(U) if nxt[v] < 0 and rng.random() < 0.7]
+        u, n = int(rng.integers(U)), int(rng.integers(-1, 30))
+        want = _safe_move_by_the_rule(u, n, pos, nxt, undecided)
+        assert safe_move(u, n, pos, nxt, undecided) == want
+        assert safe_move(u, n, pos.tolist(), nxt.tolist(), set(undecided)) == want
