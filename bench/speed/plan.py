@@ -61,7 +61,7 @@ from bench.speed.plan_tables import (
     summarize_scaling,
 )
 from envs.config import MAX_UAVS, EnvConfig
-from envs.maps import STARTS_PREFIX, random_map
+from envs.maps import random_map
 from planners import PLANNERS
 from planners.atomic import write_text
 from planners.provenance import machine_load
@@ -171,9 +171,9 @@ def huge_cell(name: str, ref: str, uavs: int, params: dict[str, Any] | None = No
 
 
 def _huge_maps(maps: tuple[str, ...], uavs: int, tmp: str) -> list[tuple[str, str]]:
-    """(label, map reference) of each huge map: a generator name is written as a 256x256 text map with ``uavs``
-    start cells; a Moving AI ``.map`` file gets ``uavs`` start cells by ``starts:N:``."""
-    from envs.maps import GENERATORS
+    """(label, map file) of each huge map: a generator name is written as a 256x256 text map, a Moving AI
+    ``.map`` file as text, each with ``uavs`` start cells on its first free cells."""
+    from envs.maps import GENERATORS, movingai_map, read_regular_file
 
     out = []
     for kind in maps:
@@ -182,8 +182,23 @@ def _huge_maps(maps: tuple[str, ...], uavs: int, tmp: str) -> list[tuple[str, st
             path.write_text(GENERATORS[kind](HUGE_SIDE, HUGE_SIDE, 1, n_starts=uavs).to_text())
             out.append((path.stem, str(path)))
         else:
-            out.append((Path(kind).stem, f"{STARTS_PREFIX}{uavs}:{kind}"))
+            path = Path(tmp) / f"{Path(kind).stem}.txt"
+            path.write_text(_first_free_starts(movingai_map(read_regular_file(kind, 1 << 26, "map file"), kind,
+                                                            starts="random"), uavs))
+            out.append((path.stem, str(path)))
     return out
+
+
+def _first_free_starts(grid: Any, k: int) -> str:
+    """``grid`` as map text with ``k`` start cells on its first free cells in row-major order (as the
+    generated maps place theirs)."""
+    rows = [list(r) for r in grid.to_text().splitlines()]
+    left = k
+    for row in rows:
+        for c, ch in enumerate(row):
+            if left and ch == ".":
+                row[c], left = "S", left - 1
+    return "\n".join("".join(r) for r in rows) + "\n"
 
 
 def _huge_run(name: str, ref: str, uavs: int, params: dict[str, Any], timeout: float) -> dict[str, Any]:

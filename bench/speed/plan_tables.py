@@ -38,22 +38,28 @@ def render_large(recs: list[dict[str, Any]]) -> str:
 
 def render_huge(recs: list[dict[str, Any]]) -> str:
     """The huge table: one row per record, steps beside the lower bound and beside the best of ``greedy``
-    and ``boustrophedon`` on the same map (``-`` where neither flew there)."""
-    refs: dict[str, int] = {}
-    for r in recs:
-        if "error" not in r and r["planner"] in ("greedy", "boustrophedon") and r["full_coverage"]:
-            refs[r["map"]] = min(refs.get(r["map"], r["steps"]), r["steps"])
-    lines = ["| planner | map | UAVs | plan s, wall (CPU) | process wall s | peak memory MB | steps | lower bound | "
-             "makespan / LB | best of greedy, boustrophedon | coverage | UAV coll. | obstacle coll. | waits |",
-             "|" + "---|" * 14]
+    and ``boustrophedon`` on the same map (its coverage when short of full; ``-`` where neither flew)."""
+    best: dict[str, dict[str, Any]] = {}
+    for r in recs:  # full coverage first, then fewer steps, then more covered
+        key = (not r.get("full_coverage"), r.get("steps"), -r.get("coverage", 0))
+        if "error" not in r and r["planner"] in ("greedy", "boustrophedon") and (
+                r["map"] not in best or key < best[r["map"]]["key"]):
+            best[r["map"]] = {"key": key, "text": f"{r['steps']}" + ("" if r["full_coverage"] else
+                                                                      f" ({r['coverage']:.1%} covered)")}
+    refs = {m: b["text"] for m, b in best.items()}
+    lines = ["| planner | map | UAVs | plan s, wall (CPU) | load avg 1 min, before / after | process wall s | "
+             "peak memory MB | steps | lower bound | makespan / LB | best of greedy, boustrophedon | coverage | "
+             "UAV coll. | obstacle coll. | waits |", "|" + "---|" * 15]
     for r in recs:
         if "error" in r:
-            lines.append(f"| {r['planner']} | {r['map']} | {r['n_uavs']} | {r['error']} |" + " |" * 10)
+            lines.append(f"| {r['planner']} | {r['map']} | {r['n_uavs']} | {r['error']} |" + " |" * 11)
             continue
         plan = (f"online, {r['decision_ms']:.1f} ms/step" if r["plan_s"] == 0
                 else f"{r['plan_s']:.1f} ({r['plan_cpu_s']:.1f})")
         ref = refs.get(r["map"])
-        lines.append(f"| {r['planner']} | {r['map']} | {r['n_uavs']} | {plan} | {r['process_wall_s']:.1f} | "
+        la = r.get("load_avg")
+        load = "-" if not la else f"{la[0]:.1f} / {la[3]:.1f}"
+        lines.append(f"| {r['planner']} | {r['map']} | {r['n_uavs']} | {plan} | {load} | {r['process_wall_s']:.1f} | "
                      f"{r['peak_rss_mb']:.0f} | {r['steps']} | {r['lower_bound']} | {r['makespan_ratio']:.2f} | "
                      f"{'-' if ref is None else ref} | {r['coverage']:.3f} | "
                      f"{r['collisions_uav']} | {r['collisions_obstacle']} | {r['waits']} |")
