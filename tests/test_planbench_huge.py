@@ -31,13 +31,14 @@ def test_huge_cells_take_settings_a_timeout_and_moving_ai_files(monkeypatch, tmp
     out = tmp_path / "huge.json"
     assert main(["bench", "plan", "--huge", "--skip", "main", "--skip", "scaling", "--planners", "ga,boustrophedon",
                  "--huge-uavs", "3", "--huge-maps", f"maze,{city}", "--huge-set", "ga:generations=2",
+                 "--huge-actions", "5",
                  "--out", str(out)]) == 0
     text = capsys.readouterr().out
     assert "lower bound" in text and "| ga | city16 | 3 |" in text
     recs = json.loads(out.read_text())["huge"]
     ga = [r for r in recs if r["planner"] == "ga"]
     assert [r["generations"] for r in ga] == [2, 2] and all(r["settings"] == {"generations": 2} for r in ga)
-    assert all(r["lower_bound"] <= r["steps"] and len(r["load_avg"]) == 6 for r in recs)
+    assert all(r["lower_bound"] <= r["steps"] and len(r["load_avg"]) == 6 and r["actions"] == 5 for r in recs)
     assert main(["bench", "plan", "--huge", "--skip", "main", "--skip", "scaling", "--planners", "ga",
                  "--huge-uavs", "3", "--huge-maps", "maze", "--huge-timeout", "0.01", "--out", str(out)]) == 0
     assert json.loads(out.read_text())["huge"][0]["error"] == "stopped after 0 s"

@@ -153,14 +153,15 @@ def large_table(planners: tuple[str, ...], emit: Any) -> list[dict[str, Any]]:
     return out
 
 
-def huge_cell(name: str, ref: str, uavs: int, params: dict[str, Any] | None = None) -> dict[str, Any]:
+def huge_cell(name: str, ref: str, uavs: int, params: dict[str, Any] | None = None, actions: int = 4
+              ) -> dict[str, Any]:
     """One record of the huge table, measured in this process (run it in a fresh one: the peak resident
     memory ``ru_maxrss`` is the process's)."""
     import os
     import resource
 
     t0, load0 = time.perf_counter(), os.getloadavg()
-    rec = run_one(name, EnvConfig(map=ref, n_uavs=uavs, actions=4), 0, 1, params)
+    rec = run_one(name, EnvConfig(map=ref, n_uavs=uavs, actions=actions), 0, 1, params)
     rec["process_wall_s"] = round(time.perf_counter() - t0, 2)
     rec["load_avg"] = [round(x, 2) for x in (*load0, *os.getloadavg())]  # 1/5/15 min, before then after
     rec["peak_rss_mb"] = round(resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024, 1)  # KB on Linux
@@ -201,11 +202,12 @@ def _first_free_starts(grid: Any, k: int) -> str:
     return "\n".join("".join(r) for r in rows) + "\n"
 
 
-def _huge_run(name: str, ref: str, uavs: int, params: dict[str, Any], timeout: float) -> dict[str, Any]:
+def _huge_run(name: str, ref: str, uavs: int, params: dict[str, Any], timeout: float, actions: int = 4
+              ) -> dict[str, Any]:
     """One huge cell in a fresh process, stopped after ``timeout`` seconds (0: never)."""
     import subprocess
 
-    cmd = [sys.executable, "-m", "bench.speed.plan", "--cell", name, ref, str(uavs)]
+    cmd = [sys.executable, "-m", "bench.speed.plan", "--cell", name, ref, str(uavs), f"--actions={actions}"]
     cmd += [f"--set={k}={json.dumps(v)}" for k, v in params.items()]
     label = Path(ref.rpartition(":")[2]).stem
     try:
@@ -220,14 +222,15 @@ def _huge_run(name: str, ref: str, uavs: int, params: dict[str, Any], timeout: f
 
 
 def huge_table(planners: tuple[str, ...], maps: tuple[str, ...], uavs: int, emit: Any,
-               settings: dict[str, dict[str, Any]] | None = None, timeout: float = 0) -> list[dict[str, Any]]:
+               settings: dict[str, dict[str, Any]] | None = None, timeout: float = 0, actions: int = 4
+               ) -> list[dict[str, Any]]:
     """Each planner x 256x256 map in a fresh ``python -m bench.speed.plan --cell`` process (``settings``:
     planner -> its settings; ``timeout``: seconds a cell may take, 0 for no limit)."""
     out = []
     with tempfile.TemporaryDirectory() as tmp:
         for _label, ref in _huge_maps(maps, uavs, tmp):
             for name in planners:
-                rec = _huge_run(name, ref, uavs, (settings or {}).get(name, {}), timeout)
+                rec = _huge_run(name, ref, uavs, (settings or {}).get(name, {}), timeout, actions)
                 emit({"table": "huge", **rec})
                 out.append(rec)
     return out
@@ -250,6 +253,8 @@ def add_plan(ap: argparse.ArgumentParser) -> None:
                     help="generators (256x256, seed 1) or Moving AI .map files of the huge table, comma-separated")
     ap.add_argument("--huge-set", action="append", default=[], metavar="PLANNER:KEY=VALUE",
                     help="a planner setting of the huge table (repeatable), e.g. ga:generations=10")
+    ap.add_argument("--huge-actions", type=int, choices=(4, 5, 8), default=4,
+                    help="action set of the huge table (default 4; 5 adds a hover)")
     ap.add_argument("--huge-timeout", type=float, default=0.0,
                     help="seconds each huge cell may take before it is stopped and recorded so (default 0: no limit)")
     ap.add_argument("--quick", action="store_true", help="2 seeds, 1 repeat, sizes 12/24 and UAVs 3/8")
@@ -273,8 +278,8 @@ def cmd_plan(a: argparse.Namespace) -> int:
     scal_recs = ([] if "scaling" in a.skip else
                  scaling_table(sseeds, sizes, uavs, tuple(p for p in planners if p in SCALING_PLANNERS), emit))
     large_recs = large_table(planners, emit) if a.large else []
-    huge_recs = (huge_table(planners, huge_maps, a.huge_uavs, emit, _huge_settings(a.huge_set), a.huge_timeout)
-                 if a.huge else [])
+    huge_recs = (huge_table(planners, huge_maps, a.huge_uavs, emit, _huge_settings(a.huge_set), a.huge_timeout,
+                            a.huge_actions) if a.huge else [])
     after = machine_load()
     summary = {"machine_before": before, "load_avg_after": after["load_avg"],
                "wall_s": round(time.perf_counter() - t0, 1),
@@ -347,7 +352,7 @@ def _print_tables(a: argparse.Namespace, summary: dict[str, Any], after: dict[st
         print(render_large(summary["large"]))
     if summary["huge"]:
         print(f"\nHuge: {HUGE_SIDE}x{HUGE_SIDE} generated maps (seed 1), {a.huge_uavs} UAVs on the first free "
-              "cells, 4 actions, seed 0; each planner in a fresh process\n")
+              f"cells, {a.huge_actions} actions, seed 0; each planner in a fresh process\n")
         print(render_huge(summary["huge"]))
 
 
@@ -357,12 +362,13 @@ def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(prog="python -m bench.speed.plan")
     ap.add_argument("--cell", nargs=3, metavar=("PLANNER", "MAP", "UAVS"), required=True)
     ap.add_argument("--set", action="append", default=[], metavar="KEY=VALUE", help="a planner setting")
+    ap.add_argument("--actions", type=int, choices=(4, 5, 8), default=4)
     a = ap.parse_args(argv)
     try:
         from bench.cli.common import parse_settings
 
         params = parse_settings(a.set)
-        print(json.dumps(huge_cell(a.cell[0], a.cell[1], int(a.cell[2]), params), sort_keys=True))
+        print(json.dumps(huge_cell(a.cell[0], a.cell[1], int(a.cell[2]), params, a.actions), sort_keys=True))
     except (ValueError, UsageError) as e:
         print(f"planbench: error: {e}", file=sys.stderr)
         return 2
