@@ -45,7 +45,7 @@ def render_huge(recs: list[dict[str, Any]]) -> str:
         if "error" not in r and r["planner"] in ("greedy", "boustrophedon") and (
                 r["map"] not in best or key < best[r["map"]]["key"]):
             best[r["map"]] = {"key": key, "text": f"{r['steps']}" + ("" if r["full_coverage"] else
-                                                                      f" ({r['coverage']:.1%} covered)")}
+                                                                      f" ({r['coverage']:.2%} covered)")}
     refs = {m: b["text"] for m, b in best.items()}
     lines = ["| planner | map | UAVs | plan s, wall (CPU) | load avg 1 min, before / after | process wall s | "
              "peak memory MB | steps | lower bound | makespan / LB | best of greedy, boustrophedon | coverage | "
@@ -61,7 +61,7 @@ def render_huge(recs: list[dict[str, Any]]) -> str:
         load = "-" if not la else f"{la[0]:.1f} / {la[3]:.1f}"
         lines.append(f"| {r['planner']} | {r['map']} | {r['n_uavs']} | {plan} | {load} | {r['process_wall_s']:.1f} | "
                      f"{r['peak_rss_mb']:.0f} | {r['steps']} | {r['lower_bound']} | {r['makespan_ratio']:.2f} | "
-                     f"{'-' if ref is None else ref} | {r['coverage']:.3f} | "
+                     f"{'-' if ref is None else ref} | {r['coverage']:.4f} | "
                      f"{r['collisions_uav']} | {r['collisions_obstacle']} | {r['waits']} |")
     return "\n".join(lines)
 
