@@ -1,11 +1,28 @@
-"""Reading a small regular file without blocking or filling memory (maps, scenarios, stored models)."""
+"""Reading a small regular file without blocking or filling memory (maps, scenarios, stored models), and files
+a task carried in place of paths that need not exist on the machine running it."""
 
 from __future__ import annotations
 
 import errno
 import os
 import stat
+from collections.abc import Iterator, Mapping, MutableMapping
+from contextlib import contextmanager
 from pathlib import Path
+from typing import Any
+
+
+@contextmanager
+def overlaid(registry: MutableMapping[str, Any], entries: Mapping[str, Any]) -> Iterator[None]:
+    """Within the block, ``registry`` also holds ``entries``; afterwards exactly what it held before (nested
+    blocks included)."""
+    saved = dict(registry)
+    registry.update(entries)
+    try:
+        yield
+    finally:
+        registry.clear()
+        registry.update(saved)
 
 
 class FileRefused(ValueError):

@@ -8,7 +8,7 @@ from contextlib import contextmanager
 from pathlib import Path
 
 from envs.config import MAX_UAVS
-from envs.maps.files import FileRefused, read_regular_file
+from envs.maps.files import FileRefused, overlaid, read_regular_file
 from envs.maps.generators import GENERATORS, generated_map
 from envs.maps.grid import (
     MAX_SIDE,
@@ -39,13 +39,8 @@ def provided_maps(files: Mapping[str, bytes]) -> Iterator[None]:
     """Within the block, the map files named in ``files`` (by the reference a task uses, as
     :func:`map_file_of` gives it) are read from these bytes, not from disk: a task run on another machine
     carries its maps' content, since the paths it names need not exist there (:func:`map_file_bytes`)."""
-    saved = dict(_PROVIDED)
-    _PROVIDED.update(files)
-    try:
+    with overlaid(_PROVIDED, files):
         yield
-    finally:
-        _PROVIDED.clear()
-        _PROVIDED.update(saved)
 
 
 def map_file_bytes(map_ref: str) -> tuple[str, bytes] | None:

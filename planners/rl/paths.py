@@ -6,6 +6,8 @@ from collections.abc import Iterator, Mapping
 from contextlib import contextmanager
 from pathlib import Path
 
+from envs.maps.files import overlaid
+
 MODEL_DIR = Path(__file__).resolve().parents[2] / "results" / "models"
 
 _PROVIDED: dict[str, Path] = {}
@@ -15,13 +17,8 @@ _PROVIDED: dict[str, Path] = {}
 def provided_models(files: Mapping[str, Path]) -> Iterator[None]:
     """Within the block, a ``pretrained`` reference in ``files`` names the file it maps to: the copy a task
     carried to a machine where the reference's own path need not exist."""
-    saved = dict(_PROVIDED)
-    _PROVIDED.update(files)
-    try:
+    with overlaid(_PROVIDED, files):
         yield
-    finally:
-        _PROVIDED.clear()
-        _PROVIDED.update(saved)
 
 
 def pretrained_path(ref: str) -> Path:
