@@ -61,16 +61,20 @@ def sim_stepper(map_name: str, copies: int, uavs: int, seed: int = 0,
                 sensing: str | int = "known") -> tuple[Any, int]:
     """One step of the simulator (``step`` + ``observe``, the ended copies reset) and its agent count."""
     sim = CoverageSim(EnvConfig(map=map_name, n_uavs=uavs, sensing=sensing), copies, seed=seed)
-    rng = np.random.default_rng(seed)
-    n_a = sim.sc.n_actions
+    return _random_steps(sim, np.random.default_rng(seed)), copies * uavs
+
+
+def _random_steps(sim: CoverageSim, rng: np.random.Generator) -> Any:
+    """``sim.step`` with random joint actions, then ``observe``, the ended copies reset."""
+    shape, n_a = (sim.B, sim.U), sim.sc.n_actions
 
     def step() -> None:
-        res = sim.step(rng.integers(0, n_a, (copies, uavs)))
+        res = sim.step(rng.integers(0, n_a, shape))
         sim.observe()
         if res.done.any():
             sim.reset(mask=res.done)
 
-    return step, copies * uavs
+    return step
 
 
 def bench_sim(map_name: str, copies: int, uavs: int, seconds: float, seed: int = 0,
@@ -129,12 +133,7 @@ def bench_batched(map_name: str, copies: int, uavs: int, seconds: float, ego_rad
     env.reset(seed=0)
     rng = np.random.default_rng(0)
     n_a = sim.sc.n_actions
-
-    def sim_step() -> None:
-        res = sim.step(rng.integers(0, n_a, (copies, uavs)))
-        sim.observe()
-        if res.done.any():
-            sim.reset(mask=res.done)
+    sim_step = _random_steps(sim, rng)
 
     def env_step() -> None:
         env.step(rng.integers(0, n_a, (copies, uavs)))
