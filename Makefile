@@ -8,7 +8,7 @@ EXTRAS  ?= dev,ray,marl-eval
 MARL_EVAL := id-marl-eval==0.0.4
 comma   := ,
 
-.PHONY: venv venv-exact bench bench-full bench-env bench-plan test test-exact test-slow lint typecheck figures clean
+.PHONY: venv venv-exact peers bench bench-full bench-env bench-plan test test-exact test-slow lint typecheck figures clean
 
 # $(call make_venv,DIR,EXTRAS): a venv in DIR with the CPU torch, then the project (editable) with EXTRAS
 define make_venv
@@ -54,6 +54,11 @@ bench-env: venv
 
 bench-plan: venv
 	OMP_NUM_THREADS=1 $(BIN)/uavbench bench plan
+
+# the peers of `uavbench bench env --peers` (jumanji with a CPU jax, pogema), each in its own venv
+# (.venv-peers-jumanji, .venv-peers-pogema), pinned to the versions measured (bench/speed/peers/requirements-*.txt)
+peers:
+	bench/speed/peers/setup.sh $(PY)
 
 test: venv
 	$(BIN)/python -m pytest -q

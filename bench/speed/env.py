@@ -266,6 +266,10 @@ def add_env(b: argparse.ArgumentParser) -> None:
                    help="also time the simulator on the unknown map with sensor radius R (the cost of sensing)")
     b.add_argument("--batched-copies", type=int_in(0, 4096), nargs="+", default=[1, 16, 64, 256, 1024],
                    help="copies of the batched env's table (3 UAVs, ego view; 0: none)")
+    b.add_argument("--peers", action="store_true",
+                   help="only the table beside jumanji's Cleaner and pogema, run in their venvs (`make peers`)")
+    b.add_argument("--peers-dir", default=None, metavar="DIR",
+                   help="where the peers' venvs .venv-peers-jumanji and .venv-peers-pogema are (default: the repo)")
     b.add_argument("--out", help="also write the JSON here (what `uavbench check --speed` reads)")
     b.add_argument("--reference", help="path to the reference sketch_env.py")
     b.add_argument("--no-reference", action="store_true", help="skip the reference sketch")
@@ -280,6 +284,8 @@ def cmd_env(args: argparse.Namespace) -> int:
         ref = None
     if args.out:
         check_out(args.out, "file")
+    if args.peers:
+        return _cmd_peers(args)
     res = run_env_bench(copies=tuple(args.copies), uavs=tuple(args.uavs), seconds=args.seconds,
                         map_name=task_map(args), reference=ref, sensing=args.sensing,
                         batched=tuple(n for n in args.batched_copies if n > 0))
@@ -289,4 +295,30 @@ def cmd_env(args: argparse.Namespace) -> int:
         print(dumps(res, indent=1))
     if args.markdown:
         print(to_markdown(res))
+    return 0
+
+
+def _cmd_peers(args: argparse.Namespace) -> int:
+    from bench.speed.peers import ROOT, peer_python, peers_markdown, run_peers
+
+    venv_dir = Path(args.peers_dir) if args.peers_dir else ROOT
+    for name in ("jumanji", "pogema"):
+        peer_python(name, venv_dir)  # refused in one line before anything runs
+    saved = os.sched_getaffinity(0) if hasattr(os, "sched_getaffinity") else None
+    if saved:  # the peers' processes inherit the core
+        os.sched_setaffinity(0, {min(saved)})
+    try:
+        res = run_peers(args.seconds, venv_dir)
+    finally:
+        if saved:
+            os.sched_setaffinity(0, saved)
+    res["machine"] = machine()
+    if args.out:
+        write_text(args.out, dumps(res, indent=1) + "\n")
+    if args.json:
+        print(dumps(res, indent=1))
+    if args.markdown:
+        m = res["machine"]
+        print("\n".join(peers_markdown(res)) + f" {m['cpu']}, {m['cores']} cores, Python {m['python']}, numpy "
+              f"{m['numpy']}.")
     return 0
