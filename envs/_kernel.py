@@ -206,3 +206,88 @@ def reveal_kernel(pos, belief, truth, H, W, r, mask):  # pragma: no cover - comp
                 row = y * W
                 for x in range(x0, x1 + 1):
                     belief[b, row + x] = truth[row + x]
+
+
+@njit(cache=True, nogil=True)
+def full_obs_kernel(out, pos, cells0, covered, frontier):  # pragma: no cover - compiled
+    """The whole-map observation written into ``out`` (B, U, C, HW) uint8 (every element is written):
+    channel 0 ``cells0`` (1, HW) shared by all copies or (B, HW) per copy (the belief), 1 this UAV, 2 the
+    other UAVs, 3 ``covered`` (B, >= HW) bool, and with C > 4 channel 4 ``frontier`` (B, HW)."""
+    B, U = pos.shape
+    C, HW = out.shape[2], out.shape[3]
+    per_copy = cells0.shape[0] > 1
+    for b in range(B):
+        c0 = cells0[b] if per_copy else cells0[0]
+        cov = covered[b]
+        for u in range(U):
+            o = out[b, u]
+            for k in range(HW):
+                o[0, k] = c0[k]
+                o[1, k] = 0
+                o[2, k] = 0
+                o[3, k] = cov[k]
+            if C > 4:
+                fr = frontier[b]
+                for k in range(HW):
+                    o[4, k] = fr[k]
+            o[1, pos[b, u]] = 1
+            for v in range(U):
+                if v != u:
+                    o[2, pos[b, v]] = 1
+
+
+@njit(cache=True, nogil=True)
+def ego_obs_kernel(out, pos, cells0, covered, frontier, W, r, cap):  # pragma: no cover - compiled
+    """Every UAV's ego window written into ``out`` (B, U, C, 2r + 1, 2r + 1) uint8 (every element is written),
+    the inputs as :func:`full_obs_kernel`'s: off the map channel 0 is 2 (an obstacle) and channel 4 ``cap``;
+    channel 1 is 1 at the centre, channel 2 marks the other UAVs in the window (never the centre). Each row of
+    the window is a padding run, a run copied from the map's row and a padding run (what the numpy path reads
+    from a padded canvas)."""
+    B, U = pos.shape
+    C, S = out.shape[2], out.shape[3]
+    H = cells0.shape[1] // W
+    per_copy = cells0.shape[0] > 1
+    for b in range(B):
+        c0 = cells0[b] if per_copy else cells0[0]
+        cov = covered[b]
+        for u in range(U):
+            o = out[b, u]
+            p = pos[b, u]
+            py = p // W
+            px = p - py * W
+            j0 = max(0, r - px)  # the window's columns on the map: j0 <= j < j1
+            j1 = min(S, W + r - px)
+            for i in range(S):
+                y = py - r + i
+                for j in range(S):
+                    o[1, i, j] = 0
+                    o[2, i, j] = 0
+                if y < 0 or y >= H:
+                    for j in range(S):
+                        o[0, i, j] = 2
+                        o[3, i, j] = 0
+                    if C > 4:
+                        for j in range(S):
+                            o[4, i, j] = cap
+                    continue
+                src = y * W + px - r
+                for j in range(j0):
+                    o[0, i, j] = 2
+                    o[3, i, j] = 0
+                for j in range(j0, j1):
+                    o[0, i, j] = c0[src + j]
+                    o[3, i, j] = cov[src + j]
+                for j in range(j1, S):
+                    o[0, i, j] = 2
+                    o[3, i, j] = 0
+                if C > 4:
+                    fr = frontier[b]
+                    for j in range(S):
+                        o[4, i, j] = fr[src + j] if j0 <= j < j1 else cap
+            o[1, r, r] = 1
+            for v in range(U):
+                q = pos[b, v]
+                dy = q // W - py
+                dx = q - (q // W) * W - px
+                if v != u and -r <= dy <= r and -r <= dx <= r and (dy != 0 or dx != 0):
+                    o[2, dy + r, dx + r] = 1

@@ -10,6 +10,19 @@ import numpy as np
 from envs.config import FRONTIER_CAP, UNKNOWN
 from envs.graph import belief_frontier_distance, frontier_distance
 
+#: the frontier argument of the compiled observations without a frontier channel (never read)
+_NO_FRONTIER = np.zeros((1, 1), np.uint8)
+_KERNELS: list[Any] = []
+
+
+def _kernels() -> list[Any]:
+    """(full_obs_kernel, ego_obs_kernel), imported once (numba only loads with the numba backend)."""
+    if not _KERNELS:
+        from envs._kernel import ego_obs_kernel, full_obs_kernel
+
+        _KERNELS.extend((full_obs_kernel, ego_obs_kernel))
+    return _KERNELS
+
 
 class Observations:
     """:meth:`observe` and its parts, reading the simulator's state through ``self``."""
@@ -29,6 +42,11 @@ class Observations:
     _pair_v: np.ndarray
     _ego_templates: dict[tuple[int, int, np.dtype, bool], np.ndarray]
 
+    @property
+    def _cells0(self) -> np.ndarray:
+        """Channel 0 of a known map for the compiled observations: (1, HW), shared by every copy."""
+        return self._base.reshape(1, -1)
+
     def observe(self, view: str | None = None, copies: np.ndarray | None = None) -> np.ndarray:
         """A new (B, U, C, h, w) uint8 array, one image per UAV, channels:
 
@@ -46,6 +64,8 @@ class Observations:
         then (len(copies), U, C, h, w), equal to those rows of the whole observation.
         """
         view = view or self.sc.config.view
+        if self.backend == "numba" and (view == "ego" or self.B * self.U <= 32):
+            return self._observe_compiled(view, copies)
         if view == "ego":
             return self._observe_ego(self.sc.config.ego_radius, copies)
         sc, U, C = self.sc, self.U, self.sc.n_channels
@@ -66,6 +86,24 @@ class Observations:
         if U > 1:
             flat[(off_other + pos[:, self._pair_u]).ravel()] = 1
         return obs.reshape(B, U, C, sc.H, sc.W)
+
+    def _observe_compiled(self, view: str, copies: np.ndarray | None) -> np.ndarray:
+        # the numpy paths below written by one compiled loop straight into the new array: no canvas, no
+        # temporaries, one call (the ego path at every size; the whole map up to 32 images, where call
+        # overhead is the cost: numpy's broadcast copies are faster on many images)
+        sc, C = self.sc, self.sc.n_channels
+        B, pos, covered, belief, _ = self._state(copies)
+        cells0 = self._cells0 if belief is None else belief
+        frontier = self.frontier_distance(copies) if C > 4 else _NO_FRONTIER
+        if view == "ego":
+            r = sc.config.ego_radius
+            side = 2 * r + 1
+            obs = np.empty((B, self.U, C, side, side), np.uint8)
+            _kernels()[1](obs, pos, cells0, covered, frontier, sc.W, r, FRONTIER_CAP)
+            return obs
+        obs = np.empty((B, self.U, C, sc.HW), np.uint8)
+        _kernels()[0](obs, pos, cells0, covered, frontier)
+        return obs.reshape(B, self.U, C, sc.H, sc.W)
 
     def _state(self, copies: np.ndarray | None) -> tuple[int, np.ndarray, np.ndarray, np.ndarray | None, np.ndarray]:
         """(n, pos, covered, belief, copy index column) of all copies, or of the ``copies`` given."""
