@@ -26,6 +26,7 @@ import numpy as np
 from envs.config import EnvConfig
 from envs.sim import CoverageSim, Scenario, joint_move_rule
 from planners.base import Planner
+from planners.sampled import SampledActing, samples_setting
 from planners.settings import PlannerSettings, setting
 
 #: the prefix of the contract's keys in an ONNX model's ``metadata_props``
@@ -50,6 +51,7 @@ class ONNXSettings(PlannerSettings):
                                   "gives way takes its best free action by the model's scores); a model's "
                                   "recorded value wins unless given")
     threads: int = setting(1, "onnxruntime intra-op threads (set explicitly; timings depend on it)", 1, 1024)
+    samples: int = samples_setting()
 
 
 @dataclass(frozen=True)
@@ -161,7 +163,7 @@ def check_contract(ct: Contract, task: Scenario, where: str) -> None:
                              f"(--uavs {n})")
 
 
-class ONNXPlanner(Planner):
+class ONNXPlanner(SampledActing, Planner):
     """Acts with an ONNX policy by onnxruntime (see the module doc and docs/policies.md)."""
 
     name = "onnx"
@@ -182,6 +184,7 @@ class ONNXPlanner(Planner):
         self.config = config.replace(view=ct.view, ego_radius=ct.ego_radius, frontier=ct.frontier,
                                      frontier_nfz=ct.frontier_nfz)
         self.scenario = Scenario(self.config)
+        self.check_samples()
         recorded = {k: _meta_value(ct.meta, k, float if k == "temperature" else bool, str(self.path))
                     for k in ACTING}
         self.acting = {k: self.given[k] if k in self.given else
@@ -205,11 +208,11 @@ class ONNXPlanner(Planner):
     def transfer(self, config: EnvConfig) -> ONNXPlanner:
         return type(self)(config, seed=self.seed, **self.given)  # the model's recorded acting settings stay
 
-    def _reset(self, sim: CoverageSim) -> Any:
+    def _policy_reset(self, sim: CoverageSim) -> Any:
         n = sim.B * sim.U
         return [np.zeros((n, hid), np.float32) for _, hid in self.contract.state] or None
 
-    def _act(self, sim: CoverageSim, state: Any) -> tuple[np.ndarray, Any]:
+    def _policy_act(self, sim: CoverageSim, state: Any) -> tuple[np.ndarray, Any]:
         ct = self.contract
         B, U = sim.B, sim.U
         obs = sim.observe()
@@ -218,7 +221,7 @@ class ONNXPlanner(Planner):
             x = np.moveaxis(x, -3, -1)
         feeds = {self.session.get_inputs()[0].name: np.ascontiguousarray(x, ct.dtype)}
         if ct.state:
-            state = state if state is not None else self._reset(sim)
+            state = state if state is not None else self._policy_reset(sim)
             feeds.update({name: s for (name, _), s in zip(ct.state, state, strict=True)})
         out = self.session.run(None, feeds)
         lg = np.asarray(out[0]).reshape(B * U, -1)

@@ -122,6 +122,9 @@ def table4(rows: list[Row], ctx: Context) -> Table:
                f"none here). {ctx.interval_words[:1].upper()}{ctx.interval_words[1:]}. "
                "Paper: Table 4 (PPO, 3 UAVs, 12x12 E1; its training budget is not stated beyond 1020 min).",
                ctx.budget_line(learners=True), ctx.hardware_line()]
+    if any(r.learns and r.est("plan_s", how).mean > 0 for r in rows):
+        caption.insert(1, "The best-of-sampled-flights rows (`samples`) search before their first move and then "
+                       "replay the chosen flight: their planning time per start is in the all-planner table.")
     return Table("table4", "Table 4 — RL time per decision and training time", caption, header, md, csv_header, cs)
 
 

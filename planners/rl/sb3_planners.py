@@ -35,9 +35,10 @@ from planners.rl.persistence import read_meta  # noqa: F401 - re-exported
 from planners.rl.rng import private_rng, seed_states
 from planners.rl.settings import A2CSettings, PGSettings, PPOSettings, RecurrentPPOSettings, RLSettings
 from planners.rl.train_env import MAX_ROLLOUT, shrunk_rollout, training_env
+from planners.sampled import SampledActing
 
 
-class SB3Planner(Planner):
+class SB3Planner(SampledActing, Planner):
     """Base of the SB3-backed planners (see the module doc for the settings)."""
 
     learns = True
@@ -50,7 +51,8 @@ class SB3Planner(Planner):
     algo_keys: ClassVar[tuple[str, ...]] = ()
     max_budget: ClassVar[int | None] = 10**10
     #: settings that change only how a loaded model acts: when given, they win over the model's stored ones
-    acting_keys: ClassVar[tuple[str, ...]] = ("deterministic", "temperature", "inference", "threads", "shield")
+    acting_keys: ClassVar[tuple[str, ...]] = ("deterministic", "temperature", "inference", "threads", "shield",
+                                              "samples")
 
     def __init__(self, config: EnvConfig, seed: int = 0, **params: Any):
         super().__init__(config, seed, **params)
@@ -68,6 +70,7 @@ class SB3Planner(Planner):
         self._env: Any = None
         self.files = ModelFiles(self)  #: saving, loading and moving the trained model
         self._np_key: tuple[int, int] | None = None  #: the model the exported actor was built from
+        self.check_samples()
 
     # ---- settings -----------------------------------------------------------------------------------------
     def _observation_config(self, config: EnvConfig) -> EnvConfig:
@@ -247,7 +250,11 @@ class SB3Planner(Planner):
             return pol.action_logits(x, ids), state
         return policy_logits(pol, x), state
 
-    def _act(self, sim: CoverageSim, state: Any) -> tuple[np.ndarray, Any]:
+    def _policy_version(self) -> Any:
+        return (id(self.model), self.num_timesteps)
+
+    def _policy_act(self, sim: CoverageSim, state: Any) -> tuple[np.ndarray, Any]:
+        """The policy's joint action: the network's logits, sampled (or argmax), through the rule."""
         self._require_model()
         B, U = sim.B, sim.U
         na = self._numpy_actor()
@@ -366,7 +373,7 @@ class RecurrentPPOPlanner(SB3Planner):
                   enable_critic_lstm=self.settings.lstm == "both")
         return kw
 
-    def _reset(self, sim: CoverageSim) -> Any:
+    def _policy_reset(self, sim: CoverageSim) -> Any:
         self._require_model()
         na = self._numpy_actor()
         if na is not None:  # numpy (h, c), advanced in place by the exported actor

@@ -10,6 +10,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 from typing import Any, ClassVar
 
+from planners.sampled import samples_setting
 from planners.settings import PlannerSettings, Setting, setting
 
 MODES = ("centralized", "decentralized")
@@ -49,6 +50,7 @@ class RLSettings(PlannerSettings):
     temperature: float = setting(1.0, "when sampling, from softmax(logits / temperature) (1: the trained policy; "
                                  "below 1 sharper; an acting setting: at evaluate it overrides a model's)",
                                  0, 100, lo_open=True)
+    samples: int = samples_setting()
     features_dim: int = setting(128, "width of the CNN's output features", 1, 4096)
     channels: list[int] = setting([16, 32, 32], "output channels of the CNN's convolutions",
                                   items=Setting(1, 1024, kind=int), length=(1, 8))
