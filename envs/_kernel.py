@@ -8,6 +8,9 @@ arrays, each a few microseconds of dispatch, so at 64 copies x 3 UAVs it is boun
 
 from __future__ import annotations
 
+from functools import cache
+from typing import Any
+
 import numpy as np
 from numba import njit
 
@@ -209,31 +212,41 @@ def reveal_kernel(pos, belief, truth, H, W, r, mask):  # pragma: no cover - comp
 
 
 @njit(cache=True, nogil=True)
-def full_obs_kernel(out, pos, cells0, covered, frontier):  # pragma: no cover - compiled
-    """The whole-map observation written into ``out`` (B, U, C, HW) uint8 (every element is written):
-    channel 0 ``cells0`` (1, HW) shared by all copies or (B, HW) per copy (the belief), 1 this UAV, 2 the
-    other UAVs, 3 ``covered`` (B, >= HW) bool, and with C > 4 channel 4 ``frontier`` (B, HW)."""
+def full_obs_kernel(rows, pos, cells0, covered, frontier, C):  # pragma: no cover - compiled
+    """The whole-map observation written into ``rows``, the (B, U, C, HW) uint8 output seen as (B * U * C, HW)
+    (every element is written): channel 0 ``cells0`` (1, HW) shared by all copies or (B, HW) per copy (the
+    belief), 1 this UAV, 2 the other UAVs, 3 ``covered`` (B, >= HW) bool, and with C > 4 channel 4
+    ``frontier`` (B, HW). One row a loop, indexed from 0: what LLVM vectorises (offsets into a longer row,
+    or 4-d indexing, kept these loops scalar, 3-5x slower)."""
     B, U = pos.shape
-    C, HW = out.shape[2], out.shape[3]
+    HW = rows.shape[1]
     per_copy = cells0.shape[0] > 1
     for b in range(B):
         c0 = cells0[b] if per_copy else cells0[0]
         cov = covered[b]
         for u in range(U):
-            o = out[b, u]
+            r0 = (b * U + u) * C
+            d = rows[r0]
             for k in range(HW):
-                o[0, k] = c0[k]
-                o[1, k] = 0
-                o[2, k] = 0
-                o[3, k] = cov[k]
+                d[k] = c0[k]
+            d = rows[r0 + 1]
+            for k in range(HW):
+                d[k] = 0
+            d = rows[r0 + 2]
+            for k in range(HW):
+                d[k] = 0
+            d = rows[r0 + 3]
+            for k in range(HW):
+                d[k] = cov[k]
             if C > 4:
+                d = rows[r0 + 4]
                 fr = frontier[b]
                 for k in range(HW):
-                    o[4, k] = fr[k]
-            o[1, pos[b, u]] = 1
+                    d[k] = fr[k]
+            rows[r0 + 1, pos[b, u]] = 1
             for v in range(U):
                 if v != u:
-                    o[2, pos[b, v]] = 1
+                    rows[r0 + 2, pos[b, v]] = 1
 
 
 @njit(cache=True, nogil=True)
@@ -291,3 +304,67 @@ def ego_obs_kernel(out, pos, cells0, covered, frontier, W, r, cap):  # pragma: n
                 dx = q - (q // W) * W - px
                 if v != u and -r <= dy <= r and -r <= dx <= r and (dy != 0 or dx != 0):
                     o[2, dy + r, dx + r] = 1
+
+
+@cache
+def ego_obs_kernel_of(side: int) -> Any:
+    """:func:`ego_obs_kernel` for windows of one ``side`` (2r + 1), the side a compile-time constant: LLVM then
+    unrolls and vectorises the row copies (2.2x faster at 8 UAVs x 1024 copies). Compiled on the first use of
+    a side (about 1.5 s, then cached on disk per side), so the observations use it on many windows only.
+
+    ``kernel(planes, pos, cells0, covered, frontier, W, cap, C)``, ``planes`` the (B, U, C, side, side) output
+    seen as (B * U * C, side, side); each copy's channels 0, 3 (and 4) are first laid on a padded canvas, so
+    every window row is one copy of ``side`` cells."""
+    S = side
+
+    @njit(cache=True, nogil=True)
+    def kernel(planes, pos, cells0, covered, frontier, W, cap, C):  # pragma: no cover - compiled
+        r = (S - 1) // 2
+        B, U = pos.shape
+        H = cells0.shape[1] // W
+        per_copy = cells0.shape[0] > 1
+        nc = 3 if C > 4 else 2  # canvas planes: channel 0, covered (, frontier)
+        canvas = np.empty((nc, H + 2 * r, W + 2 * r), np.uint8)
+        canvas[0] = 2
+        canvas[1] = 0
+        if nc > 2:
+            canvas[2] = cap
+        for b in range(B):
+            c0 = cells0[b] if per_copy else cells0[0]
+            cov = covered[b]
+            fr = frontier[b] if nc > 2 else frontier[0]
+            for y in range(H):
+                cr0, cr1 = canvas[0, y + r], canvas[1, y + r]
+                for x in range(W):
+                    cr0[x + r] = c0[y * W + x]
+                    cr1[x + r] = cov[y * W + x]
+                if nc > 2:
+                    cr2 = canvas[2, y + r]
+                    for x in range(W):
+                        cr2[x + r] = fr[y * W + x]
+            for u in range(U):
+                p = pos[b, u]
+                py = p // W
+                px = p - py * W
+                r0 = (b * U + u) * C
+                for ch in range(1, 3):
+                    pl = planes[r0 + ch]
+                    for i in range(S):
+                        for j in range(S):
+                            pl[i, j] = 0
+                for k in range(nc):
+                    pl = planes[r0 + (0 if k == 0 else k + 2)]
+                    cv = canvas[k]
+                    for i in range(S):
+                        src, dst = cv[py + i], pl[i]
+                        for j in range(S):
+                            dst[j] = src[px + j]
+                planes[r0 + 1, r, r] = 1
+                for v in range(U):
+                    q = pos[b, v]
+                    dy = q // W - py
+                    dx = q - (q // W) * W - px
+                    if v != u and -r <= dy <= r and -r <= dx <= r and (dy != 0 or dx != 0):
+                        planes[r0 + 2, dy + r, dx + r] = 1
+
+    return kernel

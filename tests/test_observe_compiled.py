@@ -51,7 +51,27 @@ def test_every_element_is_written():
     cov, fr = sim.covered, sim.frontier_distance()
     ego = np.full_like(want_ego, 77)
     ego_obs_kernel(ego, sim.pos, sim._cells0, cov, fr, sim.sc.W, 4, 63)
-    full = np.full(want_full.shape[:3] + (sim.sc.HW,), 77, np.uint8)
-    full_obs_kernel(full, sim.pos, sim._cells0, cov, fr)
+    full = np.full(want_full.shape, 77, np.uint8)
+    full_obs_kernel(full.reshape(-1, sim.sc.HW), sim.pos, sim._cells0, cov, fr, sim.sc.n_channels)
     np.testing.assert_array_equal(ego, want_ego)
-    np.testing.assert_array_equal(full.reshape(want_full.shape), want_full)
+    np.testing.assert_array_equal(full, want_full)
+
+
+@pytest.mark.parametrize("kw", [SETTINGS[0], SETTINGS[4]])
+@pytest.mark.parametrize("radius", [2, 5])
+def test_the_kernel_of_one_window_side_equals_numpy(kw, radius):
+    # from EGO_SPECIALISED windows on, the kernel compiled for the side writes the ego windows
+    from envs.sim.observe import EGO_SPECIALISED
+
+    cfg = EnvConfig(view="ego", ego_radius=radius, **kw)
+    n = -(-EGO_SPECIALISED // cfg.n_uavs)
+    fast, ref = (CoverageSim(cfg, n, seed=5, backend=b) for b in ("numba", "numpy"))
+    rng = np.random.default_rng(1)
+    for t in range(25):
+        np.testing.assert_array_equal(fast.observe(), ref.observe())
+        a = rng.integers(0, fast.sc.n_actions, (n, fast.U))
+        done = fast.step(a).done
+        ref.step(a)
+        if done.any():
+            fast.reset(mask=done, seed=t)
+            ref.reset(mask=done, seed=t)

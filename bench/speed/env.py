@@ -28,13 +28,14 @@ import argparse
 import importlib.util
 import os
 import sys
-import time
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
 from bench.cli.common import UsageError, add_unreachable_arg, check_out, float_in, int_in, sensing_arg, task_map
+from bench.speed.loop import random_steps as _random_steps
+from bench.speed.loop import rate as _rate
 from envs.config import MAX_UAVS, EnvConfig
 from envs.sim import CoverageSim
 from planners.atomic import dumps, write_text
@@ -43,38 +44,11 @@ from planners.provenance import machine
 DEFAULT_REFERENCE = Path(__file__).resolve().parents[2].parent / "shared" / "reference" / "sketch_env.py"
 
 
-def _rate(step: Any, n_agents: int, seconds: float) -> float:
-    # the process's CPU time: the wall time on an idle core, and on a shared one it leaves out the time other
-    # work held the core (the loop is single-threaded: numpy and the compiled kernels run on this thread)
-    for _ in range(10):  # warm up: numba's cache load, allocator, branch predictors
-        step()
-    steps, t0 = 0, time.process_time()
-    while True:
-        step()
-        steps += 1
-        el = time.process_time() - t0
-        if el >= seconds:
-            return steps * n_agents / el
-
-
 def sim_stepper(map_name: str, copies: int, uavs: int, seed: int = 0,
                 sensing: str | int = "known") -> tuple[Any, int]:
     """One step of the simulator (``step`` + ``observe``, the ended copies reset) and its agent count."""
     sim = CoverageSim(EnvConfig(map=map_name, n_uavs=uavs, sensing=sensing), copies, seed=seed)
     return _random_steps(sim, np.random.default_rng(seed)), copies * uavs
-
-
-def _random_steps(sim: CoverageSim, rng: np.random.Generator) -> Any:
-    """``sim.step`` with random joint actions, then ``observe``, the ended copies reset."""
-    shape, n_a = (sim.B, sim.U), sim.sc.n_actions
-
-    def step() -> None:
-        res = sim.step(rng.integers(0, n_a, shape))
-        sim.observe()
-        if res.done.any():
-            sim.reset(mask=res.done)
-
-    return step
 
 
 def bench_sim(map_name: str, copies: int, uavs: int, seconds: float, seed: int = 0,

@@ -15,12 +15,16 @@ _NO_FRONTIER = np.zeros((1, 1), np.uint8)
 _KERNELS: list[Any] = []
 
 
-def _kernels() -> list[Any]:
-    """(full_obs_kernel, ego_obs_kernel), imported once (numba only loads with the numba backend)."""
-    if not _KERNELS:
-        from envs._kernel import ego_obs_kernel, full_obs_kernel
+#: from this many ego windows on, the kernel compiled for the window's side (envs._kernel.ego_obs_kernel_of)
+EGO_SPECIALISED = 64
 
-        _KERNELS.extend((full_obs_kernel, ego_obs_kernel))
+
+def _kernels() -> list[Any]:
+    """(full_obs_kernel, ego_obs_kernel, ego_obs_kernel_of), imported once (numba loads with its backend only)."""
+    if not _KERNELS:
+        from envs._kernel import ego_obs_kernel, ego_obs_kernel_of, full_obs_kernel
+
+        _KERNELS.extend((full_obs_kernel, ego_obs_kernel, ego_obs_kernel_of))
     return _KERNELS
 
 
@@ -64,7 +68,7 @@ class Observations:
         then (len(copies), U, C, h, w), equal to those rows of the whole observation.
         """
         view = view or self.sc.config.view
-        if self.backend == "numba" and (view == "ego" or self.B * self.U <= 32):
+        if self.backend == "numba":
             return self._observe_compiled(view, copies)
         if view == "ego":
             return self._observe_ego(self.sc.config.ego_radius, copies)
@@ -89,8 +93,7 @@ class Observations:
 
     def _observe_compiled(self, view: str, copies: np.ndarray | None) -> np.ndarray:
         # the numpy paths below written by one compiled loop straight into the new array: no canvas, no
-        # temporaries, one call (the ego path at every size; the whole map up to 32 images, where call
-        # overhead is the cost: numpy's broadcast copies are faster on many images)
+        # temporaries, one call
         sc, C = self.sc, self.sc.n_channels
         B, pos, covered, belief, _ = self._state(copies)
         cells0 = self._cells0 if belief is None else belief
@@ -99,11 +102,15 @@ class Observations:
             r = sc.config.ego_radius
             side = 2 * r + 1
             obs = np.empty((B, self.U, C, side, side), np.uint8)
-            _kernels()[1](obs, pos, cells0, covered, frontier, sc.W, r, FRONTIER_CAP)
+            if B * self.U >= EGO_SPECIALISED:
+                kernel = _kernels()[2](side)
+                kernel(obs.reshape(-1, side, side), pos, cells0, covered, frontier, sc.W, FRONTIER_CAP, C)
+            else:
+                _kernels()[1](obs, pos, cells0, covered, frontier, sc.W, r, FRONTIER_CAP)
             return obs
-        obs = np.empty((B, self.U, C, sc.HW), np.uint8)
-        _kernels()[0](obs, pos, cells0, covered, frontier)
-        return obs.reshape(B, self.U, C, sc.H, sc.W)
+        obs = np.empty((B, self.U, C, sc.H, sc.W), np.uint8)
+        _kernels()[0](obs.reshape(-1, sc.HW), pos, cells0, covered, frontier, C)
+        return obs
 
     def _state(self, copies: np.ndarray | None) -> tuple[int, np.ndarray, np.ndarray, np.ndarray | None, np.ndarray]:
         """(n, pos, covered, belief, copy index column) of all copies, or of the ``copies`` given."""

@@ -30,7 +30,8 @@ from typing import Any
 import numpy as np
 
 from bench.cli.common import UsageError
-from bench.speed.env import _random_steps, _rate
+from bench.speed.loop import random_steps as _random_steps
+from bench.speed.loop import rate as _rate
 from envs.config import EnvConfig
 from envs.sim import CoverageSim
 
