@@ -160,17 +160,26 @@ class BatchedCoverageEnv:
 
     def _step(self, a: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, dict[str, Any]]:
         # the step of actions already checked (a view that checked them its own way calls this)
-        sim = self._one
-        if sim is not None:
-            res = sim.step(joint_move_rule(self.scenario, sim.pos, a) if self.shield else a)
-            reward, term, trunc = res.reward, res.terminated, res.truncated
-            obs = sim.observe()
-        else:
-            reward, term, trunc = self._step_each(a)
-            obs = self._observe()
+        obs, reward, term, trunc = self._advance(a)
         done = term | trunc
         if not np.count_nonzero(done):
             return obs, reward, term, trunc, self._infos(done, obs, None)
+        return self._ended(obs, reward, term, trunc, done)
+
+    def _advance(self, a: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        """The step itself and the observation after it: ``(obs, rewards, terminations, truncations)``, no
+        infos, no reset (a view that builds its own infos from the simulator's counters calls this, then
+        :meth:`_ended` when a copy ended)."""
+        sim = self._one
+        if sim is not None:
+            res = sim.step(joint_move_rule(self.scenario, sim.pos, a) if self.shield else a)
+            return sim.observe(), res.reward, res.terminated, res.truncated
+        reward, term, trunc = self._step_each(a)
+        return self._observe(), reward, term, trunc
+
+    def _ended(self, obs: np.ndarray, reward: np.ndarray, term: np.ndarray, trunc: np.ndarray,
+               done: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, dict[str, Any]]:
+        """The rest of a step in which the copies ``done`` ended: their metrics, the infos, the auto-reset."""
         final = self._final_metrics(done)
         infos = self._infos(done, obs, final)
         if not self.autoreset:

@@ -67,9 +67,11 @@ class CoverageParallelEnv(ParallelEnv):
         self.sim = self.batched.sims[0]
         self._n_actions = cfg.actions
         self._no_metrics = flat_metrics(None)  # the infos' metrics while an episode runs
+        self._running_tmpl = {"coverage": 0.0, "collisions": 0, "nfz_entries": 0, **self._no_metrics}
         self.render_mode = render_mode
         self.obs_dtype = OBS_DTYPES[obs_dtype]
         self.channels_last = channels_last
+        self._plain = self.obs_dtype is np.uint8 and not channels_last  # the simulator's images as they are
         self.possible_agents = [f"uav_{i}" for i in range(n_uavs)]
         self.agents: list[str] = []
         high = self.scenario.observation_high
@@ -96,8 +98,7 @@ class CoverageParallelEnv(ParallelEnv):
         return self._act_space
 
     def _obs_dict(self, obs: np.ndarray) -> dict[str, np.ndarray]:
-        obs = self._convert(obs[0])
-        return {a: obs[i] for i, a in enumerate(self.possible_agents)}
+        return dict(zip(self.possible_agents, obs[0] if self._plain else self._convert(obs[0]), strict=True))
 
     def _infos(self, info: dict[str, np.ndarray]) -> dict[str, dict[str, Any]]:
         """The batched env's infos of the copy as flat numbers per agent, the same keys and types every step
@@ -116,26 +117,42 @@ class CoverageParallelEnv(ParallelEnv):
         self.agents = list(self.possible_agents)
         return self._obs_dict(obs), self._infos(info)
 
+    def _running_infos(self) -> dict[str, dict[str, Any]]:
+        """:meth:`_infos` of a step in which the episode goes on, read from the simulator's counters (what the
+        batched env's infos hold, without building its arrays)."""
+        sim, tmpl = self.sim, self._running_tmpl
+        coverage = int(sim.n_covered[0]) / self.scenario.n_coverable
+        col, nfz = (sim.c_obstacle[0] + sim.c_uav[0]).tolist(), sim.c_nfz[0].tolist()
+        out = {}
+        for i, ag in enumerate(self.possible_agents):
+            d = tmpl.copy()  # the keys in the order of reset's infos; a copy is a third of building the dict
+            d["coverage"], d["collisions"], d["nfz_entries"] = coverage, col[i], nfz[i]
+            out[ag] = d
+        return out
+
     def step(self, actions: dict[str, int]):  # type: ignore[override]
         if not self.agents:
             raise RuntimeError("step() called on a finished episode; call reset()")
-        a = [int(actions[ag]) for ag in self.possible_agents]
-        if not all(0 <= x < self._n_actions for x in a):
+        agents = self.possible_agents
+        a = [int(actions[ag]) for ag in agents]
+        if min(a) < 0 or max(a) >= self._n_actions:
             raise ValueError(f"actions must lie in 0..{self._n_actions - 1}, got {a}")
-        obs, reward, terminated, truncated, info = self.batched._step(np.array([a]))
-        obs_d = self._obs_dict(obs)
-        rew = dict(zip(self.possible_agents, reward[0].tolist(), strict=True))  # Python floats
+        b = self.batched
+        obs, reward, terminated, truncated = b._advance(np.array([a]))
         te, tr = bool(terminated[0]), bool(truncated[0])
-        term = {ag: te for ag in self.possible_agents}
-        trunc = {ag: tr for ag in self.possible_agents}
-        infos = self._infos(info)
-        if info["_final_obs"][0]:
+        if te or tr:
+            obs, reward, terminated, truncated, info = b._ended(obs, reward, terminated, truncated,
+                                                                terminated | truncated)
+            infos = self._infos(info)
             if self.metrics_info:
                 m = self.sim.episode_metrics(0).to_dict()
-                for ag in self.possible_agents:
+                for ag in agents:
                     infos[ag]["metrics"] = m
             self.agents = []
-        return obs_d, rew, term, trunc, infos
+        else:
+            infos = self._running_infos()
+        rew = dict(zip(agents, reward[0].tolist(), strict=True))  # Python floats
+        return self._obs_dict(obs), rew, dict.fromkeys(agents, te), dict.fromkeys(agents, tr), infos
 
     def state(self) -> np.ndarray:
         """The global state: the first UAV's full image with all UAVs in channel 1."""
