@@ -136,7 +136,11 @@ class BatchedCoverageEnv:
     def _reset_copies(self, idx: np.ndarray) -> None:
         """New episodes in copies ``idx`` of the one simulator, each copy's starts from its own generator."""
         sc = self.scenario
-        starts = np.concatenate([sc.sample_starts(self._rngs[i], 1) for i in idx])
+        fixed = sc.fixed_starts
+        if fixed is not None:  # the map's starts: no copy's generator is drawn from
+            starts = np.broadcast_to(fixed, (len(idx), self.U))
+        else:
+            starts = np.concatenate([sc.sample_starts(self._rngs[i], 1) for i in idx])
         self.sims[0].reset(mask=np.isin(np.arange(self.B), idx), starts=starts)
 
     def _observe(self) -> np.ndarray:
@@ -266,7 +270,14 @@ def metric_arrays(sim: CoverageSim, idx: np.ndarray) -> dict[str, np.ndarray]:
     """``metric_<name>`` -> (len(idx),) float64 of copies ``idx``'s episodes so far: what
     :func:`envs.metrics.flat_metrics` of :meth:`CoverageSim.episode_metrics` gives for each, in one pass."""
     sc = sim.sc
-    lb = np.array([sc.lower_bound(sim.starts[b]) for b in idx], np.int64)
+    bounds = sc.__dict__.setdefault("_lb_by_bytes", {})  # lower_bound's own key is a tuple built per call
+    lb = np.empty(len(idx), np.int64)
+    for j, b in enumerate(idx):
+        row = sim.starts[b]
+        key = row.tobytes()
+        if key not in bounds:
+            bounds[key] = sc.lower_bound(row)
+        lb[j] = bounds[key]
     full_step, steps = sim.full_step[idx], sim.t[idx]
     full = full_step >= 0
     m = {"coverage": sim.n_covered[idx] / sc.n_coverable, "full_coverage": full,
