@@ -310,7 +310,7 @@ def ego_obs_kernel(out, pos, cells0, covered, frontier, W, r, cap):  # pragma: n
 def ego_obs_kernel_of(side: int) -> Any:
     """:func:`ego_obs_kernel` for windows of one ``side`` (2r + 1), the side a compile-time constant: LLVM then
     unrolls and vectorises the row copies (2.2x faster at 8 UAVs x 1024 copies). Compiled on the first use of
-    a side (about 1.5 s, then cached on disk per side), so the observations use it on many windows only.
+    a side (about 1.5 s, then cached on disk per side), so the observations use it from 16 windows on.
 
     ``kernel(planes, pos, cells0, covered, frontier, W, cap, C)``, ``planes`` the (B, U, C, side, side) output
     seen as (B * U * C, side, side); each copy's channels 0, 3 (and 4) are first laid on a padded canvas, so

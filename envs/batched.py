@@ -192,13 +192,17 @@ class BatchedCoverageEnv:
                 infos["action_mask"] = self.action_masks()
             return obs, reward, term, trunc, infos
         idx = np.flatnonzero(done)
-        obs = obs.copy()
         if self._specs is not None:
+            obs = obs.copy()
             for i in idx:
                 self.sims[i] = self._fresh_sim(int(i))
                 obs[i] = self.sims[i].observe()[0]
+        elif len(idx) == self.B:  # every copy ended (they start together and share i_max): a new array
+            self._reset_copies(idx)
+            obs = self.sims[0].observe()
         else:
             self._reset_copies(idx)
+            obs = obs.copy()
             obs[idx] = self.sims[0].observe(copies=idx)
         if self.action_mask:
             infos["action_mask"] = self.action_masks()
@@ -270,14 +274,17 @@ def metric_arrays(sim: CoverageSim, idx: np.ndarray) -> dict[str, np.ndarray]:
     """``metric_<name>`` -> (len(idx),) float64 of copies ``idx``'s episodes so far: what
     :func:`envs.metrics.flat_metrics` of :meth:`CoverageSim.episode_metrics` gives for each, in one pass."""
     sc = sim.sc
-    bounds = sc.__dict__.setdefault("_lb_by_bytes", {})  # lower_bound's own key is a tuple built per call
-    lb = np.empty(len(idx), np.int64)
-    for j, b in enumerate(idx):
-        row = sim.starts[b]
-        key = row.tobytes()
-        if key not in bounds:
-            bounds[key] = sc.lower_bound(row)
-        lb[j] = bounds[key]
+    starts = sim.starts[idx]
+    if len(idx) and (starts == starts[0]).all():  # the map's starts: one bound for all
+        lb = np.full(len(idx), sc.lower_bound(starts[0]), np.int64)
+    else:
+        bounds = sc.__dict__.setdefault("_lb_by_bytes", {})  # lower_bound's own key is a tuple built per call
+        lb = np.empty(len(idx), np.int64)
+        for j, row in enumerate(starts):
+            key = row.tobytes()
+            if key not in bounds:
+                bounds[key] = sc.lower_bound(row)
+            lb[j] = bounds[key]
     full_step, steps = sim.full_step[idx], sim.t[idx]
     full = full_step >= 0
     m = {"coverage": sim.n_covered[idx] / sc.n_coverable, "full_coverage": full,

@@ -75,3 +75,23 @@ def test_the_kernel_of_one_window_side_equals_numpy(kw, radius):
         if done.any():
             fast.reset(mask=done, seed=t)
             ref.reset(mask=done, seed=t)
+
+
+def test_every_copy_ending_in_one_step():
+    # copies that start together and share i_max all end in one step: the new episodes' observations are a
+    # new array, final_obs the ended one, as when only some copies end
+    from envs.batched import BatchedCoverageEnv
+
+    cfg = EnvConfig(map="E1", n_uavs=3, i_max=5, view="ego", ego_radius=3)
+    env = BatchedCoverageEnv(cfg, 6)
+    first, _ = env.reset(seed=0)
+    sim = CoverageSim(cfg, 6, seed=0)
+    sim.reset(starts=env.sims[0].starts)
+    a = np.ones((6, 3), np.int64)
+    for _ in range(5):
+        obs, _, term, trunc, info = env.step(a)
+        sim.step(a)
+    assert (term | trunc).all() and info["_final_obs"].all()
+    np.testing.assert_array_equal(info["final_obs"], sim.observe())
+    np.testing.assert_array_equal(obs, first)
+    assert obs is not info["final_obs"] and (info["metric_steps"] == 5).all()

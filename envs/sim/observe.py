@@ -16,7 +16,7 @@ _KERNELS: list[Any] = []
 
 
 #: from this many ego windows on, the kernel compiled for the window's side (envs._kernel.ego_obs_kernel_of)
-EGO_SPECIALISED = 64
+EGO_SPECIALISED = 16
 
 
 def _kernels() -> list[Any]:
