@@ -92,6 +92,14 @@ class SampledActing:
     def _policy_act(self, sim: CoverageSim, state: Any) -> tuple[np.ndarray, Any]:
         raise NotImplementedError
 
+    def _search_reset(self, sim: CoverageSim) -> Any:
+        """The policy's state for the search's many copies (default: as for one)."""
+        return self._policy_reset(sim)
+
+    def _search_act(self, sim: CoverageSim, state: Any) -> tuple[np.ndarray, Any]:
+        """The policy acting for the search's many copies (default: as for one)."""
+        return self._policy_act(sim, state)
+
     def _policy_version(self) -> Any:
         """Changes whenever the policy may act differently (plans made before are dropped)."""
         return None
@@ -109,7 +117,7 @@ class SampledActing:
             return None
         key = (k, self._policy_version())
         if self._flights is None or self._flights_key != key:
-            self._flights = SampledFlights(self, k, self._policy_reset, self._policy_act)
+            self._flights = SampledFlights(self, k, self._search_reset, self._search_act)
             self._flights_key = key
         return self._flights
 

@@ -37,9 +37,9 @@ def test_the_flown_flight_is_the_best_sampled_one():
     plain.rng = np.random.default_rng([3, *map(int, starts)])
     sim = CoverageSim(plain.scenario, 12)
     sim.reset(starts=starts)
-    state = plain._policy_reset(sim)
+    state = plain._search_reset(sim)
     while not (sim.full_step >= 0).all() and sim.t[0] < sim.sc.i_max:
-        a, state = plain._policy_act(sim, state)
+        a, state = plain._search_act(sim, state)
         sim.step(np.where((sim.full_step >= 0)[:, None], -1, a))
     best = min(range(12), key=lambda b: flight_key(sim, b))
     assert m.full_coverage and m.full_coverage_step == int(sim.full_step[best])

@@ -253,11 +253,18 @@ class SB3Planner(SampledActing, Planner):
     def _policy_version(self) -> Any:
         return (id(self.model), self.num_timesteps)
 
-    def _policy_act(self, sim: CoverageSim, state: Any) -> tuple[np.ndarray, Any]:
+    def _search_reset(self, sim: CoverageSim) -> Any:
+        return None  # the network's own (torch) state: zeros on the first call
+
+    def _search_act(self, sim: CoverageSim, state: Any) -> tuple[np.ndarray, Any]:
+        # many copies at once: one batched torch forward beats the exported actor, made for a single decision
+        return self._policy_act(sim, state, batched=True)
+
+    def _policy_act(self, sim: CoverageSim, state: Any, batched: bool = False) -> tuple[np.ndarray, Any]:
         """The policy's joint action: the network's logits, sampled (or argmax), through the rule."""
         self._require_model()
         B, U = sim.B, sim.U
-        na = self._numpy_actor()
+        na = None if batched else self._numpy_actor()
         if na is not None and self.config.view == "ego":
             # the policy's ego windows are read straight from the simulator's canvas (no observation array)
             lg = na.from_canvas(*sim.ego_canvas(self.config.ego_radius, np.float32), state)
