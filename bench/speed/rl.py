@@ -290,7 +290,16 @@ def cmd_bench_rl(args: argparse.Namespace) -> int:
               f"us; {lat.get('raw_numpy_canvas_uncompiled_us', nan):.1f} us uncompiled), observe "
               f"{lat['observe_us']:.1f} us, full act {lat['act_us']:.1f} us against "
               f"{lat.get('act_via_observe_us', nan):.1f} us via the observation array")
-    if args.what in ("all", "throughput"):
+    if args.what in ("all", "throughput") and args.recipes:
+        from bench.speed.rl_train import markdown, run_recipes
+
+        against = Path(args.against) if args.against else None
+        if against is not None and not (against / "planners" / "rl").is_dir():
+            raise UsageError(f"--against {against}: not a uavbench source tree (no planners/rl)")
+        res["training"] = run_recipes(args.recipes, args.timesteps, args.threads, args.repeats, args.breakdown,
+                                      against)
+        print(markdown(res["training"]))
+    elif args.what in ("all", "throughput"):
         sketch = None if args.no_reference else Path(args.reference) if args.reference else DEFAULT_SKETCH
         if sketch is not None and not sketch.exists():
             if args.reference:
@@ -326,10 +335,17 @@ def add_arguments(b: argparse.ArgumentParser) -> None:
     b.add_argument("--timesteps", type=int_in(1, 10**10), default=100_000,
                    help="agent-steps per training run (default 1e5)")
     b.add_argument("--threads", type=int_in(1, 1024), default=1, help="torch threads for both (default 1)")
-    b.add_argument("--repeats", type=int_in(1, 1000), default=2, help="alternating sketch/uavbench pairs (default 2)")
+    b.add_argument("--repeats", type=int_in(1, 1000), default=2,
+                   help="alternating sketch/uavbench pairs, or rounds of --recipes (default 2)")
     b.add_argument("--reference", help="path to sketch_ppo.py (default ../shared/reference/sketch_ppo.py)")
     b.add_argument("--no-reference", action="store_true", help="skip the sketch")
     b.add_argument("--settings", help="JSON dict of ppo settings for the uavbench run")
+    b.add_argument("--recipes", nargs="+", metavar="RECIPE",
+                   help="throughput of these training recipes (built-in names or files) instead of the sketch pair")
+    b.add_argument("--breakdown", action="store_true",
+                   help="with --recipes: where the time goes (env, observations, policy, update parts)")
+    b.add_argument("--against", metavar="DIR", help="with --recipes: also time another source tree (e.g. a "
+                   "`git archive` of an older commit), alternately, and report this / DIR")
     b.add_argument("--planner", default="ppo", help="planner for the latency test (default ppo)")
     b.add_argument("--model", help="model zip for the latency test and for eval's generalisation part "
                    "(default: the shipped one)")

@@ -13,6 +13,7 @@ hover is never masked. The same classes carry the destination head (:class:`Dest
 from __future__ import annotations
 
 import contextlib
+import functools
 from collections.abc import Iterator
 from typing import Any, cast
 
@@ -25,6 +26,7 @@ from stable_baselines3.common.distributions import Distribution
 from stable_baselines3.common.policies import ActorCriticPolicy
 
 from envs.sim import ACTION_HEADINGS, HEADINGS
+from planners.rl.conv_grad import sequential
 
 #: the logit given to a blocked move: finite, so softmax, log_prob and entropy stay finite (its probability
 #: underflows to exactly 0 in float32, so it is never sampled), yet far below any logit a network outputs
@@ -32,11 +34,25 @@ MASK_LOGIT = -1e8
 MASK_VIEWS = ("ego", "full")
 
 
+@functools.cache
 def move_offsets(n_actions: int) -> tuple[np.ndarray, np.ndarray]:
-    """``(offsets, moves)``: per action its (drow, dcol) and whether it is a move (hover: (0, 0), False)."""
+    """``(offsets, moves)``: per action its (drow, dcol) and whether it is a move (hover: (0, 0), False);
+    read-only (built once per action set: every policy forward reads them)."""
     heads = ACTION_HEADINGS[n_actions]
     off = np.array([HEADINGS[h] if h >= 0 else (0, 0) for h in heads], np.int64)
-    return off, np.array([h >= 0 for h in heads])
+    moves = np.array([h >= 0 for h in heads])
+    off.flags.writeable = moves.flags.writeable = False
+    return off, moves
+
+
+@functools.lru_cache(maxsize=64)
+def _ego_cells(n_actions: int, h: int, w: int) -> tuple[np.ndarray, torch.Tensor, torch.Tensor, int]:
+    """The flat indices of the move destinations in an ``h x w`` ego window (numpy and torch), the moves mask
+    as a torch tensor, and the centre's flat index."""
+    off, moves = move_offsets(n_actions)
+    idx = (h // 2 + off[:, 0]) * w + (w // 2 + off[:, 1])
+    idx.flags.writeable = False
+    return idx, torch.from_numpy(idx.copy()), torch.from_numpy(moves.copy()), (h // 2) * w + w // 2
 
 
 def blocked_moves(obs: Any, n_actions: int, view: str) -> Any:
@@ -48,27 +64,29 @@ def blocked_moves(obs: Any, n_actions: int, view: str) -> Any:
     simulator does; hover is never blocked."""
     if view not in MASK_VIEWS:
         raise ValueError(f"invalid-move mask: view must be one of {', '.join(MASK_VIEWS)}, got {view!r}")
-    off, moves = move_offsets(n_actions)
     is_torch = isinstance(obs, torch.Tensor)
     n, h, w = obs.shape[0], obs.shape[2], obs.shape[3]
     if view == "ego":
+        idx, idx_t, moves_t, _ = _ego_cells(n_actions, int(h), int(w))
         ch0 = obs[:, 0].reshape(n, h * w)
-        idx = (h // 2 + off[:, 0]) * w + (w // 2 + off[:, 1])
-        vals = ch0[:, torch.as_tensor(idx)] if is_torch else ch0[:, idx]
-    else:
-        wp = w + 2
-        rel = off[:, 0] * wp + off[:, 1]
         if is_torch:
-            ch0 = F.pad(obs[:, 0].float(), (1, 1, 1, 1), value=2.0).reshape(n, -1)
-            pos = obs[:, 1].reshape(n, -1).argmax(1)
-            at = (pos // w + 1) * wp + pos % w + 1
-            vals = torch.gather(ch0, 1, at[:, None] + torch.as_tensor(rel)[None])
-        else:
-            ch0 = np.pad(obs[:, 0], ((0, 0), (1, 1), (1, 1)), constant_values=2).reshape(n, -1)
-            pos = obs[:, 1].reshape(n, -1).argmax(1)
-            at = (pos // w + 1) * wp + pos % w + 1
-            vals = np.take_along_axis(ch0, at[:, None] + rel[None], 1)
-    return (vals == 2) & (torch.from_numpy(moves) if is_torch else moves)
+            return (ch0[:, idx_t] == 2) & moves_t
+        return (ch0[:, idx] == 2) & move_offsets(n_actions)[1]
+    off, moves = move_offsets(n_actions)
+    wp = w + 2
+    rel = off[:, 0] * wp + off[:, 1]
+    vals: Any
+    if is_torch:
+        ch0 = F.pad(obs[:, 0].float(), (1, 1, 1, 1), value=2.0).reshape(n, -1)
+        pos = obs[:, 1].reshape(n, -1).argmax(1)
+        at = (pos // w + 1) * wp + pos % w + 1
+        vals = torch.gather(ch0, 1, at[:, None] + torch.as_tensor(rel)[None])
+    else:
+        ch0 = np.pad(obs[:, 0], ((0, 0), (1, 1), (1, 1)), constant_values=2).reshape(n, -1)
+        pos = obs[:, 1].reshape(n, -1).argmax(1)
+        at = (pos // w + 1) * wp + pos % w + 1
+        vals = np.take_along_axis(ch0, at[:, None] + rel[None], 1)
+    return (vals == 2) & (torch.tensor(moves) if is_torch else moves)
 
 
 def frontier_steps(obs: Any, n_actions: int) -> Any:
@@ -77,13 +95,11 @@ def frontier_steps(obs: Any, n_actions: int) -> Any:
     any uncovered cell the distances are large and a step of one is a small change in the scaled input,
     which a convolution reads poorly; this sign is what the frontier-step bias learns from. Hover is 0;
     off-map destinations read the cap (one further, or level)."""
-    off, _ = move_offsets(n_actions)
     n, h, w = obs.shape[0], obs.shape[2], obs.shape[3]
+    idx, idx_t, _, centre = _ego_cells(n_actions, int(h), int(w))
     ch = obs[:, 4].reshape(n, h * w)
-    idx = (h // 2 + off[:, 0]) * w + (w // 2 + off[:, 1])
-    centre = (h // 2) * w + w // 2
     if isinstance(obs, torch.Tensor):
-        d = ch[:, torch.as_tensor(idx)].long() - ch[:, centre:centre + 1].long()
+        d = ch[:, idx_t].long() - ch[:, centre:centre + 1].long()
         return d.clamp(-1, 1)
     d = ch[:, idx].astype(np.int64) - ch[:, centre:centre + 1].astype(np.int64)
     return np.clip(d, -1, 1)
@@ -109,7 +125,7 @@ class DestinationScore(nn.Module):
         if layers < 1:
             raise ValueError(f"destination score: layers must be >= 1, got {layers}")
         off, _ = move_offsets(n_actions)
-        self.register_buffer("off", torch.from_numpy(np.asarray(off, np.int64)), persistent=False)
+        self.register_buffer("off", torch.tensor(off, dtype=torch.int64), persistent=False)
         self.radius = 1 + int(layers)  # crop radius: the destinations' ring plus the receptive field
         mods: list[nn.Module] = []
         c = c_in
@@ -135,7 +151,7 @@ class DestinationScore(nn.Module):
         crop = obs[:, :, cy - r:cy + r + 1, cx - r:cx + r + 1].float()
         if self.scale is not None:
             crop = crop * self.scale
-        grid = self.net(crop)[:, 0]  # (N, 3, 3): the centre and its 8 neighbours
+        grid = sequential(self.net, crop)[:, 0]  # (N, 3, 3): the centre and its 8 neighbours
         return grid[:, 1 + self.off[:, 0], 1 + self.off[:, 1]]
 
     def numpy_weights(self) -> list[tuple[np.ndarray, np.ndarray]]:
@@ -228,6 +244,10 @@ class MaskedPolicyMixin:
             self._move_bias = None
 
     def forward(self, obs: torch.Tensor, *args: Any, **kwargs: Any) -> Any:
+        if not torch.is_grad_enabled() and not torch.is_inference_mode_enabled():
+            # SB3's rollout (no_grad): inference mode skips autograd's bookkeeping; the same numbers
+            with torch.inference_mode(), self._masking(obs):
+                return super().forward(obs, *args, **kwargs)  # type: ignore[misc]
         with self._masking(obs):
             return super().forward(obs, *args, **kwargs)  # type: ignore[misc]
 
@@ -260,3 +280,19 @@ class MaskedActorCriticPolicy(MaskedPolicyMixin, ActorCriticPolicy):  # type: ig
 
 class MaskedRecurrentActorCriticPolicy(MaskedPolicyMixin, RecurrentActorCriticPolicy):  # type: ignore[misc]
     """sb3-contrib's ``RecurrentActorCriticPolicy`` with invalid-move masking and/or the destination head."""
+
+    @staticmethod
+    def _process_sequence(features: torch.Tensor, lstm_states: tuple[torch.Tensor, torch.Tensor],
+                          episode_starts: torch.Tensor, lstm: nn.LSTM) -> tuple[torch.Tensor, Any]:
+        """sb3-contrib's, with one LSTM call over the whole sequences where episodes start only at their first
+        step (the update's sequences are split at episode starts): sb3-contrib then steps the LSTM one time
+        step at a time to reset the states, here they are reset once before the call. The same outputs and
+        states; the weight gradients sum the time steps in one product instead of step by step."""
+        n_seq = lstm_states[0].shape[1]
+        starts = episode_starts.reshape((n_seq, -1)).swapaxes(0, 1)
+        if starts.shape[0] > 1 and not torch.any(starts[1:] != 0.0):
+            seq = features.reshape((n_seq, -1, lstm.input_size)).swapaxes(0, 1)
+            keep = (1.0 - starts[0]).view(1, n_seq, 1)
+            out, states = lstm(seq, (keep * lstm_states[0], keep * lstm_states[1]))
+            return torch.flatten(out.transpose(0, 1), start_dim=0, end_dim=1), states
+        return RecurrentActorCriticPolicy._process_sequence(features, lstm_states, episode_starts, lstm)

@@ -20,12 +20,16 @@ LSTM in the critic as well); see :mod:`planners.rl.sb3_planners`. The policies a
 
 from __future__ import annotations
 
+import math
+from typing import cast
+
 import gymnasium
 import torch
 import torch.nn as nn
 from stable_baselines3.common.policies import ActorCriticPolicy
 from stable_baselines3.common.torch_layers import BaseFeaturesExtractor
 
+from planners.rl.conv_grad import sequential
 from planners.rl.masking import MaskedPolicyMixin
 
 
@@ -57,6 +61,9 @@ class CoverageCNN(BaseFeaturesExtractor):
         # not persistent: a setting (rebuilt from the saved policy_kwargs), not a learned weight
         scale = None if input_scale is None else torch.tensor(input_scale, dtype=torch.float32).view(-1, 1, 1)
         self.register_buffer("input_scale", scale, persistent=False)
+        # powers of two scale exactly: folded into the first convolution's weights (the same numbers, forward
+        # and gradients), the observation batch is not multiplied
+        self._fold_scale = input_scale is not None and all(v > 0 and math.frexp(v)[0] == 0.5 for v in input_scale)
         layers: list[nn.Module] = []
         for c_out, s in zip(channels, strides, strict=True):
             layers += [nn.Conv2d(c_in, c_out, 3, stride=s, padding=1), nn.ReLU()]
@@ -70,12 +77,19 @@ class CoverageCNN(BaseFeaturesExtractor):
     input_scale: torch.Tensor | None
 
     def forward(self, obs: torch.Tensor) -> torch.Tensor:
-        if self.input_scale is not None:
-            obs = obs * self.input_scale
-        x = self.conv(obs)
+        scale = self.input_scale
+        if scale is not None and self._fold_scale:
+            obs = obs.float()
+            x = sequential(self.conv, obs, cast(nn.Conv2d, self.conv[0]).weight * scale.view(1, -1, 1, 1))
+        else:
+            if scale is not None:
+                obs = obs * scale
+            x = sequential(self.conv, obs)
+            scale = None
         if self.patch:
             p, cy, cx = self.patch, obs.shape[2] // 2, obs.shape[3] // 2
-            x = torch.cat([x, obs[:, :, cy - p:cy + p + 1, cx - p:cx + p + 1].flatten(1)], 1)
+            crop = obs[:, :, cy - p:cy + p + 1, cx - p:cx + p + 1]
+            x = torch.cat([x, (crop if scale is None else crop * scale).flatten(1)], 1)
         return self.head(x)
 
 
