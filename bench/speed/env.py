@@ -281,12 +281,14 @@ def _cmd_peers(args: argparse.Namespace) -> int:
     saved = os.sched_getaffinity(0) if hasattr(os, "sched_getaffinity") else None
     if saved:  # the peers' processes inherit the core
         os.sched_setaffinity(0, {min(saved)})
+    load = os.getloadavg()[0]
     try:
         res = run_peers(args.seconds, venv_dir)
     finally:
         if saved:
             os.sched_setaffinity(0, saved)
     res["machine"] = machine()
+    res["load_average"] = [round(load, 2), round(os.getloadavg()[0], 2)]  # 1-minute, before and after
     if args.out:
         write_text(args.out, dumps(res, indent=1) + "\n")
     if args.json:
@@ -294,5 +296,5 @@ def _cmd_peers(args: argparse.Namespace) -> int:
     if args.markdown:
         m = res["machine"]
         print("\n".join(peers_markdown(res)) + f" {m['cpu']}, {m['cores']} cores, Python {m['python']}, numpy "
-              f"{m['numpy']}.")
+              f"{m['numpy']}; load average {res['load_average'][0]:g} before, {res['load_average'][1]:g} after.")
     return 0

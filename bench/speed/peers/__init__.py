@@ -141,6 +141,10 @@ def _ours(stepper: tuple[Any, int]) -> Callable[[float], float]:
     return lambda s: _rate(step, n, s)
 
 
+def _theirs(peer: Peer, cell: dict[str, Any]) -> Callable[[float], float]:
+    return lambda s: peer.rate(cell, s)
+
+
 def cleaner_rows(peer: Peer, agents: tuple[int, ...], copies: tuple[int, ...], seconds: float, rounds: int,
                  size: int = 10) -> list[dict[str, Any]]:
     """The Cleaner rows (see the module docstring)."""
@@ -149,8 +153,8 @@ def cleaner_rows(peer: Peer, agents: tuple[int, ...], copies: tuple[int, ...], s
         for b in copies:
             cell = {"env": "cleaner", "rows": size, "cols": size, "agents": u, "copies": b}
             m = f"maze:{size}:{size}:0"
-            best = _rounds({"cleaner": lambda s, c=cell: peer.rate({**c, "actions": "host"}, s),
-                            "cleaner_jit": lambda s, c=cell: peer.rate({**c, "actions": "jit"}, s),
+            best = _rounds({"cleaner": _theirs(peer, {**cell, "actions": "host"}),
+                            "cleaner_jit": _theirs(peer, {**cell, "actions": "jit"}),
                             "batched_full": _ours(batched_stepper(m, b, u, "full")),
                             "batched_ego": _ours(batched_stepper(m, b, u, "ego"))}, seconds, rounds)
             row = {"agents": u, "copies": b, "size": size, **best}
@@ -173,7 +177,7 @@ def pogema_rows(peer: Peer, agents: int, copies: tuple[int, ...], seconds: float
     for b in copies:
         cell = {"env": "pogema", "size": size, "density": density, "agents": agents, "copies": b,
                 "obs_radius": radius}
-        best = _rounds({"pogema": lambda s, c=cell: peer.rate(c, s),
+        best = _rounds({"pogema": _theirs(peer, cell),
                         "sim": _ours(sim_ego_stepper(m, b, agents, radius)),
                         "pz": _ours(pz_stepper(m, b, agents, radius))}, seconds, rounds)
         row = {"agents": agents, "copies": b, "size": size, "density": density, "radius": radius, **best,
