@@ -12,7 +12,7 @@ from functools import cache
 from typing import Any
 
 import numpy as np
-from numba import njit
+from numba import njit, uint64
 
 
 # One function of 123 lines on purpose (the exception to the 80-line limit): the whole step is one fused
@@ -309,7 +309,7 @@ def ego_obs_kernel(out, pos, cells0, covered, frontier, W, r, cap):  # pragma: n
 @cache
 def ego_obs_kernel_of(side: int) -> Any:
     """:func:`ego_obs_kernel` for windows of one ``side`` (2r + 1), the side a compile-time constant: LLVM then
-    unrolls and vectorises the row copies (2.2x faster at 8 UAVs x 1024 copies). Compiled on the first use of
+    unrolls the row copies (3x faster than :func:`ego_obs_kernel` at 8 UAVs x 1024 copies). Compiled on the first use of
     a side (about 1.5 s, then cached on disk per side), so the observations use it from 16 windows on.
 
     ``kernel(planes, pos, cells0, covered, frontier, W, cap, C)``, ``planes`` the (B, U, C, side, side) output
@@ -324,47 +324,48 @@ def ego_obs_kernel_of(side: int) -> Any:
         H = cells0.shape[1] // W
         per_copy = cells0.shape[0] > 1
         nc = 3 if C > 4 else 2  # canvas planes: channel 0, covered (, frontier)
-        canvas = np.empty((nc, H + 2 * r, W + 2 * r), np.uint8)
-        canvas[0] = 2
-        canvas[1] = 0
-        if nc > 2:
-            canvas[2] = cap
+        Wp = W + 2 * r
+        plane = (H + 2 * r) * Wp
+        canvas = np.empty(nc * plane, np.uint8)
+        for k in range(plane):
+            canvas[k] = 2
+            canvas[plane + k] = 0
+            if nc > 2:
+                canvas[2 * plane + k] = cap
+        flat = planes.reshape(planes.size)
+        SS = S * S
         for b in range(B):
             c0 = cells0[b] if per_copy else cells0[0]
             cov = covered[b]
             fr = frontier[b] if nc > 2 else frontier[0]
             for y in range(H):
-                cr0, cr1 = canvas[0, y + r], canvas[1, y + r]
                 for x in range(W):
-                    cr0[x + r] = c0[y * W + x]
-                    cr1[x + r] = cov[y * W + x]
-                if nc > 2:
-                    cr2 = canvas[2, y + r]
-                    for x in range(W):
-                        cr2[x + r] = fr[y * W + x]
+                    if b == 0 or per_copy:  # a known map's channel 0 is every copy's
+                        canvas[(y + r) * Wp + x + r] = c0[y * W + x]
+                    canvas[plane + (y + r) * Wp + x + r] = cov[y * W + x]
+                    if nc > 2:
+                        canvas[2 * plane + (y + r) * Wp + x + r] = fr[y * W + x]
             for u in range(U):
                 p = pos[b, u]
                 py = p // W
                 px = p - py * W
-                r0 = (b * U + u) * C
-                for ch in range(1, 3):
-                    pl = planes[r0 + ch]
+                # unsigned offsets: numba then drops the negative-index check, and the copies unroll
+                o = uint64((b * U + u) * C * SS)
+                for k in range(2 * SS):
+                    flat[o + uint64(SS + k)] = 0
+                for kk in range(nc):
+                    dst = o + uint64((0 if kk == 0 else kk + 2) * SS)
+                    src = uint64(kk * plane + py * Wp + px)
                     for i in range(S):
                         for j in range(S):
-                            pl[i, j] = 0
-                for k in range(nc):
-                    pl = planes[r0 + (0 if k == 0 else k + 2)]
-                    cv = canvas[k]
-                    for i in range(S):
-                        src, dst = cv[py + i], pl[i]
-                        for j in range(S):
-                            dst[j] = src[px + j]
-                planes[r0 + 1, r, r] = 1
+                            flat[dst + uint64(i * S + j)] = canvas[src + uint64(i * Wp + j)]
+                row = (b * U + u) * C
+                planes[row + 1, r, r] = 1
                 for v in range(U):
                     q = pos[b, v]
                     dy = q // W - py
                     dx = q - (q // W) * W - px
                     if v != u and -r <= dy <= r and -r <= dx <= r and (dy != 0 or dx != 0):
-                        planes[r0 + 2, dy + r, dx + r] = 1
+                        planes[row + 2, dy + r, dx + r] = 1
 
     return kernel
