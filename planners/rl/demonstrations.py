@@ -38,7 +38,7 @@ from envs.sim import CoverageSim, Scenario
 from planners.rl.settings import EXPERTS, ONLINE_EXPERTS
 
 __all__ = ["EXPERTS", "ONLINE_EXPERTS", "Demonstrations", "clone", "clone_planner", "fly_dagger",
-           "fly_demonstrations"]
+           "fly_demonstrations", "fly_searched"]
 
 
 @dataclass
@@ -71,6 +71,25 @@ def fly_demonstrations(expert: str, task: EnvConfig, specs: Sequence[tuple[str, 
 
     return _fly_maps(expert_for, task, specs, n_maps, np.random.SeedSequence((seed, 0x64656D6F)), gamma,
                      reward_scale, share)
+
+
+def fly_searched(planner: Any, specs: Sequence[tuple[str, int, int]], n_maps: int,
+                 share: float = 1.0) -> Demonstrations:
+    """Expert iteration: ``planner``'s ``demo_policy`` model, searched over ``demo_samples`` of its sampled flights
+    per map (:mod:`planners.sampled`), flies the maps :func:`fly_demonstrations` would draw for the same seed."""
+    from planners.rl.paths import pretrained_path
+
+    s = planner.settings
+    base = type(planner)(planner.train_config(), seed=planner.seed, samples=s.demo_samples)
+    base.load(pretrained_path(s.demo_policy))
+
+    def expert_for(cfg: EnvConfig, i: int) -> tuple[Any, None]:
+        expert = base.transfer(cfg)
+        expert.seed = planner.seed + i  # each map's search draws from a generator of this seed and the starts
+        return expert, None
+
+    ss = np.random.SeedSequence((planner.seed, 0x64656D6F))  # the maps and starts fly_demonstrations draws
+    return _fly_maps(expert_for, planner.train_config(), specs, n_maps, ss, s.gamma, s.reward_scale, share)
 
 
 def fly_dagger(planner: Any, expert: str, specs: Sequence[tuple[str, int, int]], n_maps: int, round_: int,
@@ -190,8 +209,11 @@ def clone_planner(planner: Any) -> dict[str, Any]:
 
     s = planner.settings
     specs = parse_episode_maps([s.episode_maps] if isinstance(s.episode_maps, str) else list(s.episode_maps))
-    demos = fly_demonstrations(s.demonstrations, planner.train_config(), specs, s.demo_maps, planner.seed, s.gamma,
-                               s.reward_scale, s.episode_share)
+    if s.demonstrations == "policy":
+        demos = fly_searched(planner, specs, s.demo_maps, s.episode_share)
+    else:
+        demos = fly_demonstrations(s.demonstrations, planner.train_config(), specs, s.demo_maps, planner.seed,
+                                   s.gamma, s.reward_scale, s.episode_share)
     done = clone(planner.model.policy, demos, s.demo_epochs, s.demo_lr, 256, s.vf_coef, planner.seed)
     rounds = []
     dspecs = parse_episode_maps(list(s.dagger_maps_from)) if s.dagger_maps_from else specs

@@ -14,8 +14,9 @@ from planners.sampled import samples_setting
 from planners.settings import PlannerSettings, Setting, setting
 
 MODES = ("centralized", "decentralized")
-#: planners that can demonstrate (setting ``demonstrations``): they plan on the known map and fly without learning
-EXPERTS = ("", "greedy", "ga", "moead", "darp", "boustrophedon")
+#: planners that can demonstrate (setting ``demonstrations``): they plan on the known map and fly without learning;
+#: ``policy`` is a trained model of the learner's searched over its sampled flights (``demo_policy``, ``demo_samples``)
+EXPERTS = ("", "greedy", "ga", "moead", "darp", "boustrophedon", "policy")
 #: the form of each expert that acts from any state (it replans where it must): DAgger's labeller
 ONLINE_EXPERTS = {"ga": "ga_online", "moead": "moead_online", "boustrophedon": "boustrophedon_online",
                   "greedy": "greedy"}
@@ -83,6 +84,11 @@ class RLSettings(PlannerSettings):
                              "task map)", 1, 100_000)
     demo_epochs: int = setting(8, "with demonstrations: passes of behaviour cloning over the samples", 1, 1000)
     demo_lr: float = setting(1e-3, "with demonstrations: the cloning's Adam step size", 0, 1, lo_open=True)
+    demo_policy: str = setting("", "with demonstrations='policy': the model file (of this learner, with this "
+                               "observation) whose best-of-demo_samples flights are cloned: expert iteration, the "
+                               "search's gain distilled into a one-pass policy")
+    demo_samples: int = setting(64, "with demonstrations='policy': the sampled flights each map's search keeps the "
+                                "best of (planners.sampled)", 1, 4096)
     dagger_rounds: int = setting(0, "with demonstrations: DAgger rounds after the cloning (0: none): the clone "
                                  "flies dagger_maps maps, the expert's online form labels its moves from every "
                                  "state it reached, the clone is trained again on all samples", 0, 100)
@@ -138,6 +144,11 @@ class RLSettings(PlannerSettings):
             raise ValueError("patch (a patch round the UAV) needs view='ego'")
         if self.demonstrations and self.mode != "centralized":
             raise ValueError("demonstrations (behaviour cloning) needs mode='centralized'")
+        if (self.demonstrations == "policy") != bool(self.demo_policy):
+            raise ValueError("demonstrations='policy' and demo_policy (the model whose searched flights are "
+                             "cloned) go together")
+        if self.demo_policy and not pretrained_path(self.demo_policy).is_file():
+            raise ValueError(f"demo_policy {self.demo_policy!r}: no such file")
         if self.dagger_rounds and self.demonstrations not in ONLINE_EXPERTS:
             raise ValueError(f"dagger_rounds needs demonstrations from an expert that acts from any state "
                              f"({', '.join(ONLINE_EXPERTS)}), got {self.demonstrations or 'none'!r}")
