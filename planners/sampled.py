@@ -101,8 +101,9 @@ class SampledActing:
         return self._policy_act(sim, state)
 
     def _policy_version(self) -> Any:
-        """Changes whenever the policy may act differently (plans made before are dropped)."""
-        return None
+        """Changes whenever the policy may act differently (plans made before are dropped): a learner's model
+        object and its agent-steps."""
+        return id(getattr(self, "model", None)), getattr(self, "num_timesteps", None)
 
     def check_samples(self) -> None:
         """Refuse ``samples`` on an unknown map (one-line ``ValueError``): the search flies the true map."""

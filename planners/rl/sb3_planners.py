@@ -86,13 +86,11 @@ class SB3Planner(SampledActing, Planner):
 
     def policy_kwargs(self) -> dict[str, Any]:
         s = self.settings
+        cnn = dict(features_dim=s.features_dim, channels=tuple(s.channels), strides=self.strides(),
+                   input_scale=self.input_scale(), patch=s.patch)
         kw: dict[str, Any] = {"features_extractor_class": CoverageCNN, "normalize_images": False,
-                              "features_extractor_kwargs": {"features_dim": s.features_dim,
-                                                            "channels": tuple(s.channels),
-                                                            "strides": self.strides(),
-                                                            "input_scale": self.input_scale(),
-                                                            "patch": s.patch},
-                              "net_arch": dict(pi=list(s.net_arch), vf=list(s.net_arch))}
+                              "features_extractor_kwargs": cnn, "net_arch": {"pi": list(s.net_arch),
+                                                                             "vf": list(s.net_arch)}}
         if self.decentralized:
             kw["n_agents"] = self.config.n_uavs
         if s.mask:  # the masked policy classes (and the decentralized one) take the view
@@ -249,9 +247,6 @@ class SB3Planner(SampledActing, Planner):
             ids = torch.arange(x.shape[0]) % self.config.n_uavs
             return pol.action_logits(x, ids), state
         return policy_logits(pol, x), state
-
-    def _policy_version(self) -> Any:
-        return (id(self.model), self.num_timesteps)
 
     def _search_reset(self, sim: CoverageSim) -> Any:
         return None  # the network's own (torch) state: zeros on the first call
