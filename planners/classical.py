@@ -207,7 +207,7 @@ class BoustrophedonPlanner(OfflinePlanner):
         cands = self.candidates(tm)
         ev = tm.evaluate(np.stack([tm.encode(o) for _, o in cands]), conflicts=False)
         scheds = [check_schedule(self.scenario, starts, schedule(tm, o)) for _, o in cands]
-        best = min(range(len(cands)), key=lambda i: (scheds[i].makespan, scheds[i].forced, ev["energy"][i], i))
+        best = min(range(len(cands)), key=lambda i: (*scheds[i].rank, ev["energy"][i], i))
         name, orders = cands[best]
         sch = scheds[best]
         self.info.update(n_evals=len(cands), construction=name, part_sizes=[len(o) for o in orders],

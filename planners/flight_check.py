@@ -262,6 +262,7 @@ def check_schedule(sc: Scenario, starts: np.ndarray, sch: Schedule) -> Schedule:
         sch.full_step, sch.forced = None, max(sch.forced, 1)
         return sch
     sch.actions, sch.full_step, sch.waits, sch.forced, sch.repaired = f.actions, f.full_step, f.waits, 0, f.repaired
+    sch.covered = int(round(f.coverage * sc.n_coverable))
     return sch
 
 

@@ -88,12 +88,12 @@ class SearchPlanner(OfflinePlanner):
             walked = tm.blocks.partition_schedule(tm)
             if walked is not None:
                 walked = check_schedule(self.scenario, starts, walked)
-            flown = walked is not None and (walked.makespan, walked.forced) < (best.makespan, best.forced)
+            flown = walked is not None and walked.rank < best.rank
             best = walked if flown else best
             self.info["flown"] = "darp's walks of the anchor" if flown else "the search's best"
         else:  # the greedy planner's own flight, when it covers sooner: never slower than greedy
             greedy = greedy_schedule(self.config, starts)
-            flown = greedy is not None and (greedy.makespan, greedy.forced) < (best.makespan, best.forced)
+            flown = greedy is not None and greedy.rank < best.rank
             best = greedy if flown and greedy is not None else best
             self.info["flown"] = "greedy's flight" if flown else "the search's best"
         self.info.update(scheduled_makespan=best.full_step, waits=best.waits, repaired=best.repaired)
@@ -122,11 +122,11 @@ class SearchPlanner(OfflinePlanner):
     def fly_best(tm: TourModel, cand: np.ndarray, energy: np.ndarray) -> tuple[Schedule, int]:
         """Time every candidate collision-free and pick the one to fly: the earliest full coverage as the
         simulator flies it (:func:`planners.flight_check.check_schedule`), then fewer forced collisions, then
-        less energy, then the first. Returns its schedule and index."""
+        more cells covered, then less energy, then the first. Returns its schedule and index."""
         best, best_key, best_j = None, None, -1
         for j, g in enumerate(cand):
             sch = check_schedule(tm.sc, tm.starts, schedule(tm, tm.decode(g)))
-            key = (sch.makespan, sch.forced, float(energy[j]), j)
+            key = (*sch.rank, float(energy[j]), j)
             if best_key is None or key < best_key:
                 best, best_key, best_j = sch, key, j
         assert best is not None

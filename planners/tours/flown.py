@@ -23,3 +23,9 @@ class Schedule:
     @property
     def makespan(self) -> float:
         return float(self.full_step) if self.full_step is not None else float("inf")
+
+    @property
+    def rank(self) -> tuple[float, int, int]:
+        """Lower is better: the earlier full coverage, then fewer forced collisions, then (when neither covers
+        everything by the step limit) more cells covered."""
+        return self.makespan, self.forced, -self.covered
