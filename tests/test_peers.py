@@ -10,7 +10,7 @@ import sys
 import pytest
 
 from bench.cli import main
-from bench.speed.peers import HERE, batched_stepper, pz_stepper, sim_ego_stepper
+from bench.speed.peer_table import HERE, batched_stepper, pz_stepper, sim_ego_stepper
 
 
 def test_without_a_peer_venv_one_line_and_exit_2(tmp_path, capsys):

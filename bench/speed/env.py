@@ -20,6 +20,9 @@ fraction of agent-steps/s lost.
 
 ``--out F`` writes the JSON (atomically); ``uavbench check --speed F`` compares its ratios with a baseline
 (:mod:`bench.speed.guard`).
+
+``--peers`` runs only the table beside jumanji's Cleaner and pogema, each in its own venv (``make peers``;
+:mod:`bench.speed.peer_table`).
 """
 
 from __future__ import annotations
@@ -273,7 +276,7 @@ def cmd_env(args: argparse.Namespace) -> int:
 
 
 def _cmd_peers(args: argparse.Namespace) -> int:
-    from bench.speed.peers import ROOT, peer_python, peers_markdown, run_peers
+    from bench.speed.peer_table import ROOT, peer_python, peers_markdown, run_peers
 
     venv_dir = Path(args.peers_dir) if args.peers_dir else ROOT
     for name in ("jumanji", "pogema"):

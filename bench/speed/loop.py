@@ -3,26 +3,14 @@ simulator's random-step loop."""
 
 from __future__ import annotations
 
-import time
 from typing import Any
 
 import numpy as np
 
+from bench.speed.peers._protocol import rate
 from envs.sim import CoverageSim
 
-
-def rate(step: Any, n_agents: int, seconds: float) -> float:
-    # the process's CPU time: the wall time on an idle core, and on a shared one it leaves out the time other
-    # work held the core (the loop is single-threaded: numpy and the compiled kernels run on this thread)
-    for _ in range(10):  # warm up: numba's cache load, allocator, branch predictors
-        step()
-    steps, t0 = 0, time.process_time()
-    while True:
-        step()
-        steps += 1
-        el = time.process_time() - t0
-        if el >= seconds:
-            return steps * n_agents / el
+__all__ = ["random_steps", "rate"]
 
 
 def random_steps(sim: CoverageSim, rng: np.random.Generator) -> Any:

@@ -1,8 +1,9 @@
 """``uavbench bench env --peers``: this repo's envs beside jumanji's Cleaner and pogema, on one core.
 
 Each peer runs in its own venv (``make peers``: ``.venv-peers-jumanji``, ``.venv-peers-pogema``, pinned in
-``requirements-*.txt`` here), as a runner process started with that venv's interpreter
-(``run_jumanji.py``, ``run_pogema.py``: one JSON request a line, :mod:`._protocol`); it inherits this
+``bench/speed/peers/requirements-*.txt``), as a runner process started with that venv's interpreter
+(``bench/speed/peers/run_jumanji.py``, ``run_pogema.py``: one JSON request a line,
+:mod:`bench.speed.peers._protocol`); it inherits this
 process's core, with one thread for OpenMP and XLA. This side is timed in this process with the loop of
 :mod:`bench.speed.env`, every layer of a cell in interleaved rounds with the peer's (best round of each).
 
@@ -35,7 +36,7 @@ from bench.speed.loop import rate as _rate
 from envs.config import EnvConfig
 from envs.sim import CoverageSim
 
-HERE = Path(__file__).resolve().parent
+HERE = Path(__file__).resolve().parent / "peers"  # the runners, their requirements and setup.sh
 ROOT = HERE.parents[2]
 PEERS = ("jumanji", "pogema")
 #: one thread everywhere in a peer: the core is pinned, and XLA's and OpenMP's pools would only contend

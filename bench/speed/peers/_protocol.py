@@ -19,8 +19,10 @@ Stepper = tuple[Callable[[], None], int]
 
 
 def rate(step: Callable[[], None], n_agents: int, seconds: float) -> float:
-    """Agent-steps per second of the process's CPU time, as ``bench.speed.env`` times this repo's side."""
-    for _ in range(10):
+    """Agent-steps per second of the process's CPU time (this repo's tables time their side with it too:
+    ``bench.speed.loop``). The CPU time is the wall time on an idle core; on a shared one it leaves out the
+    time other work held the core (the loop is single-threaded)."""
+    for _ in range(10):  # warm up: compiled code's cache load, the allocator, branch predictors
         step()
     steps, t0 = 0, time.process_time()
     while True:
