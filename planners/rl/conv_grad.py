@@ -11,12 +11,12 @@ fast path:
   as one 2x2 convolution of the output gradient with ``4 x c_in`` output channels (each phase's taps of the
   kernel, zeros where a phase has none), then a depth-to-space shuffle.
 
-The weight gradient on one thread runs on channels-last copies of the input and the output gradient,
-several times faster in oneDNN and bit for bit the same where the output channels are a multiple of 8
-(tested). The input gradient equals aten's to float32 rounding (the sums run in another order; tested), so a
-training run's parameters differ in the last bits from one through aten's gradient. Other shapes, and a
-call without gradients (acting, export), use ``F.conv2d`` itself, except a batch of at most
-:data:`SMALL_BATCH` without gradients, through aten's im2col convolution (the same to float32 rounding).
+The weight gradient of a stride-1 convolution on one thread runs on channels-last copies of the input and
+the output gradient, 1.5x faster in oneDNN with the copies and bit for bit the same where the output channels
+are a multiple of 8 (tested). The input gradient equals aten's to float32 rounding (the sums run in another
+order; tested), so a training run's parameters differ in the last bits from one through aten's gradient.
+Other shapes, and a call without gradients (acting, export), use ``F.conv2d`` itself, except a batch of at
+most :data:`SMALL_BATCH` without gradients, through aten's im2col convolution (the same to float32 rounding).
 """
 
 from __future__ import annotations
@@ -77,10 +77,11 @@ class _Conv2d(torch.autograd.Function):
             gi = torch.ops.aten.convolution_backward(go, x, w, None, [stride] * 2, [padding] * 2, [1, 1], False,
                                                      [0, 0], 1, [True, False, False])[0]
         if need_w or need_b:
-            # oneDNN's weight gradient on channels-last copies runs several times faster, with the same numbers
-            # on one thread where the output channels fill its blocks of 8 (tested; not for 1 or 2 channels,
-            # nor on several threads, which split the sums otherwise)
-            fast = w.shape[0] % 8 == 0 and torch.get_num_threads() == 1
+            # oneDNN's weight gradient of a stride-1 convolution on channels-last copies runs 1.5x faster, copies
+            # included (the strided layers' gains no more than its copies cost), with the same numbers on one thread
+            # where the output channels fill its blocks of 8 (tested; not for 1 or 2 channels, nor on several
+            # threads, which split the sums otherwise)
+            fast = stride == 1 and w.shape[0] % 8 == 0 and torch.get_num_threads() == 1
             cl = torch.channels_last if fast else torch.contiguous_format
             mask = [False, bool(need_w), bool(need_b and has_b)]
             g = torch.ops.aten.convolution_backward(go.contiguous(memory_format=cl), x.contiguous(memory_format=cl),

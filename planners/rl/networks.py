@@ -26,6 +26,7 @@ from typing import cast
 import gymnasium
 import torch
 import torch.nn as nn
+import torch.nn.functional as F
 from stable_baselines3.common.policies import ActorCriticPolicy
 from stable_baselines3.common.torch_layers import BaseFeaturesExtractor
 
@@ -73,8 +74,14 @@ class CoverageCNN(BaseFeaturesExtractor):
             n = self.conv(torch.zeros(1, *observation_space.shape)).shape[1]
         n_patch = observation_space.shape[0] * (2 * patch + 1) ** 2 if patch else 0
         self.head = nn.Sequential(nn.Linear(n + n_patch, features_dim), nn.ReLU())
+        # with a folded scale the patch enters unscaled: its columns of the linear layer carry the scale
+        head_scale = None
+        if self._fold_scale and patch and scale is not None:
+            head_scale = torch.cat([torch.ones(n), scale.view(-1, 1).expand(-1, (2 * patch + 1) ** 2).reshape(-1)])
+        self.register_buffer("_head_scale", head_scale, persistent=False)
 
     input_scale: torch.Tensor | None
+    _head_scale: torch.Tensor | None
 
     def forward(self, obs: torch.Tensor) -> torch.Tensor:
         scale = self.input_scale
@@ -88,8 +95,10 @@ class CoverageCNN(BaseFeaturesExtractor):
             scale = None
         if self.patch:
             p, cy, cx = self.patch, obs.shape[2] // 2, obs.shape[3] // 2
-            crop = obs[:, :, cy - p:cy + p + 1, cx - p:cx + p + 1]
-            x = torch.cat([x, (crop if scale is None else crop * scale).flatten(1)], 1)
+            x = torch.cat([x, obs[:, :, cy - p:cy + p + 1, cx - p:cx + p + 1].flatten(1)], 1)
+            if scale is not None and self._head_scale is not None:  # the folded scale
+                lin = cast(nn.Linear, self.head[0])
+                return self.head[1](F.linear(x, lin.weight * self._head_scale, lin.bias))
         return self.head(x)
 
 
