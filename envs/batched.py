@@ -141,7 +141,9 @@ class BatchedCoverageEnv:
             starts = np.broadcast_to(fixed, (len(idx), self.U))
         else:
             starts = np.concatenate([sc.sample_starts(self._rngs[i], 1) for i in idx])
-        self.sims[0].reset(mask=np.isin(np.arange(self.B), idx), starts=starts)
+        mask = np.zeros(self.B, bool)
+        mask[idx] = True
+        self.sims[0].reset(mask=mask, starts=starts)
 
     def _observe(self) -> np.ndarray:
         if len(self.sims) == 1:
@@ -244,6 +246,8 @@ class BatchedCoverageEnv:
         else:
             rows = [flat_metrics(self.sims[b].episode_metrics(0)) for b in idx]
             part = {k: np.array([r[k] for r in rows]) for k in rows[0]}
+        if len(idx) == self.B:
+            return part
         out = {}
         for k, v in part.items():
             out[k] = np.zeros(self.B)
@@ -274,7 +278,8 @@ def metric_arrays(sim: CoverageSim, idx: np.ndarray) -> dict[str, np.ndarray]:
     """``metric_<name>`` -> (len(idx),) float64 of copies ``idx``'s episodes so far: what
     :func:`envs.metrics.flat_metrics` of :meth:`CoverageSim.episode_metrics` gives for each, in one pass."""
     sc = sim.sc
-    starts = sim.starts[idx]
+    sel: Any = slice(None) if len(idx) == sim.B else idx  # every copy: the state's arrays, not a gathered copy
+    starts = sim.starts[sel]
     if len(idx) and (starts == starts[0]).all():  # the map's starts: one bound for all
         lb = np.full(len(idx), sc.lower_bound(starts[0]), np.int64)
     else:
@@ -285,12 +290,15 @@ def metric_arrays(sim: CoverageSim, idx: np.ndarray) -> dict[str, np.ndarray]:
             if key not in bounds:
                 bounds[key] = sc.lower_bound(row)
             lb[j] = bounds[key]
-    full_step, steps = sim.full_step[idx], sim.t[idx]
+    full_step, steps = sim.full_step[sel], sim.t[sel]
     full = full_step >= 0
-    m = {"coverage": sim.n_covered[idx] / sc.n_coverable, "full_coverage": full,
+    def total(a: np.ndarray) -> np.ndarray:  # over the UAVs: .sum(1) (einsum: a quarter of its time on ints)
+        return np.einsum("bu->b", a) if a.dtype.kind == "i" else np.add.reduce(a, 1)
+
+    m = {"coverage": sim.n_covered[sel] / sc.n_coverable, "full_coverage": full,
          "full_coverage_step": np.where(full, full_step, -1), "steps": steps, "lower_bound": lb,
          "makespan_ratio": np.where(full, full_step, np.maximum(steps, sc.i_max)) / lb,
-         "collisions_obstacle": sim.c_obstacle[idx].sum(1), "collisions_uav": sim.c_uav[idx].sum(1),
-         "waits": sim.c_wait[idx].sum(1), "nfz_entries": sim.c_nfz[idx].sum(1), "revisits": sim.c_revisit[idx].sum(1),
-         "turns": sim.c_turns[idx].sum(1), "energy": sim.energy[idx].sum(1), "episode_return": sim.ret[idx].sum(1)}
-    return {f"metric_{k}": np.asarray(m[k], np.float64) for k in METRIC_KEYS}
+         "collisions_obstacle": total(sim.c_obstacle[sel]), "collisions_uav": total(sim.c_uav[sel]),
+         "waits": total(sim.c_wait[sel]), "nfz_entries": total(sim.c_nfz[sel]), "revisits": total(sim.c_revisit[sel]),
+         "turns": total(sim.c_turns[sel]), "energy": total(sim.energy[sel]), "episode_return": total(sim.ret[sel])}
+    return {f"metric_{k}": np.array(m[k], np.float64) for k in METRIC_KEYS}
