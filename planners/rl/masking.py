@@ -22,8 +22,9 @@ import torch
 import torch.nn as nn
 import torch.nn.functional as F
 from sb3_contrib.common.recurrent.policies import RecurrentActorCriticPolicy
-from stable_baselines3.common.distributions import Distribution
+from stable_baselines3.common.distributions import CategoricalDistribution, Distribution
 from stable_baselines3.common.policies import ActorCriticPolicy
+from torch.distributions import Categorical
 
 from envs.sim import ACTION_HEADINGS, HEADINGS
 from planners.rl.conv_grad import sequential
@@ -264,7 +265,13 @@ class MaskedPolicyMixin:
             raise RuntimeError("masked policy: a distribution was asked for outside forward, evaluate_actions "
                                "and get_distribution (no observation to mask)")
         logits = self.action_net(latent_pi) + self._move_bias  # type: ignore[attr-defined]
-        return self.action_dist.proba_distribution(action_logits=logits)  # type: ignore[attr-defined]
+        dist = self.action_dist  # type: ignore[attr-defined]
+        if type(dist) is CategoricalDistribution:
+            # SB3's proba_distribution without torch's argument checks on every call (the logits are finite by
+            # construction; a tenth of a 6-observation forward); the same distribution and numbers
+            dist.distribution = Categorical(logits=logits, validate_args=False)
+            return dist
+        return dist.proba_distribution(action_logits=logits)  # type: ignore[no-any-return]
 
 
 def _check_mask_view(mask_view: str) -> str:
