@@ -16,7 +16,7 @@ from __future__ import annotations
 
 import time
 from collections.abc import Callable
-from typing import Any
+from typing import Any, ClassVar
 
 import numpy as np
 
@@ -81,7 +81,7 @@ class SampledActing:
 
     settings: Any
     config: Any
-    name: str
+    name: ClassVar[str]
     _flights: SampledFlights | None = None
     _flights_key: tuple[Any, ...] | None = None
 
