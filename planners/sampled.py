@@ -140,15 +140,28 @@ class SampledFlights:
     def __init__(self, planner: Any, k: int, reset: Callable[[CoverageSim], Any], act: ActFn):
         self.planner, self.k, self._reset, self._act = planner, int(k), reset, act
         self._plans: dict[tuple[int, ...], np.ndarray] = {}
+        self.warmup_s: float | None = None  #: the one-off cost paid before the first plan, kept out of its time
+
+    def warm_up(self, starts: np.ndarray) -> None:
+        """One joint decision of K copies, untimed: the network's first call (torch's start, compiled kernels)
+        is no part of any plan's time, as :func:`bench.evaluate.warm_up` keeps it out of decision times."""
+        t0 = time.perf_counter()
+        sim = CoverageSim(self.planner.scenario, self.k)
+        sim.reset(starts=np.asarray(starts, np.int64))
+        self._act(sim, self._reset(sim))
+        self.warmup_s = time.perf_counter() - t0
 
     def plan(self, starts: np.ndarray) -> np.ndarray:
         key = tuple(int(s) for s in starts)
         if key not in self._plans:
             p = self.planner
-            t0 = time.perf_counter()
             saved = p.rng
             # a generator of the seed and the starts only: the same flight whatever came before
             p.rng = np.random.default_rng([int(p.seed) & 0xFFFFFFFF, *key])
+            if self.warmup_s is None:
+                self.warm_up(np.asarray(key, np.int64))
+                p.rng = np.random.default_rng([int(p.seed) & 0xFFFFFFFF, *key])
+            t0 = time.perf_counter()
             try:
                 actions, summary = sample_flights(p.scenario, np.asarray(key, np.int64), self.k, self._reset,
                                                   self._act)
