@@ -78,6 +78,9 @@ class Planner(ABC):
     Settings: ClassVar[type[PlannerSettings]] = PlannerSettings
     #: the largest ``fit`` budget (None: no limit); a larger one is refused before any work
     max_budget: ClassVar[int | None] = None
+    #: settings that change how a trained learner acts and never what it learns: an experiment's rows that
+    #: differ only in them share one training (``bench.experiment.model.Cell.train_key``)
+    acting_only: ClassVar[tuple[str, ...]] = ()
 
     settings: PlannerSettings  #: the settings the planner reads, an instance of :attr:`Settings`
 
@@ -192,6 +195,16 @@ class Planner(ABC):
     @abstractmethod
     def _act(self, sim: CoverageSim, state: Any) -> tuple[np.ndarray, Any]:
         ...
+
+    def act_with(self, **settings: Any) -> Planner:
+        """Change acting-only settings (:attr:`acting_only`) of a trained planner in place, checked as
+        ``--set`` is (one-line ``ValueError``)."""
+        wrong = sorted(set(settings) - set(self.acting_only))
+        if wrong:
+            raise ValueError(f"planner {self.name!r}: {', '.join(wrong)} would change what it learns, not only "
+                             "how it acts")
+        self.settings = self.check_settings({**self.settings.to_dict(), **settings})
+        return self
 
     def transfer(self, config: EnvConfig) -> Planner:
         """A planner for another task (map, UAV count) that keeps what this one learned. The default

@@ -105,6 +105,12 @@ class SampledActing:
         object and its agent-steps."""
         return id(getattr(self, "model", None)), getattr(self, "num_timesteps", None)
 
+    def act_with(self, **settings: Any) -> Any:
+        """As :meth:`planners.base.Planner.act_with`, then ``samples`` checked against the map knowledge."""
+        super().act_with(**settings)  # type: ignore[misc]
+        self.check_samples()
+        return self
+
     def check_samples(self) -> None:
         """Refuse ``samples`` on an unknown map (one-line ``ValueError``): the search flies the true map."""
         if self.settings.samples and self.config.sensed:

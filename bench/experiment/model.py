@@ -157,6 +157,16 @@ RUN_FIELDS: dict[str, tuple[type, ...]] = {
 ROW_FIELDS: tuple[str, ...] = tuple(k for k in RUN_FIELDS if k not in ("seed", "episodes"))
 
 
+def acting_only(planner: str) -> tuple[str, ...]:
+    """The ``acting_only`` settings of a registered planner (none for one that is not registered)."""
+    from planners import PLANNERS
+
+    try:
+        return tuple(PLANNERS[planner].acting_only)
+    except (KeyError, AttributeError):
+        return ()
+
+
 def run_key(cell: Any, fields: tuple[str, ...] = tuple(RUN_FIELDS)) -> tuple[Any, ...]:
     """The identity of ``cell`` (a :class:`Cell`, a record's cell, a table row or a dict) over ``fields``: their
     values in :data:`RUN_FIELDS` order, no variant as ``""``."""
@@ -227,9 +237,13 @@ class Cell:
 
     @property
     def train_key(self) -> dict[str, Any]:
-        """What one training depends on: cells with equal ``train_key`` share one trained model."""
+        """What one training depends on: cells with equal ``train_key`` share one trained model (rows that
+        differ only in their name or in settings that change how the model acts, ``Planner.acting_only``)."""
         k = self.key()
         del k["test_map"], k["episodes"], k["test_map_sha"]
+        k.pop("variant", None)
+        acting = acting_only(self.planner)
+        k["settings"] = {n: v for n, v in k["settings"].items() if n not in acting}
         return k
 
     @property

@@ -113,8 +113,10 @@ def run_group(group: Group, models_dir: str | None = None, threads: int = 1) -> 
     extra = {"threads": threads} if "threads" in defaults_of(cls.Settings) and "threads" not in head.settings else {}
     if group.learns:
         assert head.train_map is not None
+        # the training is the group's, whatever its cells' acting-only settings (they are set per cell below)
+        trained = {k: v for k, v in head.settings.items() if k not in cls.acting_only}
         try:
-            planner = cls(head.env_config(head.train_map), seed=head.seed, **head.settings, **extra)
+            planner = cls(head.env_config(head.train_map), seed=head.seed, **trained, **extra)
         except ValueError as exc:
             return [_skipped(c, group, f"{exc}", started) for c in group.cells]
         set_threads(threads)  # the planner may have imported torch just now
@@ -148,6 +150,9 @@ def _train_and_transfer(planner: Any, group: Group, models_dir: str | None, star
     for c in group.cells:
         try:
             test = planner.transfer(c.env_config(c.test_map))
+            acting = {k: c.settings[k] for k in type(planner).acting_only if k in c.settings}
+            if acting:  # this row's way of acting with the group's model (e.g. a search over its flights)
+                test.act_with(**acting)
         except ValueError as exc:
             records.append(_skipped(c, group, f"transfer: {exc}", started))
             continue

@@ -53,6 +53,7 @@ class SB3Planner(SampledActing, Planner):
     #: settings that change only how a loaded model acts: when given, they win over the model's stored ones
     acting_keys: ClassVar[tuple[str, ...]] = ("deterministic", "temperature", "inference", "threads", "shield",
                                               "samples")
+    acting_only = ("samples",)  # temperature and the rule also shape the flights demonstrations learn from
 
     def __init__(self, config: EnvConfig, seed: int = 0, **params: Any):
         super().__init__(config, seed, **params)
