@@ -191,19 +191,25 @@ def test_runs_csv_with_hashes_of_an_older_definition(tmp_path):
     exp.write_text('name = "mini"\ntest_maps = ["E1", "E3"]\nseeds = [0, 1]\nepisodes = 1\n[planners.greedy]\n')
     main(["run", str(exp), "--out", str(tmp_path), "--jobs", "1"])
     write_report(str(exp), out=tmp_path)
-    want = (tmp_path / "tables" / "planners.md").read_text()
     rows = list(csv.DictReader(io.StringIO((tmp_path / "tables" / "runs.csv").read_text())))
-    for r in rows:
-        r["config_hash"] = "0123456789abcdef"
-    rows.append({**rows[0], "id": "old-budget", "budget": "7"})
-    fresh = tmp_path / "fresh"
-    buf = io.StringIO()
-    w = csv.DictWriter(buf, list(rows[0]), lineterminator="\n")
-    w.writeheader()
-    w.writerows(rows)
-    (fresh / "tables").mkdir(parents=True)
-    (fresh / "tables" / "runs.csv").write_text(buf.getvalue())
-    write_report(str(exp), out=fresh)
+
+    def report_from(rows: list[dict[str, str]], name: str) -> Path:
+        out = tmp_path / name
+        buf = io.StringIO()
+        w = csv.DictWriter(buf, list(rows[0]), lineterminator="\n")
+        w.writeheader()
+        w.writerows(rows)
+        (out / "tables").mkdir(parents=True)
+        (out / "tables" / "runs.csv").write_text(buf.getvalue())
+        write_report(str(exp), out=out)
+        return out
+
+    # the same runs.csv with its own hashes is the reference (its numbers are the CSV's 6 significant digits,
+    # so an interval may differ from the records' in the last digit)
+    want = (report_from(rows, "same") / "tables" / "planners.md").read_text()
+    older = [{**r, "config_hash": "0123456789abcdef"} for r in rows]
+    older.append({**older[0], "id": "old-budget", "budget": "7"})
+    fresh = report_from(older, "fresh")
     assert (fresh / "tables" / "planners.md").read_text() == want
     rep = (fresh / "REPORT.md").read_text()
     assert "4 run(s) of runs.csv carry a config hash of an older definition" in rep
