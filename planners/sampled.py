@@ -57,7 +57,7 @@ def sample_flights(scenario: Scenario, starts: np.ndarray, k: int, reset: Callab
     sim = CoverageSim(scenario, k)
     sim.reset(starts=np.asarray(starts, np.int64))
     state = reset(sim)
-    taken = np.full((k, scenario.U, scenario.i_max), IDLE, np.int64)
+    taken = np.full((k, scenario.U, scenario.i_max), IDLE, np.int8)  # actions lie in -2..7: 1/8 of int64's memory
     running = sim.full_step < 0  # a start that covers everything is a flight of no step
     ends = np.zeros(k, np.int64)
     while running.any():
@@ -71,7 +71,7 @@ def sample_flights(scenario: Scenario, starts: np.ndarray, k: int, reset: Callab
     steps = np.where(sim.full_step >= 0, sim.full_step, ends)
     summary = {"samples": k, "chosen_steps": int(steps[best]), "mean_steps": float(steps.mean()),
                "full_share": float(np.mean(sim.full_step >= 0))}
-    return taken[best, :, : int(ends[best])], summary
+    return taken[best, :, : int(ends[best])].astype(np.int64), summary
 
 
 class SampledActing:
