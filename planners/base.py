@@ -263,9 +263,14 @@ class OfflinePlanner(Planner):
     def _act(self, sim: CoverageSim, state: Any) -> tuple[np.ndarray, Any]:
         if state is None:
             state = self._reset(sim)
-        out = np.full((sim.B, sim.U), IDLE, np.int64)
-        for b, plan in enumerate(state):
-            t = int(sim.t[b])
-            if t < plan.shape[1]:
-                out[b] = plan[:, t]
-        return out, state
+        return planned_actions(sim, state), state
+
+
+def planned_actions(sim: CoverageSim, plans: list[np.ndarray]) -> np.ndarray:
+    """The joint action (B, U) of per-copy plans (U, T) at each copy's step: ``IDLE`` once a plan has ended."""
+    out = np.full((sim.B, sim.U), IDLE, np.int64)
+    for b, plan in enumerate(plans):
+        t = int(sim.t[b])
+        if t < plan.shape[1]:
+            out[b] = plan[:, t]
+    return out

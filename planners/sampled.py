@@ -21,6 +21,7 @@ from typing import Any, ClassVar
 import numpy as np
 
 from envs.sim import IDLE, CoverageSim, Scenario
+from planners.base import planned_actions
 from planners.settings import setting
 
 #: (sim, state) -> (actions (B, U), state): the planner's own acting step
@@ -184,9 +185,4 @@ class SampledFlights:
 
     @staticmethod
     def act(sim: CoverageSim, plans: FlightPlans) -> tuple[np.ndarray, FlightPlans]:
-        out = np.full((sim.B, sim.U), IDLE, np.int64)
-        for b, plan in enumerate(plans):
-            t = int(sim.t[b])
-            if t < plan.shape[1]:
-                out[b] = plan[:, t]
-        return out, plans
+        return planned_actions(sim, plans), plans
